@@ -1,0 +1,349 @@
+"""Standing balance and the seed's whole-body tasks, as motion tasks for the momentum QP.
+
+Balance: the ICP is regulated over the support polygon through the momentum-rate task (stable ICP
+feedback, CMP projected into the support polygon); the pelvis holds its height and orientation
+(minimum-jerk reference + PD, the seed's pelvis module); the chest holds its orientation; arms and neck
+hold a posture; feet in contact are held still.
+
+Whole-body goals, each runnable while balancing (:class:`ChestRotationGoal`, :class:`HandGoal`):
+chest rotation is a joint-space goal, "scratch head" a hand goal in a body frame (the head), "reach
+the torus" a hand goal in the world frame. Each is reached along a minimum-jerk reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..robot import CHEST_FRAME, HAND_FRAMES, HEAD_FRAME, NUM_JOINTS, PELVIS_FRAME, SIDES, RobotModel
+from .dynamics import WholeBodyTerms
+from .icp import IcpFeedback, IcpFeedbackGains, convex_hull_2d, icp_from_com, linear_momentum_rate_from_cmp
+from .tasks import AccelerationLimiter, MotionTask, PDGains, joint_task, momentum_rate_task, pd_acceleration, spatial_task
+from .trajectories import minimum_jerk, minimum_jerk_rotation, rotation_error
+
+# Frames the controller computes every QP tick.
+CONTROLLED_FRAMES = (PELVIS_FRAME, CHEST_FRAME, HEAD_FRAME, "l_foot", "r_foot", "l_palm", "r_palm")
+
+# A hand can reach about this far from its shoulder (sum of the v5 arm links to the palm, with margin).
+ARM_REACH_M = 0.72
+SHOULDER_FRAMES = {"l": "l_scap", "r": "r_scap"}  # the shoulder's shx axis
+POINT_FRAMES = tuple(SHOULDER_FRAMES.values())  # frames the controller needs the position of only
+
+
+@dataclass(frozen=True)
+class BalanceConfig:
+    """Gains and QP weights of standing balance (weights follow the reference's proportions)."""
+
+    friction_coefficient: float = 0.7  # the controller's mu, below the simulated floor's 1.0
+    icp_gain: float = 1.5  # dimensionless K = Kp / omega0, both axes while standing
+    icp_integral_gain: float = 0.5  # Ki (1/s^2)
+    icp_integral_cap_m: float = 0.02
+    support_margin_m: float = 0.01  # the CMP stays this far inside the support polygon
+    pelvis_height: PDGains = PDGains(kp=100.0, kd=20.0, max_acceleration=10.0, max_jerk=2000.0)
+    pelvis_orientation: PDGains = PDGains(kp=100.0, kd=20.0, max_acceleration=50.0, max_jerk=5000.0)
+    chest_orientation: PDGains = PDGains(kp=100.0, kd=20.0, max_acceleration=50.0, max_jerk=5000.0)
+    posture: PDGains = PDGains(kp=50.0, kd=14.0)
+    hand: PDGains = PDGains(kp=100.0, kd=20.0, max_acceleration=20.0, max_jerk=4000.0)
+    foot_hold_kd: float = 20.0  # a still foot: a_des = -kd v
+    angular_momentum_kd: float = 2.0  # kdot_des = -kd k
+    weight_linear_momentum: tuple[float, float, float] = (0.05, 0.05, 0.01)
+    weight_angular_momentum: float = 0.005
+    weight_pelvis_orientation: float = 5.0
+    weight_pelvis_height: float = 5.0
+    weight_chest: float = 10.0
+    weight_foot_linear: float = 30.0
+    weight_foot_angular: float = 10.0
+    weight_posture: float = 0.5
+    weight_hand: float = 10.0
+    weight_chest_joints: float = 10.0
+
+
+@dataclass(frozen=True)
+class ChestRotationGoal:
+    """A joint-space goal for the back (rad), e.g. ``{"back_bkz": 0.4}``; others keep their angle."""
+
+    joints: dict[str, float] = field(default_factory=lambda: {"back_bkz": 0.4})
+    duration_s: float = 1.5
+
+
+@dataclass(frozen=True)
+class HandGoal:
+    """A palm pose goal in ``frame`` ("world" or a body of the robot, e.g. "head").
+
+    ``rotation`` is the palm's orientation in that frame (None: position only).
+    """
+
+    side: str
+    position: tuple[float, float, float]
+    rotation: tuple[tuple[float, ...], ...] | None = None
+    frame: str = "world"
+    duration_s: float = 1.5
+
+
+@dataclass
+class _ActiveHandGoal:
+    goal: HandGoal
+    start_time: float
+    start_position: np.ndarray  # in the goal frame
+    start_rotation: np.ndarray
+
+
+@dataclass
+class _ActiveChestGoal:
+    goal: ChestRotationGoal
+    start_time: float
+    start: np.ndarray  # back joint angles at the start
+    target: np.ndarray
+
+
+BACK_JOINTS = ("back_bkz", "back_bky", "back_bkx")
+
+
+class StandingBalance:
+    """Per-run state of standing balance; the robot model and config are static."""
+
+    def __init__(self, robot: RobotModel, config: BalanceConfig = BalanceConfig()):
+        self.robot, self.config = robot, config
+        self.nv = robot.nv
+        self.icp_feedback = IcpFeedback()
+        c = config
+        self.icp_gains = IcpFeedbackGains(kp_parallel=1.0, kp_perpendicular=1.0, ki=c.icp_integral_gain,
+                                          integral_cap_m=c.icp_integral_cap_m)
+        arm_neck = [n for n in robot.joint_names if "_arm_" in n or n.startswith("neck")]
+        self._posture_names = tuple(arm_neck)
+        self._posture_idx = robot.joint_indices(arm_neck)
+        self._back_idx = robot.joint_indices(BACK_JOINTS)
+        self._arm_idx = {s: robot.joint_indices([n for n in robot.joint_names if n.startswith(f"{s}_arm_")])
+                         for s in SIDES}
+        self._limiters = {
+            "pelvis_orientation": AccelerationLimiter(3, c.pelvis_orientation.max_acceleration, c.pelvis_orientation.max_jerk),
+            "pelvis_height": AccelerationLimiter(1, c.pelvis_height.max_acceleration, c.pelvis_height.max_jerk),
+            "chest": AccelerationLimiter(3, c.chest_orientation.max_acceleration, c.chest_orientation.max_jerk),
+            "l_hand": AccelerationLimiter(6, c.hand.max_acceleration, c.hand.max_jerk),
+            "r_hand": AccelerationLimiter(6, c.hand.max_acceleration, c.hand.max_jerk),
+        }
+        self.hand_goals: dict[str, _ActiveHandGoal] = {}
+        self.chest_goal: _ActiveChestGoal | None = None
+        self.last: dict[str, np.ndarray | bool] = {}
+
+    # ---- set points -------------------------------------------------------------------------------
+    def reset(self, terms: WholeBodyTerms) -> None:
+        self.icp_feedback.reset()
+        for limiter in self._limiters.values():
+            limiter.reset()
+        feet = np.concatenate([terms.contact_points[s] for s in SIDES])
+        self.com_setpoint_xy = feet[:, :2].mean(axis=0)
+        self.com_height = float(terms.com[2] - feet[:, 2].mean())
+        self.omega0 = float(np.sqrt(9.81 / self.com_height))
+        pelvis = terms.frames[PELVIS_FRAME]
+        self.pelvis_height = float(pelvis.position[2])
+        yaw = _yaw_of(terms.frames["l_foot"].rotation, terms.frames["r_foot"].rotation)
+        self.pelvis_rotation_ref = _rot_z(yaw)
+        self.chest_rotation_ref = _rot_z(yaw)
+        q = terms.q[7:]
+        self.posture_ref = self.robot.q_nominal[7:][self._posture_idx].copy()
+        self.back_hold = q[self._back_idx].copy()
+        self._last_pelvis_z_acc = 0.0
+        self.hand_goals.clear()
+        self.chest_goal = None
+
+    def set_goal(self, goal: ChestRotationGoal | HandGoal, terms: WholeBodyTerms, time_s: float) -> None:
+        """Start moving toward a whole-body goal; raises ValueError for a goal it cannot reach."""
+        if isinstance(goal, ChestRotationGoal):
+            target = terms.q[7:][self._back_idx].copy()
+            for name, value in goal.joints.items():
+                if name not in BACK_JOINTS:
+                    raise ValueError(f"chest rotation goal names {name!r}; back joints are {BACK_JOINTS}")
+                i = self.robot.joint_index(name)
+                lo, hi = self.robot.position_lower[i], self.robot.position_upper[i]
+                if not (np.isfinite(value) and lo <= value <= hi):
+                    raise ValueError(f"{name} goal {value} rad is outside its range [{lo:.3f}, {hi:.3f}]")
+                target[BACK_JOINTS.index(name)] = value
+            _check_duration(goal.duration_s)
+            self.chest_goal = _ActiveChestGoal(goal, time_s, terms.q[7:][self._back_idx].copy(), target)
+            return
+        if not isinstance(goal, HandGoal):
+            raise TypeError(f"unknown goal type {type(goal).__name__}")
+        if goal.side not in SIDES:
+            raise ValueError(f"hand goal side must be 'l' or 'r', got {goal.side!r}")
+        _check_duration(goal.duration_s)
+        position = np.asarray(goal.position, dtype=float)
+        if position.shape != (3,) or not np.isfinite(position).all():
+            raise ValueError("hand goal position must be 3 finite numbers")
+        if goal.rotation is not None:
+            rot = np.asarray(goal.rotation, dtype=float)
+            if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0:
+                raise ValueError("hand goal rotation must be a 3x3 rotation matrix")
+        if goal.frame != "world" and goal.frame not in self.robot.frame_ids:
+            raise ValueError(f"unknown goal frame {goal.frame!r}")
+        frame_pos, frame_rot = self._goal_frame_pose(goal.frame, terms)
+        target_world = frame_pos + frame_rot @ position
+        shoulder = self._shoulder_position(goal.side, terms)
+        distance = float(np.linalg.norm(target_world - shoulder))
+        if distance > ARM_REACH_M:
+            raise ValueError(f"hand goal is {distance:.2f} m from the {goal.side} shoulder, out of reach "
+                             f"(reach {ARM_REACH_M} m)")
+        hand = terms.frames[HAND_FRAMES[goal.side]]
+        self.hand_goals[goal.side] = _ActiveHandGoal(
+            goal, time_s, frame_rot.T @ (hand.position - frame_pos), frame_rot.T @ hand.rotation)
+        self._limiters[f"{goal.side}_hand"].reset()
+
+    def clear_goals(self) -> None:
+        self.hand_goals.clear()
+        self.chest_goal = None
+
+    def _goal_frame_pose(self, frame: str, terms: WholeBodyTerms) -> tuple[np.ndarray, np.ndarray]:
+        if frame == "world":
+            return np.zeros(3), np.eye(3)
+        if frame in terms.frames:
+            f = terms.frames[frame]
+            return f.position, f.rotation
+        raise ValueError(f"goal frame {frame!r} is not among the controlled frames {CONTROLLED_FRAMES}")
+
+    def _shoulder_position(self, side: str, terms: WholeBodyTerms) -> np.ndarray:
+        return terms.points[SHOULDER_FRAMES[side]]
+
+    def hand_goal_error(self, side: str, terms: WholeBodyTerms) -> tuple[float, float]:
+        """(position error m, orientation error rad) of the palm from its final goal."""
+        active = self.hand_goals[side]
+        frame_pos, frame_rot = self._goal_frame_pose(active.goal.frame, terms)
+        hand = terms.frames[HAND_FRAMES[side]]
+        pos_err = float(np.linalg.norm(frame_pos + frame_rot @ np.asarray(active.goal.position) - hand.position))
+        if active.goal.rotation is None:
+            return pos_err, 0.0
+        rot_goal = frame_rot @ np.asarray(active.goal.rotation)
+        return pos_err, float(np.linalg.norm(rotation_error(rot_goal, hand.rotation)))
+
+    def chest_goal_error(self, terms: WholeBodyTerms) -> float:
+        return float(np.max(np.abs(terms.q[7:][self._back_idx] - self.chest_goal.target)))
+
+    # ---- tasks ------------------------------------------------------------------------------------
+    def tasks(self, terms: WholeBodyTerms, time_s: float, dt_s: float,
+              feet_in_contact: tuple[bool, bool] = (True, True)) -> list[MotionTask]:
+        c, nv = self.config, self.nv
+        tasks = self._pelvis_tasks(terms, dt_s)  # first: the momentum task uses its height acceleration
+        tasks.append(self._momentum_task(terms, dt_s, feet_in_contact))
+        tasks += self._chest_tasks(terms, time_s, dt_s)
+        for k, side in enumerate(SIDES):
+            if feet_in_contact[k]:
+                foot = terms.frames[f"{side}_foot"]
+                tasks.append(spatial_task(f"{side}_foot", foot.jacobian, foot.drift, -c.foot_hold_kd * foot.velocity,
+                                          [c.weight_foot_linear] * 3 + [c.weight_foot_angular] * 3))
+        q, v = terms.q[7:], terms.v[6:]
+        posture_acc = pd_acceleration(c.posture, self.posture_ref - q[self._posture_idx], -v[self._posture_idx])
+        posture_weight = np.full(len(self._posture_idx), c.weight_posture)
+        for side in self.hand_goals:  # an arm reaching keeps only a light posture for its null space
+            posture_weight[np.isin(self._posture_idx, self._arm_idx[side])] = 0.01 * c.weight_posture
+        tasks.append(joint_task("posture", nv, 6 + self._posture_idx, posture_acc, posture_weight))
+        for side in self.hand_goals:
+            tasks.append(self._hand_task(side, terms, time_s, dt_s))
+        return tasks
+
+    def _momentum_task(self, terms: WholeBodyTerms, dt_s: float, feet_in_contact) -> MotionTask:
+        c = self.config
+        points = np.concatenate([terms.contact_points[s] for k, s in enumerate(SIDES) if feet_in_contact[k]])
+        hull = convex_hull_2d(points[:, :2])
+        icp = icp_from_com(terms.com[:2], terms.com_velocity[:2], self.omega0)
+        kp = c.icp_gain * self.omega0
+        gains = IcpFeedbackGains(kp_parallel=kp, kp_perpendicular=kp, ki=self.icp_gains.ki,
+                                 integral_cap_m=self.icp_gains.integral_cap_m)
+        shrunk = _shrink(hull, c.support_margin_m)
+        result = self.icp_feedback.compute(icp, self.com_setpoint_xy, np.zeros(2), self.omega0, shrunk, dt_s, gains)
+        z_acc = self._last_pelvis_z_acc
+        ldot = linear_momentum_rate_from_cmp(terms.mass, self.omega0, terms.com[:2], result.cmp_des_xy, z_acc)
+        kdot = -c.angular_momentum_kd * terms.momentum[3:]
+        self.last.update(icp=icp, icp_des=self.com_setpoint_xy.copy(), cmp_des=result.cmp_des_xy,
+                         cmp_projected=result.projected, support_hull=hull)
+        weights = list(c.weight_linear_momentum) + [c.weight_angular_momentum] * 3
+        return momentum_rate_task("momentum", terms.centroidal_map, terms.centroidal_drift,
+                                  np.concatenate([ldot, kdot]), weights)
+
+    def _pelvis_tasks(self, terms: WholeBodyTerms, dt_s: float) -> list[MotionTask]:
+        c = self.config
+        pelvis = terms.frames[PELVIS_FRAME]
+        ang = pd_acceleration(c.pelvis_orientation, rotation_error(self.pelvis_rotation_ref, pelvis.rotation),
+                              -pelvis.velocity[3:])
+        ang = self._limiters["pelvis_orientation"](ang, dt_s)
+        z = pd_acceleration(c.pelvis_height, self.pelvis_height - pelvis.position[2], -pelvis.velocity[2])
+        z = self._limiters["pelvis_height"](np.atleast_1d(z), dt_s)
+        self._last_pelvis_z_acc = float(z[0])
+        acc = np.concatenate([[0.0, 0.0, z[0]], ang])
+        weight = [0.0, 0.0, c.weight_pelvis_height] + [c.weight_pelvis_orientation] * 3
+        return [spatial_task("pelvis", pelvis.jacobian, pelvis.drift, acc, weight, rows=np.array([2, 3, 4, 5]))]
+
+    def _chest_tasks(self, terms: WholeBodyTerms, time_s: float, dt_s: float) -> list[MotionTask]:
+        c = self.config
+        if self.chest_goal is not None:
+            g = self.chest_goal
+            ref, ref_vel, ref_acc = minimum_jerk(g.start, g.target, g.goal.duration_s, time_s - g.start_time)
+            q, v = terms.q[7:][self._back_idx], terms.v[6:][self._back_idx]
+            acc = pd_acceleration(c.posture, ref - q, ref_vel - v, ref_acc)
+            return [joint_task("chest_joints", self.nv, 6 + self._back_idx, acc, c.weight_chest_joints)]
+        chest = terms.frames[CHEST_FRAME]
+        ang = pd_acceleration(c.chest_orientation, rotation_error(self.chest_rotation_ref, chest.rotation),
+                              -chest.velocity[3:])
+        ang = self._limiters["chest"](ang, dt_s)
+        return [spatial_task("chest", chest.jacobian, chest.drift, np.concatenate([np.zeros(3), ang]),
+                             [0.0] * 3 + [c.weight_chest] * 3, rows=np.array([3, 4, 5]))]
+
+    def _hand_task(self, side: str, terms: WholeBodyTerms, time_s: float, dt_s: float) -> MotionTask:
+        c = self.config
+        active = self.hand_goals[side]
+        goal = active.goal
+        frame_pos, frame_rot = self._goal_frame_pose(goal.frame, terms)
+        t = time_s - active.start_time
+        pos_l, vel_l, acc_l = minimum_jerk(active.start_position, np.asarray(goal.position), goal.duration_s, t)
+        # The goal moves with its frame: reference velocity of the goal point is the frame's, plus the
+        # reference's own motion, expressed in the world.
+        if goal.frame == "world":
+            frame_vel, frame_omega = np.zeros(3), np.zeros(3)
+        else:
+            frame_vel, frame_omega = terms.frames[goal.frame].velocity[:3], terms.frames[goal.frame].velocity[3:]
+        offset = frame_rot @ pos_l
+        ref_pos = frame_pos + offset
+        ref_vel = frame_vel + np.cross(frame_omega, offset) + frame_rot @ vel_l
+        ref_acc = frame_rot @ acc_l
+        hand = terms.frames[HAND_FRAMES[side]]
+        lin = pd_acceleration(c.hand, ref_pos - hand.position, ref_vel - hand.velocity[:3], ref_acc)
+        if goal.rotation is not None:
+            rot_l, omega_l, alpha_l = minimum_jerk_rotation(active.start_rotation, np.asarray(goal.rotation),
+                                                            goal.duration_s, t)
+            ref_rot = frame_rot @ rot_l
+            ref_omega = frame_omega + frame_rot @ omega_l
+            ang = pd_acceleration(c.hand, rotation_error(ref_rot, hand.rotation), ref_omega - hand.velocity[3:],
+                                  frame_rot @ alpha_l)
+            weight = [c.weight_hand] * 6
+        else:
+            ang, weight = np.zeros(3), [c.weight_hand] * 3 + [0.0] * 3
+        acc = self._limiters[f"{side}_hand"](np.concatenate([lin, ang]), dt_s)
+        rows = None if goal.rotation is not None else np.arange(3)
+        return spatial_task(f"{side}_hand", hand.jacobian, hand.drift, acc, weight, rows=rows)
+
+
+def _check_duration(duration_s: float) -> None:
+    if not (np.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"goal duration must be positive, got {duration_s}")
+
+
+def _rot_z(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _yaw_of(*rotations: np.ndarray) -> float:
+    """Mean heading of a few frames (their x axes projected on the ground)."""
+    x = sum(r[:, 0] for r in rotations)
+    return float(np.arctan2(x[1], x[0]))
+
+
+def _shrink(hull_ccw: np.ndarray, margin_m: float) -> np.ndarray:
+    """The polygon moved inward by ``margin_m`` toward its centroid (enough for a convex support polygon)."""
+    centre = hull_ccw.mean(axis=0)
+    d = hull_ccw - centre
+    r = np.linalg.norm(d, axis=1, keepdims=True)
+    scale = np.clip((r - margin_m) / np.maximum(r, 1e-9), 0.05, 1.0)
+    return centre + d * scale
+
+
+__all__ = ["BalanceConfig", "ChestRotationGoal", "HandGoal", "StandingBalance", "CONTROLLED_FRAMES", "NUM_JOINTS"]

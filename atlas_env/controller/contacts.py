@@ -1,0 +1,68 @@
+"""Contact points and the friction-pyramid basis (Pollard and Reitsma 2001).
+
+At each contact point the force is ``f = sum_j beta_j rho_j`` with ``rho_j >= 0`` and the basis vectors
+``beta_j = normalize(mu cos(theta_j), mu sin(theta_j), 1)`` rotated onto the contact normal. Any such
+force lies inside the friction pyramid inscribed in the Coulomb cone of coefficient ``mu``.
+The unit wrench of basis vector j about the CoM ``c`` is ``q_j = [beta_j; (p - c) x beta_j]``. Wrenches and
+momenta are ordered [linear; angular] throughout the controller, as Pinocchio's centroidal map ``Ag``
+orders ``h = [l; k]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BASIS_PER_POINT = 4
+
+
+def friction_pyramid_basis(mu: float, normal: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
+    """(4, 3) unit basis vectors of the friction pyramid about ``normal``."""
+    if not np.isfinite(mu) or mu <= 0.0:
+        raise ValueError(f"friction coefficient must be positive, got {mu}")
+    theta = 2.0 * np.pi * np.arange(BASIS_PER_POINT) / BASIS_PER_POINT
+    local = np.stack([mu * np.cos(theta), mu * np.sin(theta), np.ones(BASIS_PER_POINT)], axis=1)
+    local /= np.linalg.norm(local, axis=1, keepdims=True)
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    return local @ _rotation_z_to(n).T
+
+
+def _rotation_z_to(n: np.ndarray) -> np.ndarray:
+    """A rotation taking the z axis onto unit vector n."""
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(z, n)
+    s, c = np.linalg.norm(axis), float(z @ n)
+    if s < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    k = axis / s
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + s * kx + (1 - c) * kx @ kx
+
+
+def contact_wrench_matrix(points: np.ndarray, com: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """Q (6, P*4): unit wrenches about the CoM [linear; angular] of every basis vector at every point.
+
+    points (P, 3) in the world, basis (4, 3) world-frame basis shared by all points (flat ground).
+    Column order: point-major (point 0's four vectors, then point 1's, ...).
+    """
+    r = points - com  # (P, 3)
+    # torque (r x beta) for each point and basis vector, vectorized: (P, 4, 3)
+    rx, ry, rz = r[:, 0, None], r[:, 1, None], r[:, 2, None]
+    bx, by, bz = basis[None, :, 0], basis[None, :, 1], basis[None, :, 2]
+    torque = np.stack([ry * bz - rz * by, rz * bx - rx * bz, rx * by - ry * bx], axis=-1)
+    force = np.broadcast_to(basis, torque.shape)
+    return np.concatenate([force, torque], axis=-1).reshape(-1, 6).T
+
+
+def point_forces(rho: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """(P, 3) contact forces from rho (P*4,)."""
+    return rho.reshape(-1, BASIS_PER_POINT) @ basis
+
+
+def center_of_pressure(points: np.ndarray, forces: np.ndarray) -> np.ndarray | None:
+    """Horizontal CoP of point forces on flat ground, or None when nothing pushes."""
+    fz = forces[:, 2]
+    total = fz.sum()
+    if total <= 1e-6:
+        return None
+    return (points[:, :2] * fz[:, None]).sum(axis=0) / total

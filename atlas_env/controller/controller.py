@@ -1,0 +1,154 @@
+"""AtlasController: sensor readings in, joint torques out.
+
+One call of :meth:`AtlasController.tick` per physics step (1 kHz):
+
+    readings --estimator--> estimated q, v
+    every QP period: whole-body terms --behaviour--> motion tasks --momentum QP--> vdot, rho
+                     --inverse dynamics--> tau_ff; the joint servo is re-referenced
+    joint servo (every tick) --> torque, clipped to the effort limits, never NaN
+
+The controller reads only :class:`SensorReadings`; it never sees simulator state.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..robot import SIDES, RobotModel
+from .balance import CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, ChestRotationGoal, HandGoal, StandingBalance
+from .contacts import BASIS_PER_POINT, contact_wrench_matrix, friction_pyramid_basis, point_forces
+from .dynamics import compute_terms, gravity_wrench, inverse_dynamics
+from .estimation import EstimatorConfig, StateEstimator
+from .interfaces import ActuatorCommand, EstimatedState, SensorReadings
+from .joint_servo import JointServo, JointServoGains
+from .qp import MomentumQP, QPSettings
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Rates and the configuration of every layer. Rates are configuration, not constants."""
+
+    qp_rate_hz: float = 250.0
+    physics_dt_s: float = 0.001
+    qp: QPSettings = QPSettings()
+    balance: BalanceConfig = BalanceConfig()
+    servo: JointServoGains = JointServoGains()
+    estimator: EstimatorConfig = EstimatorConfig()
+
+    @property
+    def qp_period_ticks(self) -> int:
+        ticks = 1.0 / (self.qp_rate_hz * self.physics_dt_s)
+        if not np.isfinite(ticks) or ticks < 1 - 1e-9 or abs(ticks - round(ticks)) > 1e-6:
+            raise ValueError(f"qp_rate_hz {self.qp_rate_hz} must divide the physics rate "
+                             f"{1 / self.physics_dt_s:.0f} Hz")
+        return int(round(ticks))
+
+
+@dataclass
+class TickDiagnostics:
+    """What the last QP tick did, for invariants, logs and plots."""
+
+    time_s: float = 0.0
+    qp_solved: bool = True
+    qp_iterations: int = 0
+    rho_min: float = 0.0
+    newton_euler_residual: float = 0.0
+    base_residual: float = 0.0  # |floating-base rows of the inverse dynamics|, N and N m
+    torque_ratio_max: float = 0.0  # max |tau| / limit before clipping
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    icp: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    icp_des: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    cmp_des: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    cop: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+class AtlasController:
+    def __init__(self, robot: RobotModel, config: ControllerConfig = ControllerConfig()):
+        self.robot, self.config = robot, config
+        self._period = config.qp_period_ticks
+        self._data = robot.model.createData()
+        self.estimator = StateEstimator(robot, config.physics_dt_s, config.estimator)
+        self.balance = StandingBalance(robot, config.balance)
+        self.qp = MomentumQP(robot.nv, len(SIDES) * 4 * BASIS_PER_POINT, config.qp)
+        self.servo = JointServo(config.servo)
+        self._basis = friction_pyramid_basis(config.balance.friction_coefficient)
+        self._gravity = gravity_wrench(robot.total_mass)
+        self.diagnostics = TickDiagnostics()
+        self.state: EstimatedState | None = None
+        self.terms = None
+        self._tick = 0
+        self._last_torque = np.zeros(robot.model.nv - 6)
+
+    def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> None:
+        readings.validate()
+        self.state = self.estimator.reset(readings, base_xy)
+        self.terms = self._compute_terms(self.state)
+        self.balance.reset(self.terms)
+        self.qp.reset()
+        self._tick = 0
+        self._time = readings.time_s
+        self.feet_in_contact = (True, True)
+
+    def set_goal(self, goal: ChestRotationGoal | HandGoal) -> None:
+        if self.terms is None:
+            raise RuntimeError("AtlasController.set_goal before reset")
+        self.balance.set_goal(goal, self.terms, self._time)
+
+    def _compute_terms(self, state: EstimatedState):
+        return compute_terms(self.robot, self._data, state.q, state.v, CONTROLLED_FRAMES, POINT_FRAMES)
+
+    def tick(self, readings: SensorReadings) -> ActuatorCommand:
+        if self.state is None:
+            raise RuntimeError("AtlasController.tick before reset")
+        readings.validate()
+        self._time = readings.time_s
+        t0 = time.perf_counter()
+        self.state = self.estimator.update(readings)
+        t_est = time.perf_counter()
+        if self._tick % self._period == 0:
+            self._qp_tick(readings, t0, t_est)
+        self._tick += 1
+        torque = self.servo(readings.joint_position, readings.joint_velocity, self.config.physics_dt_s)
+        limit = self.robot.effort_limit
+        if not np.isfinite(torque).all():  # never send NaN: hold the last good command
+            torque = self._last_torque
+        torque = np.clip(torque, -limit, limit)
+        self._last_torque = torque
+        return ActuatorCommand(torque=torque)
+
+    def _qp_tick(self, readings: SensorReadings, t0: float, t_est: float) -> None:
+        dt_qp = self._period * self.config.physics_dt_s
+        terms = self._compute_terms(self.state)
+        self.terms = terms
+        t_kin = time.perf_counter()
+        tasks = self.balance.tasks(terms, readings.time_s, dt_qp, self.feet_in_contact)
+        points = np.concatenate([terms.contact_points[s] for s in SIDES])
+        wrench = contact_wrench_matrix(points, terms.com, self._basis)
+        active = np.repeat(np.repeat(np.array(self.feet_in_contact), 4), BASIS_PER_POINT)
+        t_tasks = time.perf_counter()
+        sol = self.qp.solve(tasks, terms.centroidal_map, terms.centroidal_drift, self._gravity, wrench, active)
+        t_qp = time.perf_counter()
+        forces = point_forces(sol.rho, self._basis)
+        jac = np.concatenate([terms.contact_point_jacobians(s) for s in SIDES])
+        tau, base = inverse_dynamics(self.robot, self._data, terms.q, terms.v, sol.vdot, jac, forces)
+        t_id = time.perf_counter()
+        self.servo.set_reference(readings.joint_position, readings.joint_velocity, sol.vdot[6:], tau)
+        d = self.diagnostics
+        d.time_s = readings.time_s
+        d.qp_solved, d.qp_iterations = sol.solved, sol.iterations
+        d.rho_min = float(sol.rho[active].min()) if active.any() else 0.0
+        d.newton_euler_residual = sol.newton_euler_residual
+        d.base_residual = float(np.linalg.norm(base))
+        d.torque_ratio_max = float(np.max(np.abs(tau) / self.robot.effort_limit))
+        d.com = terms.com.copy()
+        last = self.balance.last
+        d.icp, d.icp_des, d.cmp_des = last["icp"], last["icp_des"], last["cmp_des"]
+        fz = forces[:, 2]
+        d.cop = (points[:, :2] * fz[:, None]).sum(0) / fz.sum() if fz.sum() > 1e-6 else terms.com[:2].copy()
+        d.timings_s = {"estimator": t_est - t0, "kinematics": t_kin - t_est, "tasks": t_tasks - t_kin,
+                       "qp_assembly": self.qp.last_assembly_s, "qp_solve": self.qp.last_solve_s,
+                       "inverse_dynamics": t_id - t_qp, "total": t_id - t0}

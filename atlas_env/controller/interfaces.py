@@ -1,0 +1,44 @@
+"""What crosses the boundary between the robot (simulated or real) and the controller.
+
+The controller sees :class:`SensorReadings` only (what Atlas's sensors give), never simulator state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SensorReadings:
+    time_s: float
+    joint_position: np.ndarray  # (30,) rad, encoders
+    joint_velocity: np.ndarray  # (30,) rad/s
+    joint_torque: np.ndarray  # (30,) N m, measured actuator torque
+    imu_orientation_wxyz: np.ndarray  # (4,) pelvis IMU orientation in its (drifting) world frame
+    imu_angular_velocity: np.ndarray  # (3,) rad/s, gyro, IMU frame
+    imu_linear_acceleration: np.ndarray  # (3,) m/s^2, accelerometer specific force, IMU frame
+    foot_force: np.ndarray  # (2, 3) N, ankle force-torque sensors (l, r), force on the foot, foot frame
+    foot_torque: np.ndarray  # (2, 3) N m
+
+    def validate(self) -> None:
+        for name in ("joint_position", "joint_velocity", "joint_torque", "imu_orientation_wxyz",
+                     "imu_angular_velocity", "imu_linear_acceleration", "foot_force", "foot_torque"):
+            if not np.isfinite(getattr(self, name)).all():
+                raise ValueError(f"sensor reading {name} is not finite")
+
+
+@dataclass(frozen=True)
+class EstimatedState:
+    """The controller's belief of the robot state, in Pinocchio's convention (body-frame base velocity)."""
+
+    q: np.ndarray  # (37,)
+    v: np.ndarray  # (36,)
+    foot_trusted: tuple[bool, bool]  # (l, r) feet used as kinematic anchors
+    foot_load_n: np.ndarray  # (2,) vertical load measured on each foot
+
+
+@dataclass(frozen=True)
+class ActuatorCommand:
+    torque: np.ndarray  # (30,) N m, within the effort limits, always finite

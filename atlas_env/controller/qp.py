@@ -1,0 +1,139 @@
+"""The momentum-based whole-body QP, solved with proxsuite (dense, warm-started).
+
+Decision variables ``x = [vdot (nv); rho (n_rho)]`` with a fixed number of contact points (4 per foot,
+4 basis vectors each) so that the problem keeps its size and the solver keeps its warm start; points not
+in contact get the bounds ``0 <= rho <= 0`` and so no force.
+
+    min  sum_i w_i |J_i vdot - p_i|^2 + w_vdot |vdot|^2 + w_rho |rho|^2 + w_drho |rho - rho_prev|^2
+    s.t. A vdot - Q rho = W_g - Adot v          (Newton-Euler, 6 rows, a hard equality)
+         rho_min <= rho <= rho_max  (in contact),  rho = 0  (not in contact)
+         |vdot_joint| <= max_joint_acceleration
+
+Newton-Euler is a hard equality here (the reference weights it at 150 instead; both behaved the same on
+these machines). It is always feasible: the floating-base block of A is the body's composite inertia, so
+any joint acceleration and any admissible rho have a base acceleration that satisfies it. If proxsuite
+still fails (NaN input, iteration limit), :meth:`MomentumQP.solve` returns the previous solution and
+says so, and the caller decides what to do; NaNs never leave this module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import time
+
+import numpy as np
+import proxsuite
+
+from .tasks import MotionTask
+
+
+@dataclass(frozen=True)
+class QPSettings:
+    vdot_weight: float = 0.005
+    rho_weight: float = 1e-5
+    rho_rate_weight: float = 1e-4
+    rho_min_n: float = 4.0  # per basis vector, for points in contact (the reference's value)
+    rho_max_n: float = 3000.0
+    max_joint_acceleration: float = 200.0  # rad/s^2
+    eps_abs: float = 1e-6
+    max_iter: int = 200
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    vdot: np.ndarray
+    rho: np.ndarray
+    solved: bool  # False: the previous solution was reused (the safe fallback)
+    iterations: int
+    newton_euler_residual: float  # |A vdot - Q rho - (W_g - Adot v)|
+
+
+class QPFailure(RuntimeError):
+    """Raised by callers that want a hard stop when the QP cannot be solved."""
+
+
+class MomentumQP:
+    def __init__(self, nv: int, n_rho: int, settings: QPSettings = QPSettings()):
+        self.nv, self.n_rho, self.settings = nv, n_rho, settings
+        n = nv + n_rho
+        self._qp = _make_solver(n, settings)
+        self._initialized = False
+        self._h = np.zeros((n, n))
+        self._g = np.zeros(n)
+        self._a_eq = np.zeros((6, n))
+        self._lower = np.empty(n)
+        self._upper = np.empty(n)
+        self._lower[:6], self._upper[:6] = -1e8, 1e8  # floating base: free
+        self._lower[6:nv] = -settings.max_joint_acceleration
+        self._upper[6:nv] = settings.max_joint_acceleration
+        self.reset()
+
+    def reset(self) -> None:
+        self.last_assembly_s = self.last_solve_s = 0.0
+        self._previous = QPSolution(np.zeros(self.nv), np.zeros(self.n_rho), False, 0, 0.0)
+
+    @property
+    def previous(self) -> QPSolution:
+        return self._previous
+
+    def solve(self, tasks: list[MotionTask], centroidal_map: np.ndarray, centroidal_drift: np.ndarray,
+              gravity_wrench: np.ndarray, wrench_matrix: np.ndarray, rho_active: np.ndarray) -> QPSolution:
+        """Assemble and solve. ``wrench_matrix`` Q (6, n_rho); ``rho_active`` (n_rho,) bool."""
+        t0 = time.perf_counter()
+        s, nv = self.settings, self.nv
+        jac = np.concatenate([t.jacobian for t in tasks])
+        target = np.concatenate([t.target for t in tasks])
+        weight = np.concatenate([t.weight for t in tasks])
+        weighted = jac * weight[:, None]
+        h, g = self._h, self._g
+        h[:nv, :nv] = weighted.T @ jac
+        h[np.diag_indices(nv)] += s.vdot_weight
+        rho_diag = s.rho_weight + s.rho_rate_weight
+        h[nv:, nv:] = np.diag(np.full(self.n_rho, rho_diag))
+        g[:nv] = -(weighted.T @ target)
+        g[nv:] = -s.rho_rate_weight * self._previous.rho
+        self._a_eq[:, :nv] = centroidal_map
+        self._a_eq[:, nv:] = -wrench_matrix
+        b_eq = gravity_wrench - centroidal_drift
+        self._lower[nv:] = np.where(rho_active, s.rho_min_n, 0.0)
+        self._upper[nv:] = np.where(rho_active, s.rho_max_n, 0.0)
+
+        t1 = time.perf_counter()
+        self.last_assembly_s = t1 - t0
+        if not (np.isfinite(h).all() and np.isfinite(g).all() and np.isfinite(self._a_eq).all()
+                and np.isfinite(b_eq).all()):
+            return self._fallback()
+        if not self._initialized:
+            self._qp.init(h, g, self._a_eq, b_eq, None, None, None, self._lower, self._upper)
+            self._initialized = True
+        else:
+            self._qp.update(H=h, g=g, A=self._a_eq, b=b_eq, l_box=self._lower, u_box=self._upper,
+                            update_preconditioner=False)
+        self._qp.solve()
+        self.last_solve_s = time.perf_counter() - t1
+        info = self._qp.results.info
+        x = self._qp.results.x
+        if info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED or not np.isfinite(x).all():
+            return self._fallback()
+        vdot, rho = x[:nv].copy(), np.maximum(x[nv:], 0.0)
+        residual = float(np.linalg.norm(centroidal_map @ vdot - wrench_matrix @ rho - b_eq))
+        self._previous = QPSolution(vdot, rho, True, int(info.iter), residual)
+        return self._previous
+
+    def _fallback(self) -> QPSolution:
+        prev = self._previous
+        # A solver failure invalidates the warm start; start cold next time.
+        self._initialized = False
+        self._qp = _make_solver(self.nv + self.n_rho, self.settings)
+        return QPSolution(prev.vdot, prev.rho, False, 0, prev.newton_euler_residual)
+
+
+def _make_solver(n: int, settings: QPSettings):
+    qp = proxsuite.proxqp.dense.QP(n, 6, 0, True)
+    qp.settings.eps_abs = settings.eps_abs
+    qp.settings.eps_rel = 0.0
+    qp.settings.max_iter = settings.max_iter
+    qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    qp.settings.verbose = False
+    return qp

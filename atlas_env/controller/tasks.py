@@ -1,0 +1,100 @@
+"""Motion tasks: linear equations ``J vdot = p`` on the generalized acceleration, each with a weight.
+
+* joint space: ``vdot_k = vdot_des,k``;
+* spatial (a frame, world-aligned [linear; angular] rows, optionally selected): ``S J vdot = S (a_des - Jdot v)``;
+* centroidal momentum rate: ``A vdot = hdot_des - Adot v``.
+
+Desired accelerations come from a PD on a reference, ``a_des = a_ref + Kp (x_ref - x) + Kd (xd_ref - xd)``,
+then limited in acceleration and in jerk (:class:`AccelerationLimiter`): the seed's cure for chatter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class MotionTask:
+    """Rows ``jacobian @ vdot = target`` with per-row weights (QP cost ``sum w (J vdot - p)^2``)."""
+
+    name: str
+    jacobian: np.ndarray  # (k, nv)
+    target: np.ndarray  # (k,)
+    weight: np.ndarray  # (k,)
+
+    def residual(self, vdot: np.ndarray) -> np.ndarray:
+        return self.jacobian @ vdot - self.target
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """PD gains with an acceleration and jerk limit (inf: none)."""
+
+    kp: float
+    kd: float
+    max_acceleration: float = np.inf
+    max_jerk: float = np.inf
+
+    @staticmethod
+    def critically_damped(kp: float, damping_ratio: float = 1.0, **limits) -> "PDGains":
+        return PDGains(kp=kp, kd=2.0 * damping_ratio * np.sqrt(kp), **limits)
+
+
+def pd_acceleration(gains: PDGains, pos_error, vel_error, acc_ref=0.0) -> np.ndarray:
+    return np.asarray(acc_ref) + gains.kp * np.asarray(pos_error) + gains.kd * np.asarray(vel_error)
+
+
+class AccelerationLimiter:
+    """Limits a desired acceleration vector in norm and its rate of change (jerk) per tick."""
+
+    def __init__(self, size: int, max_acceleration: float, max_jerk: float):
+        self.max_acceleration = max_acceleration
+        self.max_jerk = max_jerk
+        self._previous = np.zeros(size)
+        self._started = False
+
+    def reset(self, value: np.ndarray | None = None) -> None:
+        self._started = value is not None
+        if value is not None:
+            self._previous = np.array(value, dtype=float)
+
+    def __call__(self, acc: np.ndarray, dt_s: float) -> np.ndarray:
+        acc = _clip_norm(np.asarray(acc, dtype=float), self.max_acceleration)
+        if self._started and np.isfinite(self.max_jerk):
+            acc = self._previous + _clip_norm(acc - self._previous, self.max_jerk * dt_s)
+        self._previous = acc
+        self._started = True
+        return acc
+
+
+def _clip_norm(x: np.ndarray, limit: float) -> np.ndarray:
+    if not np.isfinite(limit):
+        return x
+    n = np.linalg.norm(x)
+    return x if n <= limit else x * (limit / n)
+
+
+def joint_task(name: str, nv: int, v_indices: np.ndarray, vdot_des: np.ndarray, weight) -> MotionTask:
+    v_indices = np.asarray(v_indices, dtype=int)
+    jac = np.zeros((len(v_indices), nv))
+    jac[np.arange(len(v_indices)), v_indices] = 1.0
+    return MotionTask(name, jac, np.asarray(vdot_des, dtype=float), np.broadcast_to(weight, (len(v_indices),)).astype(float))
+
+
+def spatial_task(name: str, jacobian6: np.ndarray, drift6: np.ndarray, acc_des6: np.ndarray, weight6,
+                 rows: np.ndarray | None = None) -> MotionTask:
+    """A frame's [linear; angular] world-aligned acceleration task; ``rows`` is the selection S."""
+    weight6 = np.broadcast_to(np.asarray(weight6, dtype=float), (6,))
+    target = np.asarray(acc_des6, dtype=float) - drift6
+    if rows is None:
+        return MotionTask(name, jacobian6, target, weight6)
+    return MotionTask(name, jacobian6[rows], target[rows], weight6[rows])
+
+
+def momentum_rate_task(name: str, centroidal_map: np.ndarray, centroidal_drift: np.ndarray,
+                       hdot_des: np.ndarray, weight6) -> MotionTask:
+    """``A vdot = hdot_des - Adot v``, [linear; angular] about the CoM."""
+    return MotionTask(name, centroidal_map, np.asarray(hdot_des, dtype=float) - centroidal_drift,
+                      np.broadcast_to(np.asarray(weight6, dtype=float), (6,)))

@@ -1,0 +1,137 @@
+"""MuJoCo simulation of Atlas: torque-driven, sensors read as the real robot's, pushes as external forces.
+
+This is the only place (with the Gymnasium envs built on it) that touches ``MjData``. Ground truth is
+available through :meth:`AtlasSimulation.truth` for analysis and rewards, never for the controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ..controller.interfaces import SensorReadings
+from ..robot import NUM_JOINTS, RobotModel, load_mujoco, mj_qvel_to_pin_v, mj_qpos_to_pin_q, pin_q_to_mj_qpos
+
+
+@dataclass(frozen=True)
+class Push:
+    """A force on a body (default: the pelvis) in the world frame, from ``start_s`` for ``duration_s``."""
+
+    force_n: tuple[float, float, float]
+    start_s: float
+    duration_s: float
+    body: str = "pelvis"
+
+    def active(self, t: float) -> bool:
+        return self.start_s <= t < self.start_s + self.duration_s
+
+
+@dataclass(frozen=True)
+class Truth:
+    q: np.ndarray  # Pinocchio convention
+    v: np.ndarray
+    com: np.ndarray
+    com_velocity: np.ndarray
+    foot_contact_force: np.ndarray  # (2,) total normal force on each sole from the floor
+
+
+class AtlasSimulation:
+    def __init__(self, physics_dt_s: float = 0.001):
+        if not (np.isfinite(physics_dt_s) and 0.0 < physics_dt_s <= 0.002):
+            raise ValueError(f"physics_dt_s must be in (0, 0.002], got {physics_dt_s}")
+        self.model = load_mujoco()
+        self.model.opt.timestep = physics_dt_s
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._sensor = {name: (m.sensor(name).adr[0], m.sensor(name).dim[0]) for name in (
+            "imu_orientation", "imu_gyro", "imu_accelerometer",
+            "l_ankle_force", "l_ankle_torque", "r_ankle_force", "r_ankle_torque")}
+        self._jnt_qpos = np.array([m.joint(i).qposadr[0] for i in range(1, m.njnt)])
+        self._jnt_dof = np.array([m.joint(i).dofadr[0] for i in range(1, m.njnt)])
+        self._act_joint = np.array([m.actuator(i).trnid[0] for i in range(m.nu)])
+        if not np.array_equal(self._act_joint, np.arange(1, m.njnt)):
+            raise RuntimeError("actuators must drive the hinge joints in joint order")
+        self._pelvis = m.body("pelvis").id
+        self._root_id = m.body("pelvis").rootid
+        self._sole_geoms = np.array([m.geom("l_sole").id, m.geom("r_sole").id])
+        self._floor = m.geom("floor").id
+        self.pushes: list[Push] = []
+
+    @property
+    def dt(self) -> float:
+        return float(self.model.opt.timestep)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def reset(self, q: np.ndarray) -> None:
+        """Start at rest at configuration q (Pinocchio convention)."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = pin_q_to_mj_qpos(q)
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self.pushes = []
+
+    def _sensor_value(self, name: str) -> np.ndarray:
+        adr, dim = self._sensor[name]
+        return self.data.sensordata[adr:adr + dim].copy()
+
+    def readings(self) -> SensorReadings:
+        d = self.data
+        # The MuJoCo force/torque sensor gives the force the foot exerts on the ankle; the reading is of the
+        # force on the foot from the leg's side turned into the load the foot carries (+z when standing).
+        return SensorReadings(
+            time_s=float(d.time),
+            joint_position=d.qpos[self._jnt_qpos].copy(),
+            joint_velocity=d.qvel[self._jnt_dof].copy(),
+            joint_torque=d.actuator_force.copy(),
+            imu_orientation_wxyz=self._sensor_value("imu_orientation"),
+            imu_angular_velocity=self._sensor_value("imu_gyro"),
+            imu_linear_acceleration=self._sensor_value("imu_accelerometer"),
+            foot_force=-np.stack([self._sensor_value("l_ankle_force"), self._sensor_value("r_ankle_force")]),
+            foot_torque=-np.stack([self._sensor_value("l_ankle_torque"), self._sensor_value("r_ankle_torque")]),
+        )
+
+    def step(self, torque: np.ndarray) -> None:
+        torque = np.asarray(torque, dtype=float)
+        if torque.shape != (NUM_JOINTS,) or not np.isfinite(torque).all():
+            raise ValueError("torque command must be 30 finite numbers")
+        self.data.ctrl[:] = torque
+        self.data.xfrc_applied[:] = 0.0
+        t = self.data.time
+        for push in self.pushes:
+            if push.active(t):
+                self.data.xfrc_applied[self.model.body(push.body).id, :3] += push.force_n
+        mujoco.mj_step(self.model, self.data)
+
+    def truth(self) -> Truth:
+        d, m = self.data, self.model
+        q = mj_qpos_to_pin_q(d.qpos)
+        v = mj_qvel_to_pin_v(d.qpos, d.qvel)
+        com = d.subtree_com[self._root_id].copy()
+        mujoco.mj_subtreeVel(m, d)
+        com_vel = d.subtree_linvel[self._root_id].copy()
+        return Truth(q=q, v=v, com=com, com_velocity=com_vel, foot_contact_force=self.sole_normal_forces())
+
+    def sole_normal_forces(self) -> np.ndarray:
+        forces = np.zeros(2)
+        wrench = np.zeros(6)
+        for i in range(self.data.ncon):
+            con = self.data.contact[i]
+            for k, geom in enumerate(self._sole_geoms):
+                if (con.geom1 == geom and con.geom2 == self._floor) or (con.geom2 == geom and con.geom1 == self._floor):
+                    mujoco.mj_contactForce(self.model, self.data, i, wrench)
+                    forces[k] += wrench[0]
+        return forces
+
+    def robot_touches_floor_with_other_than_feet(self) -> bool:
+        """A fall: some geom other than the soles touches the floor."""
+        for i in range(self.data.ncon):
+            con = self.data.contact[i]
+            other = con.geom2 if con.geom1 == self._floor else con.geom1 if con.geom2 == self._floor else None
+            if other is not None and other not in self._sole_geoms:
+                return True
+        return False

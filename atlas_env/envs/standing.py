@@ -1,0 +1,169 @@
+"""Standing runs: the controller on the simulated Atlas, with optional whole-body task and pushes.
+
+Used by ``atlas-env stand``, the tests and the benchmarks. Ground truth is used here only to measure
+(the CoM deviation, falls), never passed to the controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..controller.balance import CONTROLLED_FRAMES, POINT_FRAMES, ChestRotationGoal, HandGoal
+from ..controller.dynamics import compute_terms
+from ..controller.controller import AtlasController, ControllerConfig
+from ..robot import RobotModel, load_robot_model
+from .simulation import AtlasSimulation, Push
+
+# The seed's three whole-body tasks, as goals for a robot standing at the origin in the nominal posture.
+# Hand orientations are ones the arm reaches comfortably from that posture (taken from an IK solution).
+WHOLE_BODY_TASKS = ("chest", "scratch-head", "reach-torus")
+
+
+def task_goal(name: str) -> ChestRotationGoal | HandGoal:
+    if name == "chest":
+        return ChestRotationGoal(joints={"back_bkz": 0.4}, duration_s=1.5)
+    if name == "scratch-head":
+        # Right palm beside and above the head, in the head frame.
+        return HandGoal(side="r", frame="head", position=(-0.05, -0.16, 0.12), rotation=None, duration_s=1.5)
+    if name == "reach-torus":
+        # Left palm forward at chest height, in the world: a torus held in front of the robot.
+        return HandGoal(side="l", frame="world", position=(0.45, 0.32, 1.15), rotation=None, duration_s=1.5)
+    raise ValueError(f"unknown task {name!r}; tasks are {', '.join(WHOLE_BODY_TASKS)}")
+
+
+@dataclass
+class RunLog:
+    """Per-QP-tick records of a run (arrays after :meth:`finish`)."""
+
+    time_s: list = field(default_factory=list)
+    com: list = field(default_factory=list)  # truth
+    com_est: list = field(default_factory=list)
+    icp: list = field(default_factory=list)
+    icp_des: list = field(default_factory=list)
+    cmp_des: list = field(default_factory=list)
+    cop: list = field(default_factory=list)
+    rho_min: list = field(default_factory=list)
+    newton_euler_residual: list = field(default_factory=list)
+    base_residual: list = field(default_factory=list)
+    torque_ratio_max: list = field(default_factory=list)
+    qp_solved: list = field(default_factory=list)
+    task_error_m: list = field(default_factory=list)
+    task_error_rad: list = field(default_factory=list)
+
+    def finish(self) -> "RunLog":
+        for k, v in vars(self).items():
+            setattr(self, k, np.asarray(v))
+        return self
+
+
+@dataclass(frozen=True)
+class StandResult:
+    fell: bool
+    seconds: float
+    com_xy_max_dev_m: float  # after the first second
+    com_xy_final_dev_m: float
+    task: str | None
+    task_error_m: float | None  # final errors from the goal
+    task_error_rad: float | None
+    task_converged_s: float | None  # first time within 2 cm / 0.05 rad and staying there
+    qp_rate_hz: float
+    realtime_factor: float
+    log: RunLog
+
+    def metrics(self) -> dict:
+        keys = ("fell", "seconds", "com_xy_max_dev_m", "com_xy_final_dev_m", "task", "task_error_m",
+                "task_error_rad", "task_converged_s", "qp_rate_hz", "realtime_factor")
+        return {k: getattr(self, k) for k in keys}
+
+
+def parse_push(text: str, start_s: float) -> Push:
+    """``FX,FY,DURATION_S`` (N, N, s) -> a push on the pelvis starting at ``start_s``."""
+    try:
+        fx, fy, duration = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"--push wants FX,FY,DURATION_S (three numbers), got {text!r}") from None
+    if not (np.isfinite([fx, fy, duration]).all() and duration > 0):
+        raise ValueError(f"--push needs finite forces and a positive duration, got {text!r}")
+    return Push(force_n=(fx, fy, 0.0), start_s=start_s, duration_s=duration)
+
+
+def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Push, ...] = (),
+                 qp_rate_hz: float = 250.0, robot: RobotModel | None = None,
+                 frame_callback=None, frame_rate_hz: float = 30.0, progress=None) -> StandResult:
+    """Stand for ``seconds``; optionally run a whole-body task (started at t = 0.5 s) and pushes."""
+    import time
+
+    if not (np.isfinite(seconds) and seconds > 0):
+        raise ValueError(f"seconds must be positive, got {seconds}")
+    goal = task_goal(task) if task is not None else None
+    robot = robot or load_robot_model()
+    sim = AtlasSimulation()
+    controller = AtlasController(robot, ControllerConfig(qp_rate_hz=qp_rate_hz, physics_dt_s=sim.dt))
+    sim.reset(robot.q_nominal)
+    sim.pushes = list(pushes)
+    controller.reset(sim.readings(), base_xy=robot.q_nominal[:2])
+    com_set = controller.balance.com_setpoint_xy.copy()
+    truth_data = robot.model.createData()
+    log = RunLog()
+    n_steps = int(round(seconds / sim.dt))
+    task_start = int(round(0.5 / sim.dt))
+    frame_every = max(1, int(round(1.0 / (frame_rate_hz * sim.dt))))
+    fell = False
+    wall0 = time.perf_counter()
+    for k in range(n_steps):
+        if goal is not None and k == task_start:
+            controller.set_goal(goal)
+        readings = sim.readings()
+        command = controller.tick(readings)
+        if controller._tick % controller._period == 1 or controller._period == 1:
+            d = controller.diagnostics
+            truth = sim.truth()
+            log.time_s.append(readings.time_s)
+            log.com.append(truth.com)
+            log.com_est.append(d.com)
+            for name in ("icp", "icp_des", "cmp_des", "cop", "rho_min", "newton_euler_residual",
+                         "base_residual", "torque_ratio_max", "qp_solved"):
+                getattr(log, name).append(getattr(d, name))
+            err_m, err_rad = (_task_error(controller, goal, truth, truth_data) if goal is not None and k >= task_start
+                              else (np.nan, np.nan))
+            log.task_error_m.append(err_m)
+            log.task_error_rad.append(err_rad)
+            if truth.com[2] < 0.6 or sim.robot_touches_floor_with_other_than_feet():
+                fell = True
+                break
+        sim.step(command.torque)
+        if frame_callback is not None and k % frame_every == 0:
+            frame_callback(sim)
+        if progress is not None and k % 1000 == 0:
+            progress(k * sim.dt, seconds)
+    wall = time.perf_counter() - wall0
+    log.finish()
+    dev = np.linalg.norm(log.com[:, :2] - com_set, axis=1)
+    after_1s = dev[log.time_s >= 1.0]
+    converged = None
+    if goal is not None and not fell:
+        ok = (log.task_error_m <= 0.02) & (log.task_error_rad <= 0.05)
+        bad = np.nonzero(~ok & (log.time_s >= 0.5))[0]
+        first_ok_index = bad[-1] + 1 if len(bad) else np.nonzero(log.time_s >= 0.5)[0][0]
+        if first_ok_index < len(ok):
+            converged = float(log.time_s[first_ok_index] - 0.5)
+    return StandResult(
+        fell=fell, seconds=float(log.time_s[-1]) if len(log.time_s) else 0.0,
+        com_xy_max_dev_m=float(after_1s.max()) if len(after_1s) else float("nan"),
+        com_xy_final_dev_m=float(dev[-1]),
+        task=task,
+        task_error_m=float(log.task_error_m[-1]) if goal is not None else None,
+        task_error_rad=float(log.task_error_rad[-1]) if goal is not None else None,
+        task_converged_s=converged, qp_rate_hz=qp_rate_hz,
+        realtime_factor=float(len(log.time_s) and (k + 1) * sim.dt / wall), log=log,
+    )
+
+
+def _task_error(controller: AtlasController, goal, truth, truth_data) -> tuple[float, float]:
+    """The task's error measured on the true state (the controller's own belief is not the judge)."""
+    terms = compute_terms(controller.robot, truth_data, truth.q, truth.v, CONTROLLED_FRAMES, POINT_FRAMES)
+    if isinstance(goal, ChestRotationGoal):
+        return 0.0, controller.balance.chest_goal_error(terms)
+    return controller.balance.hand_goal_error(goal.side, terms)
