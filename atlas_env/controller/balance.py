@@ -71,7 +71,10 @@ class ChestRotationGoal:
 class HandGoal:
     """A palm pose goal in ``frame`` ("world" or a body of the robot, e.g. "head").
 
-    ``rotation`` is the palm's orientation in that frame (None: position only).
+    ``rotation`` is the palm's orientation in that frame (None: position only). With
+    ``orient_after_reaching`` the orientation is left free while the palm travels and turned to the goal
+    over ``orientation_duration_s`` once it has arrived: for large turns (near pi) the geodesic path
+    from the start orientation can wind the wrists into their limits, the arm's own path does not.
     """
 
     side: str
@@ -79,6 +82,11 @@ class HandGoal:
     rotation: tuple[tuple[float, ...], ...] | None = None
     frame: str = "world"
     duration_s: float = 1.5
+    orient_after_reaching: bool = False
+    orientation_duration_s: float = 0.8
+    arm_posture: dict[str, float] | None = None  # joint angles that reach the goal (e.g. from IK): the arm
+    # travels there in joint space over duration_s (a path within its limits, the straight hand path may
+    # not be), then the hand task closes the remaining error
 
 
 @dataclass
@@ -87,6 +95,10 @@ class _ActiveHandGoal:
     start_time: float
     start_position: np.ndarray  # in the goal frame
     start_rotation: np.ndarray
+    rotation_t0: float | None  # when the orientation reference started (None: not yet)
+    posture_slots: np.ndarray | None = None  # where the arm's joints sit in the posture task
+    posture_start: np.ndarray | None = None
+    posture_ref: np.ndarray | None = None
 
 
 @dataclass
@@ -185,8 +197,18 @@ class StandingBalance:
             raise ValueError(f"hand goal is {distance:.2f} m from the {goal.side} shoulder, out of reach "
                              f"(reach {ARM_REACH_M} m)")
         hand = terms.frames[HAND_FRAMES[goal.side]]
-        self.hand_goals[goal.side] = _ActiveHandGoal(
-            goal, time_s, frame_rot.T @ (hand.position - frame_pos), frame_rot.T @ hand.rotation)
+        active = _ActiveHandGoal(goal, time_s, frame_rot.T @ (hand.position - frame_pos), frame_rot.T @ hand.rotation,
+                                 None if goal.orient_after_reaching else time_s)
+        if goal.arm_posture is not None:
+            slots = np.nonzero(np.isin(self._posture_idx, self._arm_idx[goal.side]))[0]
+            names = [self._posture_names[k] for k in slots]
+            unknown = set(goal.arm_posture) - set(names)
+            if unknown:
+                raise ValueError(f"arm_posture names joints not in the {goal.side} arm: {sorted(unknown)}")
+            start = terms.q[7:][self._posture_idx[slots]].copy()
+            ref = np.array([goal.arm_posture.get(n, start[k]) for k, n in enumerate(names)])
+            active.posture_slots, active.posture_start, active.posture_ref = slots, start, ref
+        self.hand_goals[goal.side] = active
         self._limiters[f"{goal.side}_hand"].reset()
 
     def clear_goals(self) -> None:
@@ -231,13 +253,23 @@ class StandingBalance:
                 tasks.append(spatial_task(f"{side}_foot", foot.jacobian, foot.drift, -c.foot_hold_kd * foot.velocity,
                                           [c.weight_foot_linear] * 3 + [c.weight_foot_angular] * 3))
         q, v = terms.q[7:], terms.v[6:]
-        posture_acc = pd_acceleration(c.posture, self.posture_ref - q[self._posture_idx], -v[self._posture_idx])
+        posture_ref = self.posture_ref.copy()
+        for active in self.hand_goals.values():
+            if active.posture_ref is not None:
+                ref, _, _ = minimum_jerk(active.posture_start, active.posture_ref, active.goal.duration_s,
+                                         time_s - active.start_time)
+                posture_ref[active.posture_slots] = ref
+        posture_acc = pd_acceleration(c.posture, posture_ref - q[self._posture_idx], -v[self._posture_idx])
         posture_weight = np.full(len(self._posture_idx), c.weight_posture)
-        for side in self.hand_goals:  # an arm reaching keeps only a light posture for its null space
-            posture_weight[np.isin(self._posture_idx, self._arm_idx[side])] = 0.01 * c.weight_posture
+        for side, active in self.hand_goals.items():
+            # An arm reaching keeps a light posture for its null space, or follows its posture hint.
+            if active.posture_ref is None:
+                posture_weight[np.isin(self._posture_idx, self._arm_idx[side])] = 0.01 * c.weight_posture
         tasks.append(joint_task("posture", nv, 6 + self._posture_idx, posture_acc, posture_weight))
-        for side in self.hand_goals:
-            tasks.append(self._hand_task(side, terms, time_s, dt_s))
+        for side, active in self.hand_goals.items():
+            # With a posture hint the arm first travels in joint space, then the hand task takes over.
+            if active.posture_ref is None or time_s - active.start_time >= active.goal.duration_s:
+                tasks.append(self._hand_task(side, terms, time_s, dt_s))
         return tasks
 
     def _momentum_task(self, terms: WholeBodyTerms, dt_s: float, feet_in_contact) -> MotionTask:
@@ -248,8 +280,8 @@ class StandingBalance:
         kp = c.icp_gain * self.omega0
         gains = IcpFeedbackGains(kp_parallel=kp, kp_perpendicular=kp, ki=self.icp_gains.ki,
                                  integral_cap_m=self.icp_gains.integral_cap_m)
-        shrunk = _shrink(hull, c.support_margin_m)
-        result = self.icp_feedback.compute(icp, self.com_setpoint_xy, np.zeros(2), self.omega0, shrunk, dt_s, gains)
+        result = self.icp_feedback.compute(icp, self.com_setpoint_xy, np.zeros(2), self.omega0, hull, dt_s, gains,
+                                           support_margin_m=c.support_margin_m)
         z_acc = self._last_pelvis_z_acc
         ldot = linear_momentum_rate_from_cmp(terms.mass, self.omega0, terms.com[:2], result.cmp_des_xy, z_acc)
         kdot = -c.angular_momentum_kd * terms.momentum[3:]
@@ -306,9 +338,14 @@ class StandingBalance:
         ref_acc = frame_rot @ acc_l
         hand = terms.frames[HAND_FRAMES[side]]
         lin = pd_acceleration(c.hand, ref_pos - hand.position, ref_vel - hand.velocity[:3], ref_acc)
-        if goal.rotation is not None:
+        if goal.rotation is not None and active.rotation_t0 is None and t >= goal.duration_s:
+            active.rotation_t0 = time_s  # the palm has arrived: turn from the orientation it arrived with
+            active.start_rotation = frame_rot.T @ hand.rotation
+        orienting = goal.rotation is not None and active.rotation_t0 is not None
+        if orienting:
+            duration = goal.orientation_duration_s if goal.orient_after_reaching else goal.duration_s
             rot_l, omega_l, alpha_l = minimum_jerk_rotation(active.start_rotation, np.asarray(goal.rotation),
-                                                            goal.duration_s, t)
+                                                            duration, time_s - active.rotation_t0)
             ref_rot = frame_rot @ rot_l
             ref_omega = frame_omega + frame_rot @ omega_l
             ang = pd_acceleration(c.hand, rotation_error(ref_rot, hand.rotation), ref_omega - hand.velocity[3:],
@@ -317,7 +354,7 @@ class StandingBalance:
         else:
             ang, weight = np.zeros(3), [c.weight_hand] * 3 + [0.0] * 3
         acc = self._limiters[f"{side}_hand"](np.concatenate([lin, ang]), dt_s)
-        rows = None if goal.rotation is not None else np.arange(3)
+        rows = None if orienting else np.arange(3)
         return spatial_task(f"{side}_hand", hand.jacobian, hand.drift, acc, weight, rows=rows)
 
 
@@ -335,15 +372,6 @@ def _yaw_of(*rotations: np.ndarray) -> float:
     """Mean heading of a few frames (their x axes projected on the ground)."""
     x = sum(r[:, 0] for r in rotations)
     return float(np.arctan2(x[1], x[0]))
-
-
-def _shrink(hull_ccw: np.ndarray, margin_m: float) -> np.ndarray:
-    """The polygon moved inward by ``margin_m`` toward its centroid (enough for a convex support polygon)."""
-    centre = hull_ccw.mean(axis=0)
-    d = hull_ccw - centre
-    r = np.linalg.norm(d, axis=1, keepdims=True)
-    scale = np.clip((r - margin_m) / np.maximum(r, 1e-9), 0.05, 1.0)
-    return centre + d * scale
 
 
 __all__ = ["BalanceConfig", "ChestRotationGoal", "HandGoal", "StandingBalance", "CONTROLLED_FRAMES", "NUM_JOINTS"]

@@ -24,7 +24,7 @@ from .dynamics import compute_terms, gravity_wrench, inverse_dynamics
 from .estimation import EstimatorConfig, StateEstimator
 from .interfaces import ActuatorCommand, EstimatedState, SensorReadings
 from .joint_servo import JointServo, JointServoGains
-from .qp import MomentumQP, QPSettings
+from .qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
 
 
 @dataclass(frozen=True)
@@ -130,7 +130,10 @@ class AtlasController:
         wrench = contact_wrench_matrix(points, terms.com, self._basis)
         active = np.repeat(np.repeat(np.array(self.feet_in_contact), 4), BASIS_PER_POINT)
         t_tasks = time.perf_counter()
-        sol = self.qp.solve(tasks, terms.centroidal_map, terms.centroidal_drift, self._gravity, wrench, active)
+        bounds = joint_limit_acceleration_bounds(terms.q[7:], terms.v[6:], self.robot.position_lower,
+                                                 self.robot.position_upper, self.config.qp)
+        sol = self.qp.solve(tasks, terms.centroidal_map, terms.centroidal_drift, self._gravity, wrench, active,
+                            bounds)
         t_qp = time.perf_counter()
         forces = point_forces(sol.rho, self._basis)
         jac = np.concatenate([terms.contact_point_jacobians(s) for s in SIDES])

@@ -7,7 +7,8 @@ in contact get the bounds ``0 <= rho <= 0`` and so no force.
     min  sum_i w_i |J_i vdot - p_i|^2 + w_vdot |vdot|^2 + w_rho |rho|^2 + w_drho |rho - rho_prev|^2
     s.t. A vdot - Q rho = W_g - Adot v          (Newton-Euler, 6 rows, a hard equality)
          rho_min <= rho <= rho_max  (in contact),  rho = 0  (not in contact)
-         |vdot_joint| <= max_joint_acceleration
+         |vdot_joint| <= max_joint_acceleration, and no joint reaches its range's end within
+         ``joint_limit_horizon_s`` (the bound 2 (q_max - q - v T) / T^2, and its twin at q_min)
 
 Newton-Euler is a hard equality here (the reference weights it at 150 instead; both behaved the same on
 these machines). It is always feasible: the floating-base block of A is the body's composite inertia, so
@@ -36,6 +37,7 @@ class QPSettings:
     rho_min_n: float = 4.0  # per basis vector, for points in contact (the reference's value)
     rho_max_n: float = 3000.0
     max_joint_acceleration: float = 200.0  # rad/s^2
+    joint_limit_horizon_s: float = 0.08  # joint accelerations keep q within its range over this horizon
     eps_abs: float = 1e-6
     max_iter: int = 200
 
@@ -78,8 +80,10 @@ class MomentumQP:
         return self._previous
 
     def solve(self, tasks: list[MotionTask], centroidal_map: np.ndarray, centroidal_drift: np.ndarray,
-              gravity_wrench: np.ndarray, wrench_matrix: np.ndarray, rho_active: np.ndarray) -> QPSolution:
-        """Assemble and solve. ``wrench_matrix`` Q (6, n_rho); ``rho_active`` (n_rho,) bool."""
+              gravity_wrench: np.ndarray, wrench_matrix: np.ndarray, rho_active: np.ndarray,
+              joint_acc_bounds: tuple[np.ndarray, np.ndarray] | None = None) -> QPSolution:
+        """Assemble and solve. ``wrench_matrix`` Q (6, n_rho); ``rho_active`` (n_rho,) bool;
+        ``joint_acc_bounds`` (lower, upper) for the joints, e.g. from :func:`joint_limit_acceleration_bounds`."""
         t0 = time.perf_counter()
         s, nv = self.settings, self.nv
         jac = np.concatenate([t.jacobian for t in tasks])
@@ -96,6 +100,8 @@ class MomentumQP:
         self._a_eq[:, :nv] = centroidal_map
         self._a_eq[:, nv:] = -wrench_matrix
         b_eq = gravity_wrench - centroidal_drift
+        if joint_acc_bounds is not None:
+            self._lower[6:nv], self._upper[6:nv] = joint_acc_bounds
         self._lower[nv:] = np.where(rho_active, s.rho_min_n, 0.0)
         self._upper[nv:] = np.where(rho_active, s.rho_max_n, 0.0)
 
@@ -127,6 +133,20 @@ class MomentumQP:
         self._initialized = False
         self._qp = _make_solver(self.nv + self.n_rho, self.settings)
         return QPSolution(prev.vdot, prev.rho, False, 0, prev.newton_euler_residual)
+
+
+def joint_limit_acceleration_bounds(q: np.ndarray, v: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                                    settings: QPSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Joint acceleration bounds that stop each joint before its range's end within the horizon T.
+
+    Constant acceleration a over T from (q, v) ends at q + v T + a T^2 / 2; keep that in [lower, upper].
+    A joint already beyond its end is pushed back (the bounds stay ordered, so the QP stays feasible).
+    """
+    horizon = settings.joint_limit_horizon_s
+    a_max = settings.max_joint_acceleration
+    lo = np.clip(2.0 * (lower - q - v * horizon) / horizon**2, -a_max, a_max)
+    hi = np.clip(2.0 * (upper - q - v * horizon) / horizon**2, -a_max, a_max)
+    return np.minimum(lo, hi), np.maximum(lo, hi)
 
 
 def _make_solver(n: int, settings: QPSettings):

@@ -54,7 +54,7 @@ class AtlasSimulation:
         if not np.array_equal(self._act_joint, np.arange(1, m.njnt)):
             raise RuntimeError("actuators must drive the hinge joints in joint order")
         self._pelvis = m.body("pelvis").id
-        self._root_id = m.body("pelvis").rootid
+        self._root_id = int(m.body("pelvis").rootid[0])
         self._sole_geoms = np.array([m.geom("l_sole").id, m.geom("r_sole").id])
         self._floor = m.geom("floor").id
         self.pushes: list[Push] = []

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from ..controller.balance import CONTROLLED_FRAMES, POINT_FRAMES, ChestRotationGoal, HandGoal
 from ..controller.dynamics import compute_terms
@@ -17,7 +18,8 @@ from ..robot import RobotModel, load_robot_model
 from .simulation import AtlasSimulation, Push
 
 # The seed's three whole-body tasks, as goals for a robot standing at the origin in the nominal posture.
-# Hand orientations are ones the arm reaches comfortably from that posture (taken from an IK solution).
+# Hand orientations are those of an IK solution (position goal, joints 0.05 rad inside their ranges), so each
+# goal is reachable within the joint limits.
 WHOLE_BODY_TASKS = ("chest", "scratch-head", "reach-torus")
 
 
@@ -26,11 +28,19 @@ def task_goal(name: str) -> ChestRotationGoal | HandGoal:
         return ChestRotationGoal(joints={"back_bkz": 0.4}, duration_s=1.5)
     if name == "scratch-head":
         # Right palm beside and above the head, in the head frame.
-        return HandGoal(side="r", frame="head", position=(-0.05, -0.16, 0.12), rotation=None, duration_s=1.5)
+        return HandGoal(side="r", frame="head", position=(-0.05, -0.16, 0.12),
+                        rotation=_rpy(-2.61, 0.23, -0.12), duration_s=1.5,
+                        arm_posture={"r_arm_shz": -0.11, "r_arm_shx": -1.13, "r_arm_ely": 0.15, "r_arm_elx": -1.37,
+                                     "r_arm_uwy": -0.21, "r_arm_mwx": -0.12, "r_arm_lwy": 0.0})
     if name == "reach-torus":
         # Left palm forward at chest height, in the world: a torus held in front of the robot.
-        return HandGoal(side="l", frame="world", position=(0.45, 0.32, 1.15), rotation=None, duration_s=1.5)
+        return HandGoal(side="l", frame="world", position=(0.45, 0.32, 1.15),
+                        rotation=_rpy(-1.15, -0.30, 1.66), duration_s=1.5)
     raise ValueError(f"unknown task {name!r}; tasks are {', '.join(WHOLE_BODY_TASKS)}")
+
+
+def _rpy(roll: float, pitch: float, yaw: float) -> tuple[tuple[float, ...], ...]:
+    return tuple(map(tuple, pin.rpy.rpyToMatrix(roll, pitch, yaw)))
 
 
 @dataclass

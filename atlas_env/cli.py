@@ -1,0 +1,102 @@
+"""``atlas-env``: run the controller on the simulated Atlas, and benchmark it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _progress(label: str):
+    def report(done_s: float, total_s: float) -> None:
+        print(f"\r{label}: {done_s:5.1f} / {total_s:.1f} s simulated", end="", file=sys.stderr, flush=True)
+    return report
+
+
+def _write_json(path: str | None, payload: dict) -> None:
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(payload, indent=2) + "\n")
+
+
+def _print_metrics(metrics: dict) -> None:
+    width = max(len(k) for k in metrics)
+    for k, v in metrics.items():
+        if isinstance(v, float):
+            v = f"{v:.4g}"
+        print(f"  {k:<{width}}  {v}")
+
+
+def cmd_stand(args: argparse.Namespace) -> int:
+    from .envs.standing import WHOLE_BODY_TASKS, parse_push, run_standing
+    from .plotting import plot_standing
+
+    if args.task is not None and args.task not in WHOLE_BODY_TASKS:
+        raise SystemExit(f"unknown task {args.task!r}; choose from {', '.join(WHOLE_BODY_TASKS)}")
+    pushes = tuple(parse_push(p, args.push_at) for p in (args.push or []))
+    recorder = None
+    if args.video:
+        from .envs.video import VideoRecorder
+
+        recorder = VideoRecorder(args.video)
+    result = run_standing(seconds=args.seconds, task=args.task, pushes=pushes, qp_rate_hz=args.qp_rate_hz,
+                          frame_callback=recorder, progress=None if args.quiet else _progress("stand"))
+    if not args.quiet:
+        print(file=sys.stderr)
+    metrics = result.metrics()
+    print("atlas-env stand" + (f" --task {args.task}" if args.task else ""))
+    _print_metrics(metrics)
+    _write_json(args.json, metrics)
+    if args.plot:
+        print(f"plot: {plot_standing(result.log, args.plot, title=f'Standing, QP at {args.qp_rate_hz:g} Hz')}")
+    if recorder is not None:
+        print(f"video: {recorder.close()}")
+    return 1 if result.fell else 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .benchmark import controller_tick_benchmark
+
+    report = controller_tick_benchmark(seconds=args.seconds, qp_rate_hz=args.qp_rate_hz)
+    print(report.table())
+    _write_json(args.json, report.as_dict())
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="atlas-env", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    stand = sub.add_parser("stand", help="stand (and optionally do a whole-body task or take pushes)")
+    stand.add_argument("--seconds", type=float, default=5.0)
+    stand.add_argument("--task", choices=("chest", "scratch-head", "reach-torus"), default=None)
+    stand.add_argument("--push", action="append", metavar="FX,FY,DURATION_S",
+                       help="a force on the pelvis (N, N, s); repeatable")
+    stand.add_argument("--push-at", type=float, default=1.0, metavar="SECONDS", help="when pushes start")
+    stand.add_argument("--qp-rate-hz", type=float, default=250.0)
+    stand.add_argument("--json", metavar="PATH")
+    stand.add_argument("--plot", metavar="PATH", help="CoM, CoP and ICP over time (PNG)")
+    stand.add_argument("--video", metavar="PATH", help="offscreen MP4 (set MUJOCO_GL=egl without a screen)")
+    stand.add_argument("--quiet", action="store_true")
+    stand.set_defaults(func=cmd_stand)
+
+    bench = sub.add_parser("bench", help="controller tick timing breakdown")
+    bench.add_argument("--seconds", type=float, default=3.0, help="simulated standing time to sample")
+    bench.add_argument("--qp-rate-hz", type=float, default=1000.0)
+    bench.add_argument("--json", metavar="PATH")
+    bench.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"atlas-env: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
