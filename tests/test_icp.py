@@ -476,3 +476,23 @@ def test_project_rejects_bad_hulls():
         project_into_polygon([0.0, 0.0], FOOT, margin_m=-0.1)
     with pytest.raises(ValueError):
         project_into_polygon([0.0, np.inf], FOOT)
+
+
+def test_shrink_fast_path_matches_half_plane_clipping():
+    from atlas_env.controller.icp import _polygon, _shrink_by_clipping, _shrink_by_offsetting
+
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        hull, normals, offsets = _polygon(convex_hull_2d(rng.normal(size=(10, 2))))
+        radius, _ = polygon_inradius(hull)
+        for margin in (0.01, 0.3 * radius, 0.9 * radius, 1.5 * radius):
+            fast = _shrink_by_offsetting(hull, normals, margin)
+            slow = _shrink_by_clipping(hull, normals, offsets, margin)
+            assert margin < radius or fast is None  # an edge must have collapsed
+            if fast is not None:
+                # same polygon (clipping may list a vertex twice or in another start order)
+                for v in fast:
+                    assert np.min(np.linalg.norm(slow - v, axis=1)) < 1e-9
+                for v in slow:
+                    assert np.min(np.linalg.norm(fast - v, axis=1)) < 1e-9
+            np.testing.assert_allclose(shrink_polygon(hull, margin), fast if fast is not None else slow)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import json
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -90,10 +90,10 @@ def _rot2(yaw: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Footstep:
     """Touchdown target of one swing: ``side`` 'l' or 'r', sole-centre ``position`` (3,) in the
-    world frame (m), ``yaw_rad`` about world z."""
+    world frame (m), ``yaw_rad`` about world z. Compared and hashed by value."""
 
     side: str
     position: np.ndarray
@@ -105,6 +105,18 @@ class Footstep:
         pos.setflags(write=False)
         object.__setattr__(self, "position", pos)
         object.__setattr__(self, "yaw_rad", _finite_float(self.yaw_rad, "yaw_rad"))
+
+    def _key(self) -> tuple[str, float, float, float, float]:
+        return (self.side, *(float(v) for v in self.position), self.yaw_rad)
+
+    def __eq__(self, other: object) -> bool:
+        # (the generated __eq__ would compare numpy arrays, which is ambiguous)
+        if not isinstance(other, Footstep):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     def rotation(self) -> np.ndarray:
         """World rotation matrix of the sole (yaw only)."""
@@ -161,6 +173,11 @@ class FootstepLimits:
     @property
     def step_duration_s(self) -> float:
         return float(self.swing_duration_s + self.transfer_duration_s)
+
+    @property
+    def max_step_length_m(self) -> float:
+        """Alias of ``max_step_forward_m``."""
+        return float(self.max_step_forward_m)
 
     @property
     def max_stance_width_m(self) -> float:

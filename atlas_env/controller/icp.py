@@ -33,6 +33,7 @@ across a double support of finite length: use it when transfers have real durati
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from itertools import combinations
 
@@ -93,7 +94,7 @@ def _xy(value: object, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (2,):
         raise ValueError(f"{name} must have shape (2,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not (math.isfinite(arr[0]) and math.isfinite(arr[1])):
         raise ValueError(f"{name} must be finite, got {value!r}")
     return arr
 
@@ -173,8 +174,8 @@ def linear_momentum_rate_from_cmp(
 # ----------------------------------------------------------------------------------------------
 
 
-def _cross2(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+def _cross2(o: list[float], a: list[float], b: list[float]) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
 
 def convex_hull_2d(points_xy: np.ndarray) -> np.ndarray:
@@ -190,43 +191,45 @@ def convex_hull_2d(points_xy: np.ndarray) -> np.ndarray:
     # Scale-aware tolerance, so nearly collinear points from float noise are dropped as well.
     tol = 1e-12 * max(1.0, float(np.max(np.abs(pts)))) ** 2
 
-    def half(seq: np.ndarray) -> list[np.ndarray]:
-        chain: list[np.ndarray] = []
+    def half(seq: list[list[float]]) -> list[list[float]]:
+        chain: list[list[float]] = []
         for p in seq:
             while len(chain) >= 2 and _cross2(chain[-2], chain[-1], p) <= tol:
                 chain.pop()
             chain.append(p)
         return chain
 
-    lower = half(pts)
-    upper = half(pts[::-1])
-    hull = np.array(lower[:-1] + upper[:-1])
-    return hull
+    # plain Python floats: this runs every tick, and per-element numpy indexing is ~10x slower
+    listed = pts.tolist()
+    lower = half(listed)
+    upper = half(listed[::-1])
+    return np.array(lower[:-1] + upper[:-1])
 
 
-def _hull(hull_ccw: object) -> np.ndarray:
-    """Validate a counter-clockwise convex polygon (as from :func:`convex_hull_2d`)."""
+def _polygon(hull_ccw: object) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Validate a counter-clockwise convex polygon (as from :func:`convex_hull_2d`) and return it
+    with its half-planes: inward unit normals ``n_i`` and offsets ``b_i``, inside iff
+    ``n_i . p >= b_i`` for all edges (None for fewer than 3 vertices). One pass, because this
+    runs every controller tick."""
     hull = _points(hull_ccw, "hull_ccw")
-    if len(hull) >= 2:
-        edges = np.roll(hull, -1, axis=0) - hull
-        if np.any(np.linalg.norm(edges, axis=1) <= _GEOM_TOL_M):
-            raise ValueError("hull_ccw has repeated consecutive vertices (use convex_hull_2d)")
-    if len(hull) >= 3:
-        turns = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
-        scale = float(np.max(np.linalg.norm(edges, axis=1))) ** 2
-        if np.any(turns < -1e-9 * scale):
-            raise ValueError("hull_ccw must be convex and counter-clockwise (use convex_hull_2d)")
-        if float(np.sum(turns)) <= 0.0:
-            raise ValueError("hull_ccw has no area or is clockwise (use convex_hull_2d)")
-    return hull
-
-
-def _half_planes(hull: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inward unit normals n_i and offsets b_i: inside iff ``n_i . p >= b_i`` for all i."""
-    edges = np.roll(hull, -1, axis=0) - hull
-    normals = np.column_stack([-edges[:, 1], edges[:, 0]])  # left of a CCW edge is inside
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    return normals, np.einsum("ij,ij->i", normals, hull)
+    if len(hull) < 2:
+        return hull, None, None
+    edges = np.concatenate((hull[1:], hull[:1])) - hull
+    lengths = np.sqrt(edges[:, 0] ** 2 + edges[:, 1] ** 2)
+    if lengths.min() <= _GEOM_TOL_M:
+        raise ValueError("hull_ccw has repeated consecutive vertices (use convex_hull_2d)")
+    if len(hull) < 3:
+        return hull, None, None
+    following = np.concatenate((edges[1:], edges[:1]))
+    turns = edges[:, 0] * following[:, 1] - edges[:, 1] * following[:, 0]
+    if turns.min() < -1e-9 * lengths.max() ** 2:
+        raise ValueError("hull_ccw must be convex and counter-clockwise (use convex_hull_2d)")
+    if turns.sum() <= 0.0:
+        raise ValueError("hull_ccw has no area or is clockwise (use convex_hull_2d)")
+    # the left of a CCW edge is inside
+    normals = np.stack((-edges[:, 1], edges[:, 0]), axis=1) / lengths[:, None]
+    offsets = normals[:, 0] * hull[:, 0] + normals[:, 1] * hull[:, 1]
+    return hull, normals, offsets
 
 
 def polygon_inradius(hull_ccw: np.ndarray) -> tuple[float, np.ndarray]:
@@ -236,10 +239,9 @@ def polygon_inradius(hull_ccw: np.ndarray) -> tuple[float, np.ndarray]:
     is solved by enumerating its vertices (triples of active edges): exact, vectorized, and cheap
     for foot polygons (a handful of edges). Fewer than 3 vertices: radius 0, centre the mean.
     """
-    hull = _hull(hull_ccw)
-    if len(hull) < 3:
+    hull, normals, offsets = _polygon(hull_ccw)
+    if normals is None:
         return 0.0, hull.mean(axis=0)
-    normals, offsets = _half_planes(hull)
     triples = np.array(list(combinations(range(len(hull)), 3)))
     lhs = np.concatenate([normals[triples], -np.ones((len(triples), 3, 1))], axis=2)
     rhs = offsets[triples]
@@ -269,18 +271,27 @@ def _clip_half_plane(poly: np.ndarray, normal: np.ndarray, offset: float) -> np.
     return np.array(out)
 
 
-def shrink_polygon(hull_ccw: np.ndarray, margin_m: float) -> np.ndarray:
-    """The convex polygon shrunk by ``margin_m`` (every edge moved inward), CCW.
+def _shrink_by_offsetting(hull: np.ndarray, normals: np.ndarray, margin: float) -> np.ndarray | None:
+    """Move each vertex inward along its bisector, ``v + m (n_prev + n) / (1 + n_prev . n)``.
 
-    The margin is clipped to the inradius, so the result is never empty: when the margin is too
-    large it degenerates to (about) the Chebyshev centre. Hulls of 1 or 2 vertices have no
-    interior and are returned unchanged.
+    For a convex polygon this is exact until the margin makes an edge collapse (the only event
+    of its straight skeleton); that shows as an edge that reversed, and then None is returned.
     """
-    hull = _hull(hull_ccw)
-    margin = _non_negative(margin_m, "margin_m")
-    if len(hull) < 3 or margin == 0.0:
-        return hull
-    normals, offsets = _half_planes(hull)
+    previous = np.concatenate((normals[-1:], normals[:-1]))
+    denom = 1.0 + np.einsum("ij,ij->i", previous, normals)
+    if denom.min() <= 1e-9:
+        return None
+    shrunk = hull + margin * (previous + normals) / denom[:, None]
+    old_edges = np.concatenate((hull[1:], hull[:1])) - hull
+    new_edges = np.concatenate((shrunk[1:], shrunk[:1])) - shrunk
+    if np.einsum("ij,ij->i", old_edges, new_edges).min() <= 1e-14:
+        return None
+    return shrunk
+
+
+def _shrink_by_clipping(hull: np.ndarray, normals: np.ndarray, offsets: np.ndarray,
+                        margin: float) -> np.ndarray:
+    """Intersect the offset half-planes (general, slower); the margin is clipped to the inradius."""
     radius, centre = polygon_inradius(hull)
     margin = min(margin, radius * (1.0 - 1e-9))
     poly = hull
@@ -288,10 +299,26 @@ def shrink_polygon(hull_ccw: np.ndarray, margin_m: float) -> np.ndarray:
         poly = _clip_half_plane(poly, normal, offset)
         if len(poly) == 0:
             return centre[None, :]
-    # Clipping can leave near-duplicate vertices at the corners; drop them.
+    # Clipping leaves near-duplicate vertices where edges vanished; drop them.
     keep = np.linalg.norm(poly - np.roll(poly, 1, axis=0), axis=1) > 1e-7
-    poly = poly[keep] if keep.any() else poly[:1]
-    return poly
+    return poly[keep] if keep.any() else poly[:1]
+
+
+def shrink_polygon(hull_ccw: np.ndarray, margin_m: float) -> np.ndarray:
+    """The convex polygon shrunk by ``margin_m`` (every edge moved inward), CCW.
+
+    The margin is clipped to the inradius, so the result is never empty: when the margin is too
+    large it degenerates to (about) the Chebyshev centre or a segment. Hulls of 1 or 2 vertices
+    have no interior and are returned unchanged.
+    """
+    hull, normals, offsets = _polygon(hull_ccw)
+    margin = _non_negative(margin_m, "margin_m")
+    if normals is None or margin == 0.0:
+        return hull
+    shrunk = _shrink_by_offsetting(hull, normals, margin)
+    if shrunk is None:
+        shrunk = _shrink_by_clipping(hull, normals, offsets, margin)
+    return shrunk
 
 
 def _closest_on_boundary(point: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -299,12 +326,14 @@ def _closest_on_boundary(point: np.ndarray, poly: np.ndarray) -> np.ndarray:
     if len(poly) == 1:
         return poly[0].copy()
     starts = poly if len(poly) > 2 else poly[:1]
-    ends = np.roll(poly, -1, axis=0) if len(poly) > 2 else poly[1:2]
+    ends = np.concatenate((poly[1:], poly[:1])) if len(poly) > 2 else poly[1:2]
     edges = ends - starts
-    lengths2 = np.einsum("ij,ij->i", edges, edges)
-    along = np.clip(np.einsum("ij,ij->i", point - starts, edges) / lengths2, 0.0, 1.0)
+    lengths2 = edges[:, 0] ** 2 + edges[:, 1] ** 2
+    rel = point - starts
+    along = np.clip((rel[:, 0] * edges[:, 0] + rel[:, 1] * edges[:, 1]) / lengths2, 0.0, 1.0)
     candidates = starts + along[:, None] * edges
-    return candidates[np.argmin(np.linalg.norm(candidates - point, axis=1))]
+    gaps = candidates - point
+    return candidates[np.argmin(gaps[:, 0] ** 2 + gaps[:, 1] ** 2)]
 
 
 def project_into_polygon(
@@ -318,23 +347,26 @@ def project_into_polygon(
     projected onto it unless it already lies on it, and the margin is ignored.
     """
     point = _xy(point_xy, "point_xy")
-    hull = _hull(hull_ccw)
+    hull, normals, offsets = _polygon(hull_ccw)
     margin = _non_negative(margin_m, "margin_m")
-    if len(hull) < 3:
+    if normals is None:
         closest = _closest_on_boundary(point, hull)
         if np.linalg.norm(closest - point) <= _GEOM_TOL_M:
             return point.copy(), False
         return closest, True
-    normals, offsets = _half_planes(hull)
     # Fast path (the usual case while walking): inside, no polygon clipping needed.
-    if np.all(normals @ point >= offsets + margin - _GEOM_TOL_M):
+    if (normals @ point - offsets).min() >= margin - _GEOM_TOL_M:
         return point.copy(), False
-    shrunk = shrink_polygon(hull, margin) if margin > 0.0 else hull
-    if len(shrunk) >= 3:
-        n_s, b_s = _half_planes(shrunk)
-        if np.all(n_s @ point >= b_s - _GEOM_TOL_M):
-            # Only reachable when the margin was clipped to the inradius.
-            return point.copy(), False
+    if margin == 0.0:
+        return _closest_on_boundary(point, hull), True
+    shrunk = _shrink_by_offsetting(hull, normals, margin)
+    if shrunk is None:
+        shrunk = _shrink_by_clipping(hull, normals, offsets, margin)
+        if len(shrunk) >= 3:
+            _, n_s, b_s = _polygon(shrunk)
+            if (n_s @ point - b_s).min() >= -_GEOM_TOL_M:
+                # Only reachable when the margin was clipped to the inradius.
+                return point.copy(), False
     return _closest_on_boundary(point, shrunk), True
 
 
@@ -393,16 +425,18 @@ class IcpFeedbackGains:
 
     def gain_matrix(self, icp_rate_des_xy: np.ndarray) -> np.ndarray:
         """2x2 symmetric positive-definite proportional gain (1/s) for a desired ICP rate."""
-        rate = np.asarray(icp_rate_des_xy, dtype=float)
-        speed = float(np.linalg.norm(rate))
+        rx, ry = (float(v) for v in np.asarray(icp_rate_des_xy, dtype=float))
+        speed = math.hypot(rx, ry)
         mean = 0.5 * (self.kp_parallel + self.kp_perpendicular)
         if speed == 0.0:
-            return mean * np.eye(2)
-        d = rate / speed
-        along = np.outer(d, d)
-        directional = self.kp_parallel * along + self.kp_perpendicular * (np.eye(2) - along)
+            return np.array([[mean, 0.0], [0.0, mean]])
+        dx, dy = rx / speed, ry / speed
         weight = min(speed / self.direction_rate_threshold_mps, 1.0)
-        return weight * directional + (1.0 - weight) * mean * np.eye(2)
+        # K = kp_perp I + (kp_par - kp_perp) d d^T, blended toward mean * I at low speed
+        spread = weight * (self.kp_parallel - self.kp_perpendicular)
+        diag = (1.0 - weight) * mean + weight * self.kp_perpendicular
+        return np.array([[diag + spread * dx * dx, spread * dx * dy],
+                         [spread * dx * dy, diag + spread * dy * dy]])
 
 
 @dataclass(frozen=True)
@@ -475,7 +509,7 @@ class IcpFeedback:
             self._integral_m = integral * np.exp(-gains.integral_leak_rate_per_s * dt)
         else:
             updated = integral + gains.ki / omega0 * error * dt
-            norm = float(np.linalg.norm(updated))
+            norm = math.hypot(updated[0], updated[1])
             if norm > gains.integral_cap_m:
                 updated *= gains.integral_cap_m / norm
             self._integral_m = updated

@@ -1,0 +1,194 @@
+"""Physics of the whole-body controller: friction cone, Newton-Euler consistency, inverse dynamics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from atlas_env.controller.contacts import contact_wrench_matrix, friction_pyramid_basis, point_forces
+from atlas_env.controller.controller import AtlasController, ControllerConfig
+from atlas_env.controller.dynamics import compute_terms, gravity_wrench, inverse_dynamics
+from atlas_env.controller.qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
+from atlas_env.controller.tasks import AccelerationLimiter, joint_task
+from atlas_env.envs.simulation import AtlasSimulation
+from atlas_env.robot import GRAVITY, SIDES
+
+
+@pytest.mark.parametrize("mu", [0.3, 0.7, 1.2])
+def test_friction_pyramid_forces_stay_in_the_cone(mu):
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        normal = rng.normal(size=3)
+        normal /= np.linalg.norm(normal)
+        basis = friction_pyramid_basis(mu, normal)
+        assert np.allclose(np.linalg.norm(basis, axis=1), 1.0)
+        rho = rng.uniform(0, 100, size=4)
+        f = rho @ basis
+        fn = f @ normal
+        ft = np.linalg.norm(f - fn * normal)
+        assert fn > 0
+        assert ft <= mu * fn * (1 + 1e-9)
+    # The pyramid's edges lie on the cone: each basis vector has |f_t| = mu f_n exactly.
+    b = friction_pyramid_basis(mu)
+    assert np.allclose(np.linalg.norm(b[:, :2], axis=1), mu * b[:, 2])
+
+
+def test_friction_basis_rejects_bad_mu():
+    for bad in (0.0, -1.0, np.nan):
+        with pytest.raises(ValueError):
+            friction_pyramid_basis(bad)
+
+
+def test_wrench_matrix_is_force_and_moment_about_com():
+    rng = np.random.default_rng(2)
+    points, com = rng.normal(size=(8, 3)), rng.normal(size=3)
+    basis = friction_pyramid_basis(0.8)
+    q = contact_wrench_matrix(points, com, basis)
+    rho = rng.uniform(0, 10, size=32)
+    forces = point_forces(rho, basis)
+    expected_force = forces.sum(axis=0)
+    expected_moment = np.cross(points - com, forces).sum(axis=0)
+    assert np.allclose(q @ rho, np.concatenate([expected_force, expected_moment]))
+
+
+@pytest.fixture(scope="module")
+def standing_tick(robot):
+    """A controller after one QP tick on the simulated robot at rest, and the sim."""
+    sim = AtlasSimulation()
+    sim.reset(robot.q_nominal)
+    ctrl = AtlasController(robot, ControllerConfig(qp_rate_hz=1000.0))
+    ctrl.reset(sim.readings())
+    for _ in range(20):
+        sim.step(ctrl.tick(sim.readings()).torque)
+    return ctrl, sim
+
+
+def test_qp_solution_is_newton_euler_consistent(robot, standing_tick):
+    """The QP's vdot and rho satisfy hdot = W_g + sum of contact wrenches, checked with Pinocchio's own
+    centroidal momentum derivative (not the QP's matrices)."""
+    ctrl, _ = standing_tick
+    terms = ctrl.terms
+    sol = ctrl.qp.previous
+    data = robot.model.createData()
+    pin.computeCentroidalMomentumTimeVariation(robot.model, data, terms.q, terms.v, sol.vdot)
+    hdot = data.dhg.vector.copy()
+    points = np.concatenate([terms.contact_points[s] for s in SIDES])
+    forces = point_forces(sol.rho, ctrl._basis)
+    com = data.com[0]
+    wrench = np.concatenate([forces.sum(0), np.cross(points - com, forces).sum(0)])
+    total = wrench + gravity_wrench(robot.total_mass)
+    assert np.linalg.norm(hdot - total) < 1e-4 * robot.total_mass * GRAVITY
+    # Standing still: the feet carry the weight.
+    assert forces[:, 2].sum() == pytest.approx(robot.total_mass * GRAVITY, rel=0.02)
+
+
+def test_qp_contact_forces_in_friction_cone_and_rho_nonnegative(standing_tick):
+    ctrl, _ = standing_tick
+    sol = ctrl.qp.previous
+    assert sol.solved
+    assert (sol.rho >= 0).all()
+    forces = point_forces(sol.rho, ctrl._basis)
+    mu = ctrl.config.balance.friction_coefficient
+    assert (np.linalg.norm(forces[:, :2], axis=1) <= mu * forces[:, 2] + 1e-9).all()
+
+
+def test_inverse_dynamics_base_rows_vanish_and_reproduce_vdot(robot, standing_tick):
+    """Forward dynamics of the torques and contact forces gives back the QP's acceleration."""
+    ctrl, _ = standing_tick
+    terms, sol = ctrl.terms, ctrl.qp.previous
+    data = robot.model.createData()
+    forces = point_forces(sol.rho, ctrl._basis)
+    jac = np.concatenate([terms.contact_point_jacobians(s) for s in SIDES])
+    tau, base = inverse_dynamics(robot, data, terms.q, terms.v, sol.vdot, jac, forces)
+    assert np.linalg.norm(base) < 1e-3
+    mass_matrix = pin.crba(robot.model, data, terms.q)
+    mass_matrix = np.triu(mass_matrix) + np.triu(mass_matrix, 1).T
+    nle = pin.nonLinearEffects(robot.model, data, terms.q, terms.v)
+    generalized = np.concatenate([np.zeros(6), tau - robot.model.damping[6:] * terms.v[6:]])
+    generalized += np.einsum("pin,pi->n", jac, forces)
+    vdot = np.linalg.solve(mass_matrix, generalized - nle)
+    assert np.allclose(vdot, sol.vdot, atol=1e-6)
+
+
+def test_contact_point_jacobians_match_finite_differences(robot):
+    rng = np.random.default_rng(3)
+    q = pin.randomConfiguration(robot.model, np.r_[-np.ones(7), robot.position_lower],
+                                np.r_[np.ones(7), robot.position_upper])
+    v = rng.normal(size=robot.nv)
+    data = robot.model.createData()
+    names = ("pelvis", "l_foot", "r_foot")
+    terms = compute_terms(robot, data, q, v, names)
+    eps = 1e-7
+    terms2 = compute_terms(robot, data, pin.integrate(robot.model, q, v * eps), v, names)
+    for side in SIDES:
+        fd = (terms2.contact_points[side] - terms.contact_points[side]) / eps
+        assert np.allclose(terms.contact_point_jacobians(side) @ v, fd, atol=1e-5)
+
+
+def test_qp_without_contact_gives_free_fall(robot, standing_tick):
+    """No contact: the QP still solves (Newton-Euler is always feasible) and the CoM falls at g."""
+    ctrl, _ = standing_tick
+    terms = ctrl.terms
+    qp = MomentumQP(robot.nv, 32, QPSettings())
+    task = joint_task("hold", robot.nv, np.arange(6, robot.nv), np.zeros(robot.nv - 6), 1.0)
+    wrench = contact_wrench_matrix(np.concatenate([terms.contact_points[s] for s in SIDES]), terms.com, ctrl._basis)
+    sol = qp.solve([task], terms.centroidal_map, terms.centroidal_drift, gravity_wrench(robot.total_mass), wrench,
+                   np.zeros(32, dtype=bool))
+    assert sol.solved
+    assert np.allclose(sol.rho, 0.0)
+    com_acc = (terms.centroidal_map @ sol.vdot + terms.centroidal_drift)[:3] / robot.total_mass
+    assert np.allclose(com_acc, [0, 0, -GRAVITY], atol=1e-4)
+
+
+def test_qp_falls_back_safely_on_nan_input(robot, standing_tick):
+    ctrl, _ = standing_tick
+    terms = ctrl.terms
+    qp = MomentumQP(robot.nv, 32, QPSettings())
+    task = joint_task("hold", robot.nv, np.arange(6, robot.nv), np.zeros(robot.nv - 6), 1.0)
+    wrench = contact_wrench_matrix(np.concatenate([terms.contact_points[s] for s in SIDES]), terms.com, ctrl._basis)
+    good = qp.solve([task], terms.centroidal_map, terms.centroidal_drift, gravity_wrench(robot.total_mass), wrench,
+                    np.ones(32, dtype=bool))
+    bad_task = joint_task("nan", robot.nv, [6], [np.nan], 1.0)
+    sol = qp.solve([task, bad_task], terms.centroidal_map, terms.centroidal_drift, gravity_wrench(robot.total_mass),
+                   wrench, np.ones(32, dtype=bool))
+    assert not sol.solved
+    assert np.array_equal(sol.vdot, good.vdot) and np.isfinite(sol.vdot).all()
+
+
+def test_joint_limit_bounds_stop_before_the_range_end():
+    settings = QPSettings()
+    lower, upper = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    q, v = np.array([0.95, 0.0]), np.array([2.0, 0.0])
+    lo, hi = joint_limit_acceleration_bounds(q, v, lower, upper, settings)
+    t = settings.joint_limit_horizon_s
+    assert q[0] + v[0] * t + 0.5 * hi[0] * t**2 <= upper[0] + 1e-12
+    assert lo[1] < 0 < hi[1] and (lo <= hi).all()
+
+
+def test_acceleration_limiter_bounds_norm_and_jerk():
+    lim = AccelerationLimiter(3, max_acceleration=10.0, max_jerk=1000.0)
+    a = lim(np.array([100.0, 0, 0]), 0.004)
+    assert np.linalg.norm(a) == pytest.approx(10.0)
+    b = lim(np.array([-100.0, 0, 0]), 0.004)
+    assert np.linalg.norm(b - a) == pytest.approx(4.0)
+
+
+def test_controller_never_sends_nan(robot, standing_tick):
+    """A NaN from anywhere inside becomes the last good command; NaN sensor readings are refused."""
+    ctrl, sim = standing_tick
+    readings = sim.readings()
+    ctrl.servo.tau_ff = np.full(30, np.nan)
+    cmd = ctrl.tick(readings)
+    assert np.isfinite(cmd.torque).all()
+    assert (np.abs(cmd.torque) <= robot.effort_limit).all()
+    bad = readings.__class__(**{**vars(readings), "joint_position": np.full(30, np.nan)})
+    with pytest.raises(ValueError, match="not finite"):
+        ctrl.tick(bad)
+    with pytest.raises(ValueError):
+        sim.step(np.full(30, np.nan))
+
+
+def test_qp_rate_must_divide_physics_rate(robot):
+    with pytest.raises(ValueError, match="divide"):
+        AtlasController(robot, ControllerConfig(qp_rate_hz=300.0))
