@@ -55,3 +55,47 @@ def draw_support(ax, points_xy: np.ndarray, **kwargs) -> None:
     """A closed outline of a polygon on a top view (x up, y left)."""
     closed = np.vstack([points_xy, points_xy[:1]])
     ax.plot(closed[:, 1], closed[:, 0], **kwargs)
+
+
+def plot_walking(log, footprints: list[dict], path: Path | str, title: str = "Walking",
+                 foot_length_m: float = 0.26, foot_width_m: float = 0.13) -> Path:
+    """Top view with footprints and the ICP, desired ICP, desired CMP and CoM tracks; x and y over time."""
+    plt = _pyplot()
+    path = Path(path)
+    fig = plt.figure(figsize=(15, 6))
+    top = fig.add_subplot(1, 2, 1)
+    for fp in footprints:
+        c, s = np.cos(fp["yaw"]), np.sin(fp["yaw"])
+        corners = np.array([[foot_length_m / 2, foot_width_m / 2], [foot_length_m / 2, -foot_width_m / 2],
+                            [-foot_length_m / 2, -foot_width_m / 2], [-foot_length_m / 2, foot_width_m / 2]])
+        world = corners @ np.array([[c, s], [-s, c]]) + np.array([fp["x"], fp["y"]])
+        draw_support(top, world, color="tab:blue" if fp["side"] == "l" else "tab:red", lw=1)
+    top.plot(log.com[:, 1], log.com[:, 0], "k", lw=1.5, label="CoM (true)")
+    top.plot(log.icp[:, 1], log.icp[:, 0], color="tab:green", lw=1, label="ICP")
+    top.plot(log.icp_des[:, 1], log.icp_des[:, 0], "--", color="tab:olive", lw=1, label="ICP desired")
+    top.plot(log.cmp_des[:, 1], log.cmp_des[:, 0], ":", color="tab:purple", lw=0.8, label="CMP desired")
+    top.set_xlabel("y (m)")
+    top.set_ylabel("x (m)")
+    top.invert_xaxis()
+    top.set_aspect("equal", adjustable="datalim")
+    top.grid(alpha=0.3)
+    top.legend(fontsize=8, loc="best")
+    top.set_title("footprints (blue left, red right) and tracks")
+    t = log.time_s
+    for row, (i, label) in enumerate(((0, "x"), (1, "y"))):
+        ax = fig.add_subplot(2, 2, 2 + 2 * row)
+        ax.plot(t, log.icp[:, i], color="tab:green", lw=1, label="ICP")
+        ax.plot(t, log.icp_des[:, i], "--", color="tab:olive", lw=1, label="ICP desired")
+        ax.plot(t, log.cmp_des[:, i], ":", color="tab:purple", lw=0.8, label="CMP desired")
+        ax.plot(t, log.com[:, i], "k", lw=1, label="CoM")
+        ax.set_ylabel(f"{label} (m)")
+        ax.grid(alpha=0.3)
+        if row == 0:
+            ax.legend(fontsize=7, ncol=4)
+    ax.set_xlabel("time (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -64,6 +64,7 @@
             <joint name="back_bkx" axis="1 0 0" range="-0.523599 0.523599"/>
             <inertial pos="-0.0622 0.0023 0.3157" mass="84.409" fullinertia="1.577 1.602 0.565 -0.032 0.102 0.047"/>
             <geom class="visual" type="box" size="0.13 0.17 0.2" pos="-0.05 0 0.3"/>
+            <geom class="visual_dark" type="box" size="0.09 0.12 0.07" pos="-0.04 0 0.06"/>
             <geom class="visual_accent" type="box" size="0.06 0.12 0.08" pos="0.1 0 0.36"/>
             <geom class="visual_dark" type="box" size="0.08 0.2 0.06" pos="0.02 0 0.5"/>
             <geom class="collision" type="box" size="0.15 0.2 0.25" pos="-0.04 0 0.3"/>

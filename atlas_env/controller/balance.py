@@ -47,7 +47,7 @@ class BalanceConfig:
     hand: PDGains = PDGains(kp=100.0, kd=20.0, max_acceleration=20.0, max_jerk=4000.0)
     foot_hold_kd: float = 20.0  # a still foot: a_des = -kd v
     angular_momentum_kd: float = 2.0  # kdot_des = -kd k
-    weight_linear_momentum: tuple[float, float, float] = (0.05, 0.05, 0.01)
+    weight_linear_momentum: tuple[float, float, float] = (0.5, 0.5, 0.01)  # 10x the reference: ICP tracking while walking
     weight_angular_momentum: float = 0.005
     weight_pelvis_orientation: float = 5.0
     weight_pelvis_height: float = 5.0
@@ -120,8 +120,7 @@ class StandingBalance:
         self.nv = robot.nv
         self.icp_feedback = IcpFeedback()
         c = config
-        self.icp_gains = IcpFeedbackGains(kp_parallel=1.0, kp_perpendicular=1.0, ki=c.icp_integral_gain,
-                                          integral_cap_m=c.icp_integral_cap_m)
+        self.icp_gains = None  # set at reset, when omega0 is known
         arm_neck = [n for n in robot.joint_names if "_arm_" in n or n.startswith("neck")]
         self._posture_names = tuple(arm_neck)
         self._posture_idx = robot.joint_indices(arm_neck)
@@ -141,6 +140,7 @@ class StandingBalance:
 
     # ---- set points -------------------------------------------------------------------------------
     def reset(self, terms: WholeBodyTerms) -> None:
+        c = self.config
         self.icp_feedback.reset()
         for limiter in self._limiters.values():
             limiter.reset()
@@ -148,6 +148,8 @@ class StandingBalance:
         self.com_setpoint_xy = feet[:, :2].mean(axis=0)
         self.com_height = float(terms.com[2] - feet[:, 2].mean())
         self.omega0 = float(np.sqrt(9.81 / self.com_height))
+        self.icp_gains = IcpFeedbackGains.from_dimensionless(
+            c.icp_gain, c.icp_gain, self.omega0, ki=c.icp_integral_gain, integral_cap_m=c.icp_integral_cap_m)
         pelvis = terms.frames[PELVIS_FRAME]
         self.pelvis_height = float(pelvis.position[2])
         yaw = _yaw_of(terms.frames["l_foot"].rotation, terms.frames["r_foot"].rotation)
@@ -242,10 +244,14 @@ class StandingBalance:
 
     # ---- tasks ------------------------------------------------------------------------------------
     def tasks(self, terms: WholeBodyTerms, time_s: float, dt_s: float,
-              feet_in_contact: tuple[bool, bool] = (True, True)) -> list[MotionTask]:
+              feet_in_contact: tuple[bool, bool] = (True, True),
+              icp_target: tuple[np.ndarray, np.ndarray] | None = None,
+              icp_gains: IcpFeedbackGains | None = None) -> list[MotionTask]:
+        """All tasks of one QP tick. ``icp_target`` (desired ICP, its rate) and ``icp_gains`` default to
+        standing at the CoM set point with this config's gains (walking passes its own)."""
         c, nv = self.config, self.nv
         tasks = self._pelvis_tasks(terms, dt_s)  # first: the momentum task uses its height acceleration
-        tasks.append(self._momentum_task(terms, dt_s, feet_in_contact))
+        tasks.append(self._momentum_task(terms, dt_s, feet_in_contact, icp_target, icp_gains))
         tasks += self._chest_tasks(terms, time_s, dt_s)
         for k, side in enumerate(SIDES):
             if feet_in_contact[k]:
@@ -272,20 +278,19 @@ class StandingBalance:
                 tasks.append(self._hand_task(side, terms, time_s, dt_s))
         return tasks
 
-    def _momentum_task(self, terms: WholeBodyTerms, dt_s: float, feet_in_contact) -> MotionTask:
+    def _momentum_task(self, terms: WholeBodyTerms, dt_s: float, feet_in_contact, icp_target, icp_gains) -> MotionTask:
         c = self.config
         points = np.concatenate([terms.contact_points[s] for k, s in enumerate(SIDES) if feet_in_contact[k]])
         hull = convex_hull_2d(points[:, :2])
         icp = icp_from_com(terms.com[:2], terms.com_velocity[:2], self.omega0)
-        kp = c.icp_gain * self.omega0
-        gains = IcpFeedbackGains(kp_parallel=kp, kp_perpendicular=kp, ki=self.icp_gains.ki,
-                                 integral_cap_m=self.icp_gains.integral_cap_m)
-        result = self.icp_feedback.compute(icp, self.com_setpoint_xy, np.zeros(2), self.omega0, hull, dt_s, gains,
+        icp_des, icp_rate_des = icp_target if icp_target is not None else (self.com_setpoint_xy, np.zeros(2))
+        gains = icp_gains if icp_gains is not None else self.icp_gains
+        result = self.icp_feedback.compute(icp, icp_des, icp_rate_des, self.omega0, hull, dt_s, gains,
                                            support_margin_m=c.support_margin_m)
         z_acc = self._last_pelvis_z_acc
         ldot = linear_momentum_rate_from_cmp(terms.mass, self.omega0, terms.com[:2], result.cmp_des_xy, z_acc)
         kdot = -c.angular_momentum_kd * terms.momentum[3:]
-        self.last.update(icp=icp, icp_des=self.com_setpoint_xy.copy(), cmp_des=result.cmp_des_xy,
+        self.last.update(icp=icp, icp_des=np.array(icp_des, dtype=float), cmp_des=result.cmp_des_xy,
                          cmp_projected=result.projected, support_hull=hull)
         weights = list(c.weight_linear_momentum) + [c.weight_angular_momentum] * 3
         return momentum_rate_task("momentum", terms.centroidal_map, terms.centroidal_drift,

@@ -25,6 +25,7 @@ from .estimation import EstimatorConfig, StateEstimator
 from .interfaces import ActuatorCommand, EstimatedState, SensorReadings
 from .joint_servo import JointServo, JointServoGains
 from .qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
+from .walking import WalkingConfig, WalkingController, WalkingKnobs
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,7 @@ class ControllerConfig:
     balance: BalanceConfig = BalanceConfig()
     servo: JointServoGains = JointServoGains()
     estimator: EstimatorConfig = EstimatorConfig()
+    walking: WalkingConfig = WalkingConfig()
 
     @property
     def qp_period_ticks(self) -> int:
@@ -73,6 +75,7 @@ class AtlasController:
         self._data = robot.model.createData()
         self.estimator = StateEstimator(robot, config.physics_dt_s, config.estimator)
         self.balance = StandingBalance(robot, config.balance)
+        self.walking = WalkingController(robot, self.balance, config.walking)
         self.qp = MomentumQP(robot.nv, len(SIDES) * 4 * BASIS_PER_POINT, config.qp)
         self.servo = JointServo(config.servo)
         self._basis = friction_pyramid_basis(config.balance.friction_coefficient)
@@ -81,6 +84,7 @@ class AtlasController:
         self.state: EstimatedState | None = None
         self.terms = None
         self._tick = 0
+        self.qp_ticked = False
         self._last_torque = np.zeros(robot.model.nv - 6)
 
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> None:
@@ -88,15 +92,29 @@ class AtlasController:
         self.state = self.estimator.reset(readings, base_xy)
         self.terms = self._compute_terms(self.state)
         self.balance.reset(self.terms)
+        self.walking.reset_state()
         self.qp.reset()
         self._tick = 0
         self._time = readings.time_s
-        self.feet_in_contact = (True, True)
 
     def set_goal(self, goal: ChestRotationGoal | HandGoal) -> None:
         if self.terms is None:
             raise RuntimeError("AtlasController.set_goal before reset")
         self.balance.set_goal(goal, self.terms, self._time)
+
+    def walk(self, steps) -> None:
+        """Walk a list of footsteps (sole centres, world), from standing or replacing the plan."""
+        if self.terms is None:
+            raise RuntimeError("AtlasController.walk before reset")
+        self.walking.start(list(steps), self.terms, self._time)
+
+    def set_knobs(self, knobs: WalkingKnobs) -> None:
+        """The residual's knobs: ICP feedback gains and step timing."""
+        self.walking.set_knobs(knobs)
+
+    @property
+    def feet_in_contact(self) -> tuple[bool, bool]:
+        return self.walking.feet_in_contact
 
     def _compute_terms(self, state: EstimatedState):
         return compute_terms(self.robot, self._data, state.q, state.v, CONTROLLED_FRAMES, POINT_FRAMES)
@@ -109,7 +127,8 @@ class AtlasController:
         t0 = time.perf_counter()
         self.state = self.estimator.update(readings)
         t_est = time.perf_counter()
-        if self._tick % self._period == 0:
+        self.qp_ticked = self._tick % self._period == 0
+        if self.qp_ticked:
             self._qp_tick(readings, t0, t_est)
         self._tick += 1
         torque = self.servo(readings.joint_position, readings.joint_velocity, self.config.physics_dt_s)
@@ -125,7 +144,20 @@ class AtlasController:
         terms = self._compute_terms(self.state)
         self.terms = terms
         t_kin = time.perf_counter()
-        tasks = self.balance.tasks(terms, readings.time_s, dt_qp, self.feet_in_contact)
+        t = readings.time_s
+        walking = self.walking
+        walking.update(terms, self.state.foot_load_n, t)
+        icp_target = gains = None
+        if walking.walking:
+            icp_target = walking.desired_icp(t, self.balance.omega0)
+            walking.icp_des, walking.icp_rate_des = icp_target
+            gains = walking.knobs.icp_gains
+            heading = walking.heading_rotation()
+            self.balance.pelvis_rotation_ref = self.balance.chest_rotation_ref = heading
+        tasks = self.balance.tasks(terms, t, dt_qp, self.feet_in_contact, icp_target, gains)
+        swing_task = walking.swing_task(terms, t, dt_qp)
+        if swing_task is not None:
+            tasks.append(swing_task)
         points = np.concatenate([terms.contact_points[s] for s in SIDES])
         wrench = contact_wrench_matrix(points, terms.com, self._basis)
         active = np.repeat(np.repeat(np.array(self.feet_in_contact), 4), BASIS_PER_POINT)

@@ -185,7 +185,9 @@ def convex_hull_2d(points_xy: np.ndarray) -> np.ndarray:
     vertex: 1 vertex if all points coincide, 2 (the extremes) if they are collinear, else >= 3.
     The first vertex is the lexicographically smallest (min x, then min y).
     """
-    pts = np.unique(_points(points_xy, "points_xy"), axis=0)  # sorted by x, then y
+    pts = _points(points_xy, "points_xy")
+    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]  # sorted by x, then y (np.unique is slower)
+    pts = pts[np.concatenate(([True], np.any(pts[1:] != pts[:-1], axis=1)))]
     if len(pts) <= 2:
         return pts
     # Scale-aware tolerance, so nearly collinear points from float noise are dropped as well.

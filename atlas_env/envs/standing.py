@@ -15,7 +15,7 @@ from ..controller.balance import CONTROLLED_FRAMES, POINT_FRAMES, ChestRotationG
 from ..controller.dynamics import compute_terms
 from ..controller.controller import AtlasController, ControllerConfig
 from ..robot import RobotModel, load_robot_model
-from .simulation import AtlasSimulation, Push
+from .simulation import AtlasSimulation, Push, Truth
 
 # The seed's three whole-body tasks, as goals for a robot standing at the origin in the nominal posture.
 # Hand orientations are those of an IK solution (position goal, joints 0.05 rad inside their ranges), so each
@@ -127,15 +127,8 @@ def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Pu
             controller.set_goal(goal)
         readings = sim.readings()
         command = controller.tick(readings)
-        if controller._tick % controller._period == 1 or controller._period == 1:
-            d = controller.diagnostics
-            truth = sim.truth()
-            log.time_s.append(readings.time_s)
-            log.com.append(truth.com)
-            log.com_est.append(d.com)
-            for name in ("icp", "icp_des", "cmp_des", "cop", "rho_min", "newton_euler_residual",
-                         "base_residual", "torque_ratio_max", "qp_solved"):
-                getattr(log, name).append(getattr(d, name))
+        if controller.qp_ticked:
+            truth = record_tick(log, sim, controller, readings, truth_data)
             err_m, err_rad = (_task_error(controller, goal, truth, truth_data) if goal is not None and k >= task_start
                               else (np.nan, np.nan))
             log.task_error_m.append(err_m)
@@ -169,6 +162,19 @@ def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Pu
         task_converged_s=converged, qp_rate_hz=qp_rate_hz,
         realtime_factor=float(len(log.time_s) and (k + 1) * sim.dt / wall), log=log,
     )
+
+
+def record_tick(log: RunLog, sim: AtlasSimulation, controller: AtlasController, readings, truth_data) -> Truth:
+    """Append one QP tick's diagnostics and the true CoM to the log; returns the truth."""
+    d = controller.diagnostics
+    truth = sim.truth()
+    log.time_s.append(readings.time_s)
+    log.com.append(truth.com)
+    log.com_est.append(d.com)
+    for name in ("icp", "icp_des", "cmp_des", "cop", "rho_min", "newton_euler_residual",
+                 "base_residual", "torque_ratio_max", "qp_solved"):
+        getattr(log, name).append(getattr(d, name))
+    return truth
 
 
 def _task_error(controller: AtlasController, goal, truth, truth_data) -> tuple[float, float]:

@@ -1,0 +1,374 @@
+"""Capture-point walking: the state machine, the ICP plan, the swing foot and the knobs of the residual.
+
+States: STANDING -> TRANSFER k (double support, the weight moves onto the stance foot of step k)
+-> SWING k (single support; the swing foot follows its trajectory) -> touchdown -> TRANSFER k+1 ...
+-> after the last step a final TRANSFER to the middle of the feet -> STANDING.
+
+ICP plan (the seed's simple case, re-planned every tick from the current state): the CMP sits at the
+stance foot's sole centre for each step; the backward recursion over the upcoming steps gives the
+desired ICP ``xi_d`` and its rate. Each double support is treated as an instant CMP shift at its
+middle for the recursion; during a transfer the desired ICP follows a cubic Hermite from its state at
+the transfer's start to the recursion's state at the transfer's end, so ``xi_d`` is continuous.
+Because the plan is recomputed from "now", plan replacement, early or late touchdown and timing
+changes by the residual need no special handling in the planner.
+
+Touchdown is detected from the swing foot's force sensor: after ``min_swing_fraction`` of the swing a
+load above ``touchdown_load_fraction`` of the weight ends the swing (early touchdown); past the planned
+duration the swing trajectory keeps descending at the touchdown velocity until contact (late
+touchdown), up to ``max_late_s``, after which contact is assumed.
+
+Push recovery beyond the seed: while swinging, if the predicted ICP at touchdown is far from its plan,
+the remaining swing is shortened and the footstep moved toward the predicted ICP (within reach).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..robot import GRAVITY, SIDES, RobotModel
+from .balance import StandingBalance
+from .dynamics import WholeBodyTerms
+from .footsteps import Footstep, FootstepLimits, FootstepPlan
+from .icp import IcpFeedbackGains
+from .tasks import AccelerationLimiter, MotionTask, PDGains, pd_acceleration, spatial_task
+from .trajectories import SwingTrajectory, plan_swing, replan_swing, rotation_error
+
+
+class WalkingState(enum.Enum):
+    STANDING = "standing"
+    TRANSFER = "transfer"
+    SWING = "swing"
+
+
+@dataclass(frozen=True)
+class WalkingKnobs:
+    """What the residual policy turns: the ICP feedback gains and the step timing.
+
+    ``swing_remaining_s`` (optional) overrides the remaining time of the current swing (it can only
+    be shortened or lengthened within ``[0.1, 2 * swing_duration_s]``).
+    """
+
+    icp_gains: IcpFeedbackGains = IcpFeedbackGains(kp_parallel=7.5, kp_perpendicular=5.0, ki=2.0,
+                                                   integral_cap_m=0.03)
+    swing_duration_s: float = 0.6
+    transfer_duration_s: float = 0.25
+    swing_remaining_s: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("swing_duration_s", "transfer_duration_s"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and 0.05 <= value <= 3.0):
+                raise ValueError(f"{name} must be in [0.05, 3] s, got {value}")
+        if self.swing_remaining_s is not None and not (np.isfinite(self.swing_remaining_s)
+                                                       and self.swing_remaining_s >= 0.0):
+            raise ValueError(f"swing_remaining_s must be >= 0, got {self.swing_remaining_s}")
+
+
+@dataclass(frozen=True)
+class WalkingConfig:
+    swing_height_m: float = 0.10
+    touchdown_velocity_mps: float = -0.3
+    swing_foot: PDGains = PDGains(kp=400.0, kd=40.0, max_acceleration=60.0, max_jerk=20000.0)
+    weight_swing_linear: float = 30.0
+    weight_swing_angular: float = 10.0
+    min_swing_fraction: float = 0.5
+    touchdown_load_fraction: float = 0.1
+    max_late_s: float = 0.2
+    icp_plan_horizon_steps: int = 3
+    limits: FootstepLimits = FootstepLimits()
+    # Push recovery (step adjustment): act when the touchdown ICP is predicted this far off plan.
+    step_adjust_threshold_m: float = 0.04
+    step_adjust_max_m: float = 0.25
+    min_swing_remaining_s: float = 0.15
+
+
+@dataclass
+class _Swing:
+    side: str
+    step: Footstep
+    trajectory: SwingTrajectory
+    start_time: float  # of the current (re)plan
+    planned_end_time: float
+    adjusted: bool = False
+
+
+def _sole_to_foot(robot: RobotModel, step: Footstep) -> tuple[np.ndarray, np.ndarray]:
+    """Foot frame pose for a footstep given at the sole centre."""
+    rot = _rot_z(step.yaw_rad)
+    return np.asarray(step.position, dtype=float) - rot @ robot.sole_in_foot[step.side], rot
+
+
+def _rot_z(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _yaw(rot: np.ndarray) -> float:
+    return float(np.arctan2(rot[1, 0], rot[0, 0]))
+
+
+def _hermite(p0, v0, p1, v1, duration: float, t: float) -> tuple[np.ndarray, np.ndarray]:
+    s = min(max(t / duration, 0.0), 1.0) if duration > 0 else 1.0
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+    pos = h00 * p0 + h10 * duration * v0 + h01 * p1 + h11 * duration * v1
+    vel = (d00 * p0 + d01 * p1) / duration + d10 * v0 + d11 * v1 if duration > 0 else np.zeros(2)
+    return pos, vel
+
+
+class WalkingController:
+    """Per-run walking state over a :class:`StandingBalance` (which builds the shared tasks)."""
+
+    def __init__(self, robot: RobotModel, balance: StandingBalance, config: WalkingConfig = WalkingConfig()):
+        self.robot, self.balance, self.config = robot, balance, config
+        self.knobs = WalkingKnobs()
+        self.plan = FootstepPlan()
+        self._swing_limiter = AccelerationLimiter(6, config.swing_foot.max_acceleration, config.swing_foot.max_jerk)
+        self._weight = robot.total_mass * GRAVITY
+        self.reset_state()
+
+    def reset_state(self) -> None:
+        self.state = WalkingState.STANDING
+        self.state_start_time = 0.0
+        self.swing: _Swing | None = None
+        self.stance_feet: dict[str, Footstep] = {}
+        self.steps_taken = 0
+        self.touchdowns: list[tuple[str, str, float]] = []  # (side, "early"|"on time"|"late"|"forced", time)
+        self.icp_des = None
+        self.icp_rate_des = np.zeros(2)
+        self._transfer_start = (np.zeros(2), np.zeros(2))
+        self.footprints: list[Footstep] = []
+        self.step_adjustments: list[tuple[float, np.ndarray]] = []
+
+    # ---- commands ----------------------------------------------------------------------------------
+    def feet_from_terms(self, terms: WholeBodyTerms) -> dict[str, Footstep]:
+        feet = {}
+        for side in SIDES:
+            foot = terms.frames[f"{side}_foot"]
+            sole = foot.position + foot.rotation @ self.robot.sole_in_foot[side]
+            feet[side] = Footstep(side=side, position=np.array([sole[0], sole[1], 0.0]), yaw_rad=_yaw(foot.rotation))
+        return feet
+
+    def start(self, steps: list[Footstep], terms: WholeBodyTerms, time_s: float) -> None:
+        """Walk a footstep plan, from standing or replacing the current plan while walking."""
+        self.plan.replace(steps)
+        if self.state is WalkingState.STANDING and len(self.plan):
+            self.stance_feet = self.feet_from_terms(terms)
+            self.footprints = list(self.stance_feet.values())
+            self._begin_transfer(time_s)
+
+    def set_knobs(self, knobs: WalkingKnobs) -> None:
+        if not isinstance(knobs, WalkingKnobs):
+            raise TypeError("knobs must be WalkingKnobs")
+        self.knobs = knobs
+
+    @property
+    def walking(self) -> bool:
+        return self.state is not WalkingState.STANDING
+
+    @property
+    def feet_in_contact(self) -> tuple[bool, bool]:
+        if self.state is WalkingState.SWING:
+            return tuple(side != self.swing.side for side in SIDES)
+        return (True, True)
+
+    # ---- state machine -----------------------------------------------------------------------------
+    def _begin_transfer(self, time_s: float) -> None:
+        self.state = WalkingState.TRANSFER
+        self.state_start_time = time_s
+        if self.icp_des is None:
+            self.icp_des = self.balance.com_setpoint_xy.copy()
+        self._transfer_start = (self.icp_des.copy(), self.icp_rate_des.copy())
+
+    def _begin_swing(self, terms: WholeBodyTerms, time_s: float) -> None:
+        step = self.plan.pop()
+        foot = terms.frames[f"{step.side}_foot"]
+        goal_pos, goal_rot = _sole_to_foot(self.robot, step)
+        start_pos = foot.position.copy()
+        duration = self.knobs.swing_duration_s
+        traj = plan_swing(start_pos, foot.rotation, goal_pos, goal_rot, duration,
+                          swing_height_m=self.config.swing_height_m,
+                          touchdown_velocity_mps=self.config.touchdown_velocity_mps)
+        self.swing = _Swing(step.side, step, traj, time_s, time_s + duration)
+        self._swing_limiter.reset()
+        self.state = WalkingState.SWING
+        self.state_start_time = time_s
+
+    def _touchdown(self, kind: str, time_s: float) -> None:
+        swing = self.swing
+        self.stance_feet[swing.side] = swing.step
+        self.footprints.append(swing.step)
+        self.touchdowns.append((swing.side, kind, time_s))
+        self.steps_taken += 1
+        self.swing = None
+        self._begin_transfer(time_s)
+
+    def update(self, terms: WholeBodyTerms, foot_load_n: np.ndarray, time_s: float) -> None:
+        """Advance the state machine (once per QP tick, before :meth:`tasks`)."""
+        c = self.config
+        if self.state is WalkingState.TRANSFER:
+            if time_s - self.state_start_time >= self._transfer_duration() - 1e-9:
+                if len(self.plan):
+                    self._begin_swing(terms, time_s)
+                else:
+                    self._finish(terms)
+        elif self.state is WalkingState.SWING:
+            swing = self.swing
+            remaining = self.knobs.swing_remaining_s
+            if remaining is not None:  # the residual re-times the rest of this swing
+                self._retime_swing(terms, time_s, remaining)
+            elapsed = time_s - self.state_start_time
+            duration = swing.planned_end_time - self.state_start_time
+            loaded = foot_load_n[SIDES.index(swing.side)] >= c.touchdown_load_fraction * self._weight
+            if loaded and elapsed >= c.min_swing_fraction * duration:
+                kind = "early" if time_s < swing.planned_end_time - 0.01 else (
+                    "late" if time_s > swing.planned_end_time + 0.01 else "on time")
+                self._touchdown(kind, time_s)
+            elif time_s >= swing.planned_end_time + c.max_late_s:
+                self._touchdown("forced", time_s)
+            else:
+                self._maybe_adjust_step(terms, time_s)
+
+    def _finish(self, terms: WholeBodyTerms) -> None:
+        self.state = WalkingState.STANDING
+        feet = np.concatenate([terms.contact_points[s] for s in SIDES])
+        self.balance.com_setpoint_xy = feet[:, :2].mean(axis=0)
+        self.icp_des = None
+        self.icp_rate_des = np.zeros(2)
+
+    def _transfer_duration(self) -> float:
+        return self.knobs.transfer_duration_s
+
+    # ---- ICP plan ----------------------------------------------------------------------------------
+    def _upcoming_stances(self) -> list[Footstep]:
+        """Stance feet of the current and next steps: the CMP sequence."""
+        stances, feet = [], dict(self.stance_feet)
+        if self.state is WalkingState.SWING:
+            stances.append(feet[[s for s in SIDES if s != self.swing.side][0]])
+            feet[self.swing.side] = self.swing.step
+        upcoming = self.plan.remaining()[: self.config.icp_plan_horizon_steps]
+        for step in upcoming:
+            stances.append(feet[[s for s in SIDES if s != step.side][0]])
+            feet[step.side] = step
+        return stances, feet, len(upcoming) == len(self.plan)
+
+    def _recursion(self, first_segment_s: float, time_offset_stances: list[Footstep], final_icp: np.ndarray,
+                   omega0: float) -> tuple[np.ndarray, np.ndarray]:
+        """Desired ICP and rate at the start of the first segment (backward recursion)."""
+        t_ss, t_ds = self.knobs.swing_duration_s, self.knobs.transfer_duration_s
+        cmps = [np.asarray(s.position[:2], dtype=float) for s in time_offset_stances]
+        durations = [first_segment_s] + [t_ds + t_ss] * (len(cmps) - 1)
+        xi = final_icp
+        for cmp, duration in zip(reversed(cmps), reversed(durations)):
+            xi = cmp + np.exp(-omega0 * duration) * (xi - cmp)
+        return xi, omega0 * (xi - cmps[0])
+
+    def desired_icp(self, time_s: float, omega0: float) -> tuple[np.ndarray, np.ndarray]:
+        if self.state is WalkingState.STANDING:
+            return self.balance.com_setpoint_xy.copy(), np.zeros(2)
+        stances, feet, plan_ends = self._upcoming_stances()
+        final_mid = 0.5 * (feet["l"].position[:2] + feet["r"].position[:2])
+        t_ds = self.knobs.transfer_duration_s
+        if self.state is WalkingState.SWING:
+            remaining = max(self.swing.planned_end_time - time_s, 0.0)
+            final = final_mid if plan_ends else np.asarray(stances[-1].position[:2], dtype=float)
+            return self._recursion(remaining + 0.5 * t_ds, stances, final, omega0)
+        # TRANSFER: Hermite from the transfer's start to the recursion at the transfer's end.
+        elapsed = time_s - self.state_start_time
+        duration = self._transfer_duration()
+        if stances:
+            final = final_mid if plan_ends else np.asarray(stances[-1].position[:2], dtype=float)
+            end_icp, end_rate = self._recursion(self.knobs.swing_duration_s + 0.5 * t_ds, stances, final, omega0)
+        else:  # the final transfer: come to rest between the feet
+            end_icp, end_rate = final_mid, np.zeros(2)
+        p0, v0 = self._transfer_start
+        return _hermite(p0, v0, end_icp, end_rate, duration, elapsed)
+
+    def support_points(self, terms: WholeBodyTerms) -> np.ndarray:
+        return np.concatenate([terms.contact_points[s] for k, s in enumerate(SIDES) if self.feet_in_contact[k]])
+
+    # ---- push recovery --------------------------------------------------------------------------------
+    def _maybe_adjust_step(self, terms: WholeBodyTerms, time_s: float) -> None:
+        """Shorten the swing and move the footstep when the ICP will land far from its plan."""
+        c, swing = self.config, self.swing
+        if swing.adjusted or self.icp_des is None:
+            return
+        omega0 = self.balance.omega0
+        icp = terms.com[:2] + terms.com_velocity[:2] / omega0
+        remaining = max(swing.planned_end_time - time_s, 0.0)
+        stance = self.stance_feet[[s for s in SIDES if s != swing.side][0]]
+        cmp = np.asarray(stance.position[:2])
+        growth = np.exp(omega0 * remaining)
+        predicted = cmp + growth * (icp - cmp)
+        planned = cmp + growth * (self.icp_des - cmp)
+        offset = predicted - planned
+        if np.linalg.norm(offset) < c.step_adjust_threshold_m:
+            return
+        # Land sooner, and put the foot where the ICP will be (bounded by reach and a safe width).
+        new_remaining = max(c.min_swing_remaining_s, 0.6 * remaining)
+        shift = offset * np.exp(omega0 * (new_remaining - remaining))
+        norm = np.linalg.norm(shift)
+        if norm > c.step_adjust_max_m:
+            shift *= c.step_adjust_max_m / norm
+        pos = np.asarray(swing.step.position, dtype=float).copy()
+        pos[:2] += shift
+        pos[:2] = self._keep_width(stance, swing.side, pos[:2])
+        self._replan_swing_to(terms, time_s, new_remaining, replace(swing.step, position=pos))
+        swing.adjusted = True
+        self.step_adjustments.append((time_s, shift))
+
+    def _keep_width(self, stance: Footstep, side: str, xy: np.ndarray) -> np.ndarray:
+        """Do not cross the stance foot: keep at least the minimum width along its lateral axis."""
+        lateral = _rot_z(stance.yaw_rad)[:2, 1] * (1.0 if side == "l" else -1.0)
+        rel = xy - np.asarray(stance.position[:2])
+        width = rel @ lateral
+        min_width = self.config.limits.min_stance_width_m
+        if width < min_width:
+            xy = xy + (min_width - width) * lateral
+        return xy
+
+    def _retime_swing(self, terms: WholeBodyTerms, time_s: float, remaining_s: float) -> None:
+        swing = self.swing
+        remaining_s = float(np.clip(remaining_s, 0.1, 2.0 * self.knobs.swing_duration_s))
+        current = swing.planned_end_time - time_s
+        if abs(current - remaining_s) > 0.02:
+            self._replan_swing_to(terms, time_s, remaining_s, swing.step)
+
+    def _replan_swing_to(self, terms: WholeBodyTerms, time_s: float, remaining_s: float, step: Footstep) -> None:
+        swing = self.swing
+        ref = swing.trajectory.evaluate(time_s - swing.start_time)
+        goal_pos, goal_rot = _sole_to_foot(self.robot, step)
+        traj = replan_swing(ref.pos, ref.vel, ref.rot, goal_pos, goal_rot, remaining_s, current_acc=ref.acc,
+                            current_omega=ref.omega, current_omegadot=ref.omegadot,
+                            swing_height_m=self.config.swing_height_m,
+                            touchdown_velocity_mps=self.config.touchdown_velocity_mps)
+        swing.trajectory, swing.start_time, swing.step = traj, time_s, step
+        swing.planned_end_time = time_s + remaining_s
+
+    # ---- tasks ---------------------------------------------------------------------------------------
+    def swing_task(self, terms: WholeBodyTerms, time_s: float, dt_s: float) -> MotionTask | None:
+        if self.state is not WalkingState.SWING:
+            return None
+        c, swing = self.config, self.swing
+        ref = swing.trajectory.evaluate(time_s - swing.start_time)
+        foot = terms.frames[f"{swing.side}_foot"]
+        lin = pd_acceleration(c.swing_foot, ref.pos - foot.position, ref.vel - foot.velocity[:3], ref.acc)
+        ang = pd_acceleration(c.swing_foot, rotation_error(ref.rot, foot.rotation), ref.omega - foot.velocity[3:],
+                              ref.omegadot)
+        acc = self._swing_limiter(np.concatenate([lin, ang]), dt_s)
+        return spatial_task(f"{swing.side}_swing_foot", foot.jacobian, foot.drift, acc,
+                            [c.weight_swing_linear] * 3 + [c.weight_swing_angular] * 3)
+
+    def heading_rotation(self) -> np.ndarray:
+        """Pelvis and chest heading: the mean yaw of the stance foot and where the swing foot goes."""
+        feet = dict(self.stance_feet)
+        if self.swing is not None:
+            feet[self.swing.side] = self.swing.step
+        elif self.state is WalkingState.TRANSFER and self.plan.peek() is not None:
+            nxt = self.plan.peek()
+            feet[nxt.side] = nxt
+        x = sum(np.array([np.cos(f.yaw_rad), np.sin(f.yaw_rad)]) for f in feet.values())
+        return _rot_z(float(np.arctan2(x[1], x[0])))

@@ -1,0 +1,143 @@
+"""Walking runs: the controller-only baseline on the simulated Atlas (used by ``atlas-env walk``)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..controller.controller import AtlasController, ControllerConfig
+from ..controller.footsteps import Footstep, FootstepLimits, footsteps_from_velocity, load_footsteps_file
+from ..robot import SIDES, RobotModel, load_robot_model
+from .simulation import AtlasSimulation, Push
+from .standing import RunLog, record_tick
+
+
+@dataclass(frozen=True)
+class WalkResult:
+    fell: bool
+    seconds: float
+    steps_planned: int
+    steps_taken: int
+    distance_m: float  # horizontal distance of the pelvis from start to end (truth)
+    icp_error_rms_m: float  # |ICP - desired ICP| RMS while walking (truth ICP)
+    realtime_factor: float
+    ended_standing: bool
+    final_foot_error_m: float  # largest distance of a final sole from its planned footstep (truth)
+    final_yaw_rad: float
+    touchdowns: dict
+    step_adjustments: int
+    qp_rate_hz: float
+    log: RunLog
+    footprints: list
+
+    def metrics(self) -> dict:
+        keys = ("fell", "seconds", "steps_planned", "steps_taken", "distance_m", "icp_error_rms_m",
+                "realtime_factor", "ended_standing", "final_foot_error_m", "final_yaw_rad", "touchdowns",
+                "step_adjustments", "qp_rate_hz")
+        return {k: getattr(self, k) for k in keys}
+
+
+def plan_from_command(speed_mps: float, lateral_mps: float, yaw_rate_radps: float, steps: int,
+                      left_sole: np.ndarray, right_sole: np.ndarray, start_yaw_rad: float = 0.0,
+                      limits: FootstepLimits = FootstepLimits()) -> list[Footstep]:
+    return footsteps_from_velocity(speed_mps, lateral_mps, yaw_rate_radps, steps, left_sole, right_sole,
+                                   start_yaw_rad=start_yaw_rad, limits=limits)
+
+
+def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps: float = 0.0, steps: int = 10,
+                footsteps_file: str | None = None, footsteps: list[Footstep] | None = None,
+                pushes: tuple[Push, ...] = (), qp_rate_hz: float = 250.0, robot: RobotModel | None = None,
+                settle_s: float = 0.5, after_s: float = 1.5, frame_callback=None, frame_rate_hz: float = 30.0,
+                progress=None, config: ControllerConfig | None = None) -> WalkResult:
+    """Stand ``settle_s``, walk the plan, then stand ``after_s`` more."""
+    robot = robot or load_robot_model()
+    sim = AtlasSimulation()
+    config = config or ControllerConfig()
+    controller = AtlasController(robot, ControllerConfig(**{**vars(config), "qp_rate_hz": qp_rate_hz,
+                                                            "physics_dt_s": sim.dt}))
+    sim.reset(robot.q_nominal)
+    sim.pushes = list(pushes)
+    controller.reset(sim.readings(), base_xy=robot.q_nominal[:2])
+    feet = controller.walking.feet_from_terms(controller.terms)
+    if footsteps is None:
+        if footsteps_file is not None:
+            footsteps = load_footsteps_file(footsteps_file, start_left_pos=feet["l"].position,
+                                            start_right_pos=feet["r"].position)
+        else:
+            if not (isinstance(steps, int) and steps >= 1):
+                raise ValueError(f"steps must be a positive integer, got {steps!r}")
+            footsteps = plan_from_command(speed_mps, lateral_mps, yaw_rate_radps, steps, feet["l"].position,
+                                          feet["r"].position)
+    knobs = controller.walking.knobs
+    step_time = knobs.swing_duration_s + knobs.transfer_duration_s
+    budget_s = settle_s + len(footsteps) * (step_time + 0.3) + knobs.transfer_duration_s + after_s
+    truth_data = robot.model.createData()
+    log = RunLog()
+    n_steps = int(round(budget_s / sim.dt))
+    frame_every = max(1, int(round(1.0 / (frame_rate_hz * sim.dt))))
+    started, finished_at = False, None
+    fell = False
+    start_pelvis = sim.truth().q[:2].copy()
+    icp_err = []
+    wall0 = time.perf_counter()
+    for k in range(n_steps):
+        t = k * sim.dt
+        if not started and t >= settle_s:
+            controller.walk(footsteps)
+            started = True
+        readings = sim.readings()
+        command = controller.tick(readings)
+        if controller.qp_ticked:
+            truth = record_tick(log, sim, controller, readings, truth_data)
+            if controller.walking.walking:
+                icp_true = truth.com[:2] + truth.com_velocity[:2] / controller.balance.omega0
+                icp_err.append(np.linalg.norm(icp_true - controller.diagnostics.icp_des))
+            if truth.com[2] < 0.6 or sim.robot_touches_floor_with_other_than_feet():
+                fell = True
+                break
+            if started and finished_at is None and not controller.walking.walking:
+                finished_at = t
+            if finished_at is not None and t >= finished_at + after_s:
+                break
+        sim.step(command.torque)
+        if frame_callback is not None and k % frame_every == 0:
+            frame_callback(sim)
+        if progress is not None and k % 1000 == 0:
+            progress(t, budget_s)
+    wall = time.perf_counter() - wall0
+    log.finish()
+    truth = sim.truth()
+    sim_time = (k + 1) * sim.dt
+    final_feet = _true_soles(robot, truth, truth_data)
+    planned_final = {}
+    for step in footsteps:
+        planned_final[step.side] = step
+    foot_err = max((np.linalg.norm(final_feet[s][:2] - planned_final[s].position[:2]) for s in planned_final),
+                   default=0.0)
+    w = controller.walking
+    kinds = {}
+    for _, kind, _ in w.touchdowns:
+        kinds[kind] = kinds.get(kind, 0) + 1
+    return WalkResult(
+        fell=fell, seconds=float(sim_time), steps_planned=len(footsteps), steps_taken=w.steps_taken,
+        distance_m=float(np.linalg.norm(truth.q[:2] - start_pelvis)),
+        icp_error_rms_m=float(np.sqrt(np.mean(np.square(icp_err)))) if icp_err else float("nan"),
+        realtime_factor=float(sim_time / wall), ended_standing=(not fell and finished_at is not None),
+        final_foot_error_m=float(foot_err), final_yaw_rad=float(_yaw_of_pelvis(truth.q)),
+        touchdowns=kinds, step_adjustments=len(w.step_adjustments), qp_rate_hz=qp_rate_hz, log=log,
+        footprints=[f.to_dict() for f in w.footprints],
+    )
+
+
+def _true_soles(robot: RobotModel, truth, data) -> dict[str, np.ndarray]:
+    import pinocchio as pin
+
+    pin.framesForwardKinematics(robot.model, data, truth.q)
+    return {s: data.oMf[robot.frame_ids[f"{s}_sole"]].translation.copy() for s in SIDES}
+
+
+def _yaw_of_pelvis(q: np.ndarray) -> float:
+    x, y, z, w = q[3:7]
+    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
