@@ -152,6 +152,8 @@ class StandingBalance:
             c.icp_gain, c.icp_gain, self.omega0, ki=c.icp_integral_gain, integral_cap_m=c.icp_integral_cap_m)
         pelvis = terms.frames[PELVIS_FRAME]
         self.pelvis_height = float(pelvis.position[2])
+        self.standing_pelvis_height = self.pelvis_height
+        self._height_move = (self.pelvis_height, self.pelvis_height, 1.0, 0.0)  # start, goal, duration, t0
         yaw = _yaw_of(terms.frames["l_foot"].rotation, terms.frames["r_foot"].rotation)
         self.pelvis_rotation_ref = _rot_z(yaw)
         self.chest_rotation_ref = _rot_z(yaw)
@@ -213,6 +215,19 @@ class StandingBalance:
         self.hand_goals[goal.side] = active
         self._limiters[f"{goal.side}_hand"].reset()
 
+    def set_pelvis_height(self, height_m: float, duration_s: float, time_s: float) -> None:
+        """Move the pelvis height set point along a minimum-jerk reference."""
+        if not (np.isfinite(height_m) and 0.5 <= height_m <= 1.0):
+            raise ValueError(f"pelvis height {height_m} m is outside [0.5, 1.0] m")
+        _check_duration(duration_s)
+        start, _, _ = self._pelvis_height_reference(time_s)
+        self._height_move = (float(start), float(height_m), float(duration_s), float(time_s))
+        self.pelvis_height = float(height_m)
+
+    def _pelvis_height_reference(self, time_s: float):
+        start, goal, duration, t0 = self._height_move
+        return minimum_jerk(start, goal, duration, time_s - t0)
+
     def clear_goals(self) -> None:
         self.hand_goals.clear()
         self.chest_goal = None
@@ -250,7 +265,7 @@ class StandingBalance:
         """All tasks of one QP tick. ``icp_target`` (desired ICP, its rate) and ``icp_gains`` default to
         standing at the CoM set point with this config's gains (walking passes its own)."""
         c, nv = self.config, self.nv
-        tasks = self._pelvis_tasks(terms, dt_s)  # first: the momentum task uses its height acceleration
+        tasks = self._pelvis_tasks(terms, time_s, dt_s)  # first: the momentum task uses its height acceleration
         tasks.append(self._momentum_task(terms, dt_s, feet_in_contact, icp_target, icp_gains))
         tasks += self._chest_tasks(terms, time_s, dt_s)
         for k, side in enumerate(SIDES):
@@ -296,13 +311,15 @@ class StandingBalance:
         return momentum_rate_task("momentum", terms.centroidal_map, terms.centroidal_drift,
                                   np.concatenate([ldot, kdot]), weights)
 
-    def _pelvis_tasks(self, terms: WholeBodyTerms, dt_s: float) -> list[MotionTask]:
+    def _pelvis_tasks(self, terms: WholeBodyTerms, time_s: float, dt_s: float) -> list[MotionTask]:
         c = self.config
         pelvis = terms.frames[PELVIS_FRAME]
         ang = pd_acceleration(c.pelvis_orientation, rotation_error(self.pelvis_rotation_ref, pelvis.rotation),
                               -pelvis.velocity[3:])
         ang = self._limiters["pelvis_orientation"](ang, dt_s)
-        z = pd_acceleration(c.pelvis_height, self.pelvis_height - pelvis.position[2], -pelvis.velocity[2])
+        z_ref, zd_ref, zdd_ref = self._pelvis_height_reference(time_s)
+        z = pd_acceleration(c.pelvis_height, float(z_ref) - pelvis.position[2], float(zd_ref) - pelvis.velocity[2],
+                            float(zdd_ref))
         z = self._limiters["pelvis_height"](np.atleast_1d(z), dt_s)
         self._last_pelvis_z_acc = float(z[0])
         acc = np.concatenate([[0.0, 0.0, z[0]], ang])

@@ -71,6 +71,8 @@ class WalkingKnobs:
 class WalkingConfig:
     swing_height_m: float = 0.10
     touchdown_velocity_mps: float = -0.3
+    pelvis_lowering_m: float = 0.11  # walk lower than standing: 0.5 m steps need bent knees (0.08 fell at 0.6 m/s)
+    pelvis_height_change_s: float = 0.5
     swing_foot: PDGains = PDGains(kp=400.0, kd=40.0, max_acceleration=60.0, max_jerk=20000.0)
     weight_swing_linear: float = 30.0
     weight_swing_angular: float = 10.0
@@ -158,6 +160,8 @@ class WalkingController:
         if self.state is WalkingState.STANDING and len(self.plan):
             self.stance_feet = self.feet_from_terms(terms)
             self.footprints = list(self.stance_feet.values())
+            self.balance.set_pelvis_height(self.balance.standing_pelvis_height - self.config.pelvis_lowering_m,
+                                           self.config.pelvis_height_change_s, time_s)
             self._begin_transfer(time_s)
 
     def set_knobs(self, knobs: WalkingKnobs) -> None:
@@ -214,7 +218,7 @@ class WalkingController:
                 if len(self.plan):
                     self._begin_swing(terms, time_s)
                 else:
-                    self._finish(terms)
+                    self._finish(terms, time_s)
         elif self.state is WalkingState.SWING:
             swing = self.swing
             remaining = self.knobs.swing_remaining_s
@@ -232,8 +236,9 @@ class WalkingController:
             else:
                 self._maybe_adjust_step(terms, time_s)
 
-    def _finish(self, terms: WholeBodyTerms) -> None:
+    def _finish(self, terms: WholeBodyTerms, time_s: float) -> None:
         self.state = WalkingState.STANDING
+        self.balance.set_pelvis_height(self.balance.standing_pelvis_height, self.config.pelvis_height_change_s, time_s)
         feet = np.concatenate([terms.contact_points[s] for s in SIDES])
         self.balance.com_setpoint_xy = feet[:, :2].mean(axis=0)
         self.icp_des = None
