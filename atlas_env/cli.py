@@ -55,6 +55,37 @@ def cmd_stand(args: argparse.Namespace) -> int:
     return 1 if result.fell else 0
 
 
+def cmd_walk(args: argparse.Namespace) -> int:
+    from .envs.standing import parse_push
+    from .envs.walk import run_walking
+    from .plotting import plot_walking
+
+    if args.footsteps and not Path(args.footsteps).is_file():
+        raise FileNotFoundError(f"footstep file {args.footsteps!r} does not exist")
+    pushes = tuple(parse_push(p, args.push_at) for p in (args.push or []))
+    recorder = None
+    if args.video:
+        from .envs.video import VideoRecorder
+
+        recorder = VideoRecorder(args.video)
+    result = run_walking(speed_mps=args.speed, lateral_mps=args.lateral, yaw_rate_radps=args.yaw_rate,
+                         steps=args.steps, footsteps_file=args.footsteps, pushes=pushes, qp_rate_hz=args.qp_rate_hz,
+                         frame_callback=recorder, progress=None if args.quiet else _progress("walk"))
+    if not args.quiet:
+        print(file=sys.stderr)
+    metrics = result.metrics()
+    print("atlas-env walk (controller only)")
+    _print_metrics(metrics)
+    _write_json(args.json, {**metrics, "footprints": result.footprints})
+    if args.plot:
+        title = f"Walking, QP at {args.qp_rate_hz:g} Hz: {result.steps_taken} steps, ICP error RMS " \
+                f"{100 * result.icp_error_rms_m:.2f} cm"
+        print(f"plot: {plot_walking(result.log, result.footprints, args.plot, title=title)}")
+    if recorder is not None:
+        print(f"video: {recorder.close()}")
+    return 1 if result.fell else 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from .benchmark import controller_tick_benchmark
 
@@ -80,6 +111,23 @@ def build_parser() -> argparse.ArgumentParser:
     stand.add_argument("--video", metavar="PATH", help="offscreen MP4 (set MUJOCO_GL=egl without a screen)")
     stand.add_argument("--quiet", action="store_true")
     stand.set_defaults(func=cmd_stand)
+
+    walk = sub.add_parser("walk", help="walk the controller-only baseline and print its metrics")
+    walk.add_argument("--speed", type=float, default=0.4, help="forward speed (m/s)")
+    walk.add_argument("--lateral", type=float, default=0.0, help="sideways speed (m/s), + is left")
+    walk.add_argument("--yaw-rate", type=float, default=0.0, help="turn rate (rad/s), + is left")
+    walk.add_argument("--steps", type=int, default=10, help="number of steps (a squaring-up step may follow)")
+    walk.add_argument("--footsteps", metavar="FILE", help="JSON or YAML list of footsteps "
+                      "({side: l|r, x, y, z, yaw}, sole centres in the world); overrides the velocity command")
+    walk.add_argument("--push", action="append", metavar="FX,FY,DURATION_S",
+                      help="a force on the pelvis (N, N, s); repeatable")
+    walk.add_argument("--push-at", type=float, default=2.0, metavar="SECONDS", help="when pushes start")
+    walk.add_argument("--qp-rate-hz", type=float, default=250.0)
+    walk.add_argument("--json", metavar="PATH")
+    walk.add_argument("--plot", metavar="PATH", help="footprints with the ICP, CMP and CoM tracks (PNG)")
+    walk.add_argument("--video", metavar="PATH", help="offscreen MP4 (set MUJOCO_GL=egl without a screen)")
+    walk.add_argument("--quiet", action="store_true")
+    walk.set_defaults(func=cmd_walk)
 
     bench = sub.add_parser("bench", help="controller tick timing breakdown")
     bench.add_argument("--seconds", type=float, default=3.0, help="simulated standing time to sample")

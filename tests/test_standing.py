@@ -56,9 +56,11 @@ def test_invariants_on_every_qp_tick():
 
 
 def test_standing_is_deterministic():
+    """Same inputs, same run. Not bit for bit: the solvers' SIMD paths depend on array alignment and
+    differ in the last bit (seen: 4e-16) from one run to the next in one process."""
     a = run_standing(seconds=0.6, task="chest")
     b = run_standing(seconds=0.6, task="chest")
-    assert np.array_equal(a.log.com, b.log.com)
+    assert np.allclose(a.log.com, b.log.com, rtol=0, atol=1e-9)
 
 
 def test_goal_out_of_reach_is_refused(robot):

@@ -22,8 +22,9 @@ from .icp import IcpFeedback, IcpFeedbackGains, convex_hull_2d, icp_from_com, li
 from .tasks import AccelerationLimiter, MotionTask, PDGains, joint_task, momentum_rate_task, pd_acceleration, spatial_task
 from .trajectories import minimum_jerk, minimum_jerk_rotation, rotation_error
 
-# Frames the controller computes every QP tick.
-CONTROLLED_FRAMES = (PELVIS_FRAME, CHEST_FRAME, HEAD_FRAME, "l_foot", "r_foot", "l_palm", "r_palm")
+# Frames the controller can control; balance needs only the first four, goals add the others.
+BALANCE_FRAMES = (PELVIS_FRAME, CHEST_FRAME, "l_foot", "r_foot")
+CONTROLLED_FRAMES = BALANCE_FRAMES + (HEAD_FRAME, "l_palm", "r_palm")
 
 # A hand can reach about this far from its shoulder (sum of the v5 arm links to the palm, with margin).
 ARM_REACH_M = 0.72
@@ -191,8 +192,8 @@ class StandingBalance:
             rot = np.asarray(goal.rotation, dtype=float)
             if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0:
                 raise ValueError("hand goal rotation must be a 3x3 rotation matrix")
-        if goal.frame != "world" and goal.frame not in self.robot.frame_ids:
-            raise ValueError(f"unknown goal frame {goal.frame!r}")
+        if goal.frame != "world" and goal.frame not in CONTROLLED_FRAMES:
+            raise ValueError(f"unknown goal frame {goal.frame!r}; use 'world' or one of {CONTROLLED_FRAMES}")
         frame_pos, frame_rot = self._goal_frame_pose(goal.frame, terms)
         target_world = frame_pos + frame_rot @ position
         shoulder = self._shoulder_position(goal.side, terms)
@@ -227,6 +228,17 @@ class StandingBalance:
     def _pelvis_height_reference(self, time_s: float):
         start, goal, duration, t0 = self._height_move
         return minimum_jerk(start, goal, duration, time_s - t0)
+
+    def required_frames(self) -> tuple[str, ...]:
+        """Frames the next QP tick needs (computing all of them every tick costs ~30 us)."""
+        if not self.hand_goals:
+            return BALANCE_FRAMES
+        extra = []
+        for side, active in self.hand_goals.items():
+            extra.append(HAND_FRAMES[side])
+            if active.goal.frame not in ("world",) + BALANCE_FRAMES:
+                extra.append(active.goal.frame)
+        return BALANCE_FRAMES + tuple(dict.fromkeys(extra))
 
     def clear_goals(self) -> None:
         self.hand_goals.clear()

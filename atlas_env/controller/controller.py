@@ -100,7 +100,8 @@ class AtlasController:
     def set_goal(self, goal: ChestRotationGoal | HandGoal) -> None:
         if self.terms is None:
             raise RuntimeError("AtlasController.set_goal before reset")
-        self.balance.set_goal(goal, self.terms, self._time)
+        terms = compute_terms(self.robot, self._data, self.state.q, self.state.v, CONTROLLED_FRAMES, POINT_FRAMES)
+        self.balance.set_goal(goal, terms, self._time)
 
     def walk(self, steps) -> None:
         """Walk a list of footsteps (sole centres, world), from standing or replacing the plan."""
@@ -117,7 +118,7 @@ class AtlasController:
         return self.walking.feet_in_contact
 
     def _compute_terms(self, state: EstimatedState):
-        return compute_terms(self.robot, self._data, state.q, state.v, CONTROLLED_FRAMES, POINT_FRAMES)
+        return compute_terms(self.robot, self._data, state.q, state.v, self.balance.required_frames(), POINT_FRAMES)
 
     def tick(self, readings: SensorReadings) -> ActuatorCommand:
         if self.state is None:

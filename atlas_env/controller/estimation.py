@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..robot import GRAVITY, SIDES, SOLE_FRAMES, RobotModel, quat_wxyz_to_xyzw, rotation_from_quat_wxyz
+from ..robot import GRAVITY, SIDES, SOLE_FRAMES, RobotModel
 from .interfaces import EstimatedState, SensorReadings
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -48,12 +48,13 @@ class StateEstimator:
         self._alpha_x = complementary_alpha(config.position_break_frequency_hz, dt_s)
         self._sole_ids = [robot.frame_ids[SOLE_FRAMES[s]] for s in SIDES]
         self._weight = robot.total_mass * GRAVITY
+        self._q = np.zeros(robot.nq)  # scratch: the base at the origin, IMU orientation, joints
+        self._v = np.zeros(robot.nv)
         self.reset_called = False
 
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> EstimatedState:
         """Start at rest with both soles on the ground (z = 0) and the pelvis above ``base_xy``."""
-        rot = rotation_from_quat_wxyz(readings.imu_orientation_wxyz)
-        rel, _ = self._feet_relative(readings, rot)
+        rel, _, rot = self._feet_relative(readings)
         lowest = min(rel[0][2], rel[1][2])
         self._position = np.array([base_xy[0], base_xy[1], -lowest])
         self._velocity = np.zeros(3)
@@ -63,47 +64,49 @@ class StateEstimator:
         self.reset_called = True
         return self._state(readings, rot, np.array([self._weight / 2] * 2))
 
-    def _feet_relative(self, readings: SensorReadings, rot: np.ndarray):
-        """Sole positions and velocities relative to the pelvis origin, world-aligned."""
-        model, data = self.robot.model, self._data
-        q = np.zeros(model.nq)
-        q[3:7] = pin.Quaternion(rot).coeffs()
+    def _feet_relative(self, readings: SensorReadings):
+        """Sole positions and velocities relative to the pelvis origin (world-aligned), and the
+        pelvis rotation, from one kinematics pass with the base at the origin."""
+        model, data, q, v = self.robot.model, self._data, self._q, self._v
+        quat = readings.imu_orientation_wxyz
+        q[3:6], q[6] = quat[1:4], quat[0]
+        q[3:7] /= np.linalg.norm(q[3:7])
         q[7:] = readings.joint_position
-        v = np.zeros(model.nv)
         v[3:6] = readings.imu_angular_velocity
         v[6:] = readings.joint_velocity
         pin.forwardKinematics(model, data, q, v)
         rel, vel = [], []
         for fid in self._sole_ids:
-            pin.updateFramePlacement(model, data, fid)
-            rel.append(data.oMf[fid].translation.copy())
-            vel.append(pin.getFrameVelocity(model, data, fid, LWA).linear.copy())
-        return rel, vel
+            rel.append(pin.updateFramePlacement(model, data, fid).translation.copy())
+            vel.append(pin.getFrameVelocity(model, data, fid, LWA).linear)
+        return rel, vel, data.oMi[1].rotation.copy()
 
     def update(self, readings: SensorReadings) -> EstimatedState:
         if not self.reset_called:
             raise RuntimeError("StateEstimator.update before reset")
-        rot = rotation_from_quat_wxyz(readings.imu_orientation_wxyz)
-        rel, vel = self._feet_relative(readings, rot)
-        load = np.array([max(0.0, readings.foot_force[i][2]) for i in range(2)])
-        t = readings.time_s
+        rel, vel, rot = self._feet_relative(readings)
+        load = np.maximum(readings.foot_force[:, 2], 0.0)
+        t, cfg = readings.time_s, self.config
+        threshold = cfg.trust_load_fraction * self._weight
         for i in range(2):
-            loaded = load[i] >= self.config.trust_load_fraction * self._weight
-            if not loaded:
+            if load[i] < threshold:
                 self._loaded_since[i] = None
                 self._trusted[i] = False
-            elif self._loaded_since[i] is None:
+                continue
+            if self._loaded_since[i] is None:
                 self._loaded_since[i] = t
-            if loaded and not self._trusted[i] and t - self._loaded_since[i] >= self.config.trust_delay_s - 1e-9:
+            if not self._trusted[i] and t - self._loaded_since[i] >= cfg.trust_delay_s - 1e-9:
                 self._trusted[i] = True
                 self._anchor[i] = self._position + rel[i]  # anchor the foot where we believe it is
-        acc_world = rot @ readings.imu_linear_acceleration + np.array([0.0, 0.0, -GRAVITY])
+        acc_world = rot @ readings.imu_linear_acceleration
+        acc_world[2] -= GRAVITY
         predicted_v = self._velocity + acc_world * self.dt
-        weights = np.array([load[i] if self._trusted[i] else 0.0 for i in range(2)])
-        if weights.sum() > 0.0:
-            w = weights / weights.sum()
-            x_kin = sum(w[i] * (self._anchor[i] - rel[i]) for i in range(2))
-            v_kin = sum(w[i] * (-vel[i]) for i in range(2))
+        w0 = load[0] if self._trusted[0] else 0.0
+        w1 = load[1] if self._trusted[1] else 0.0
+        if w0 + w1 > 0.0:
+            a0 = w0 / (w0 + w1)
+            x_kin = a0 * (self._anchor[0] - rel[0]) + (1.0 - a0) * (self._anchor[1] - rel[1])
+            v_kin = -(a0 * vel[0] + (1.0 - a0) * vel[1])
             self._velocity = self._alpha_v * predicted_v + (1 - self._alpha_v) * v_kin
             self._position = self._alpha_x * (self._position + self._velocity * self.dt) + (1 - self._alpha_x) * x_kin
         else:  # no trusted foot (flight, or both feet slipping): IMU dead reckoning
@@ -112,12 +115,8 @@ class StateEstimator:
         return self._state(readings, rot, load)
 
     def _state(self, readings: SensorReadings, rot: np.ndarray, load: np.ndarray) -> EstimatedState:
-        q = np.empty(self.robot.nq)
+        q = self._q.copy()  # orientation and joints as read in _feet_relative
         q[0:3] = self._position
-        q[3:7] = quat_wxyz_to_xyzw(readings.imu_orientation_wxyz / np.linalg.norm(readings.imu_orientation_wxyz))
-        q[7:] = readings.joint_position
-        v = np.empty(self.robot.nv)
+        v = self._v.copy()
         v[0:3] = rot.T @ self._velocity
-        v[3:6] = readings.imu_angular_velocity
-        v[6:] = readings.joint_velocity
         return EstimatedState(q=q, v=v, foot_trusted=(self._trusted[0], self._trusted[1]), foot_load_n=load)

@@ -151,7 +151,7 @@ class FootstepLimits:
 
     max_step_forward_m: float = 0.5
     max_step_backward_m: float = 0.25
-    max_step_lateral_m: float = 0.25
+    max_step_lateral_m: float = 0.35  # 0.2 m/s sideways needs 2 x 0.2 x 0.85 = 0.34 m per lead step
     stance_width_m: float = 0.25
     min_stance_width_m: float = 0.18
     max_yaw_per_step_rad: float = 0.4

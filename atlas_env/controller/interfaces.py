@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
 
@@ -22,10 +24,13 @@ class SensorReadings:
     foot_force: np.ndarray  # (2, 3) N, ankle force-torque sensors (l, r), force on the foot, foot frame
     foot_torque: np.ndarray  # (2, 3) N m
 
+    _FIELDS = ("joint_position", "joint_velocity", "joint_torque", "imu_orientation_wxyz",
+               "imu_angular_velocity", "imu_linear_acceleration", "foot_force", "foot_torque")
+
     def validate(self) -> None:
-        for name in ("joint_position", "joint_velocity", "joint_torque", "imu_orientation_wxyz",
-                     "imu_angular_velocity", "imu_linear_acceleration", "foot_force", "foot_torque"):
-            if not np.isfinite(getattr(self, name)).all():
+        # A sum is NaN or inf when any element is: one cheap test per field (this runs at 1 kHz).
+        for name in self._FIELDS:
+            if not math.isfinite(getattr(self, name).sum()):
                 raise ValueError(f"sensor reading {name} is not finite")
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
 __all__ = [
     "hat",
@@ -189,9 +190,13 @@ def rotation_error(rot_ref: np.ndarray, rot: np.ndarray) -> np.ndarray:
 
     ``R_ref = exp([e]) R``: rotating ``rot`` by ``e`` about world axes gives ``rot_ref``, so an
     angular-velocity command ``omega_world = Kp * e`` (or an acceleration PD on it) drives ``rot``
-    toward ``rot_ref``.
+    toward ``rot_ref``. This runs several times per controller tick on rotations that come from the
+    kinematics, so it checks finiteness only and takes Pinocchio's ``log3`` (robust near pi).
     """
-    return so3_log(_rotation(rot_ref, "rot_ref") @ _rotation(rot, "rot").T)
+    delta = np.asarray(rot_ref, dtype=float) @ np.asarray(rot, dtype=float).T
+    if delta.shape != (3, 3) or not math.isfinite(delta.sum()):
+        raise ValueError("rotation_error needs two finite 3x3 rotation matrices")
+    return pin.log3(delta)
 
 
 def _right_jacobian_terms(theta: np.ndarray, theta_dot: np.ndarray, theta_ddot: np.ndarray):

@@ -239,8 +239,8 @@ class WalkingController:
     def _finish(self, terms: WholeBodyTerms, time_s: float) -> None:
         self.state = WalkingState.STANDING
         self.balance.set_pelvis_height(self.balance.standing_pelvis_height, self.config.pelvis_height_change_s, time_s)
-        feet = np.concatenate([terms.contact_points[s] for s in SIDES])
-        self.balance.com_setpoint_xy = feet[:, :2].mean(axis=0)
+        # Stand where the final transfer brought the ICP: between the feet as placed.
+        self.balance.com_setpoint_xy = 0.5 * (self.stance_feet["l"].position[:2] + self.stance_feet["r"].position[:2])
         self.icp_des = None
         self.icp_rate_des = np.zeros(2)
 

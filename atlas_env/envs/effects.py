@@ -23,7 +23,9 @@ import mujoco
 import numpy as np
 
 from ..controller.interfaces import SensorReadings
-from ..controller.sensor_processing import DEFAULT_JOINT_STIFFNESS_NM_PER_RAD, JointGroupValues
+from ..controller.sensor_processing import (
+    DEFAULT_JOINT_STIFFNESS_NM_PER_RAD, JointGroupValues, SensorProcessingConfig,
+)
 from ..robot import JOINT_NAMES, NUM_JOINTS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -273,6 +275,23 @@ def parse_effects(spec: str) -> EffectsConfig:
     return EffectsConfig.from_names(n for n in EFFECT_NAMES if n in names)
 
 
+def matching_sensor_processing(config: EffectsConfig,
+                               base: SensorProcessingConfig = SensorProcessingConfig()) -> SensorProcessingConfig:
+    """The controller's sensor processing for a robot with these effects, as a real robot's would be set up:
+    the joint stages only if the encoders are imperfect, compensating their stiffness as if identified; the
+    IMU stages only if the IMU is. With no sensor effect, every stage is off, so the estimate can equal the
+    truth. The controller still sees nothing but the readings: this is configuration, chosen by the caller."""
+    out = base
+    if config.encoders is None:
+        out = replace(out, stiffness_nm_per_rad=None, joint_velocity_break_frequency_hz=None, backlash_window_s=0.0,
+                      joint_position_break_frequency_hz=None)
+    elif base.stiffness_nm_per_rad is not None:
+        out = replace(out, stiffness_nm_per_rad=config.encoders.stiffness_nm_per_rad)
+    if config.imu is None:
+        out = replace(out, gyro_break_frequency_hz=None, accelerometer_break_frequency_hz=None)
+    return out
+
+
 # ---------------------------------------------------------------------------------------------------
 # Sensors
 # ---------------------------------------------------------------------------------------------------
@@ -343,8 +362,7 @@ class SensorEffects:
     def _imu(self, r: SensorReadings, dt_s: float) -> dict:
         imu, rng = self.config.imu, self._imu_rng
         # Draw every stream every tick, so the sequence does not depend on which magnitudes are zero.
-        walk = rng.normal(size=3)
-        gyro_noise, acc_noise = rng.normal(size=3), rng.normal(size=3)
+        walk, gyro_noise, acc_noise = rng.normal(size=(3, 3))
         self.gyro_bias_rad_s = self.gyro_bias_rad_s + imu.gyro_bias_random_walk_rad_s_per_sqrt_s * np.sqrt(dt_s) * walk
         self.yaw_drift_rad += float(self.gyro_bias_rad_s[2]) * dt_s
         out = {
@@ -358,7 +376,7 @@ class SensorEffects:
 
     def _encoders(self, r: SensorReadings) -> dict:
         enc, rng = self.config.encoders, self._encoder_rng
-        position_noise, velocity_noise = rng.normal(size=NUM_JOINTS), rng.normal(size=NUM_JOINTS)
+        position_noise, velocity_noise = rng.normal(size=(2, NUM_JOINTS))
         x = r.joint_position - r.joint_torque / self._stiffness if self._stiffness is not None else r.joint_position
         qd = r.joint_velocity
         if enc.backlash_rad > 0.0:
@@ -367,7 +385,7 @@ class SensorEffects:
                 self._play = x.copy()
             else:
                 engaged = (x - self._play >= half) | (self._play - x >= half)
-                self._play = np.clip(self._play, x - half, x + half)
+                self._play = np.minimum(np.maximum(self._play, x - half), x + half)  # clip, cheaper on 30
                 qd = np.where(engaged, qd, 0.0)
             x = self._play
         q = x + enc.position_noise_std_rad * position_noise

@@ -48,6 +48,14 @@ class AtlasSimulation:
         self._sensor = {name: (m.sensor(name).adr[0], m.sensor(name).dim[0]) for name in (
             "imu_orientation", "imu_gyro", "imu_accelerometer",
             "l_ankle_force", "l_ankle_torque", "r_ankle_force", "r_ankle_torque")}
+        def index(name):
+            adr, dim = self._sensor[name]
+            return np.arange(adr, adr + dim)
+
+        self._quat_index, self._gyro_index, self._acc_index = (
+            index("imu_orientation"), index("imu_gyro"), index("imu_accelerometer"))
+        self._ft_index = np.concatenate([index(n) for n in ("l_ankle_force", "l_ankle_torque",
+                                                            "r_ankle_force", "r_ankle_torque")])
         self._jnt_qpos = np.array([m.joint(i).qposadr[0] for i in range(1, m.njnt)])
         self._jnt_dof = np.array([m.joint(i).dofadr[0] for i in range(1, m.njnt)])
         self._act_joint = np.array([m.actuator(i).trnid[0] for i in range(m.nu)])
@@ -80,19 +88,20 @@ class AtlasSimulation:
         return self.data.sensordata[adr:adr + dim].copy()
 
     def readings(self) -> SensorReadings:
-        d = self.data
-        # The MuJoCo force/torque sensor gives the force the foot exerts on the ankle; the reading is of the
-        # force on the foot from the leg's side turned into the load the foot carries (+z when standing).
+        d, sd = self.data, self.data.sensordata
+        # MuJoCo's force/torque sensor gives what the foot exerts on the ankle; the robot's sensor
+        # reads the load the foot carries, so the sign is flipped (+z when standing).
+        ft = -sd[self._ft_index].reshape(4, 3)
         return SensorReadings(
             time_s=float(d.time),
-            joint_position=d.qpos[self._jnt_qpos].copy(),
-            joint_velocity=d.qvel[self._jnt_dof].copy(),
+            joint_position=d.qpos[self._jnt_qpos],
+            joint_velocity=d.qvel[self._jnt_dof],
             joint_torque=d.actuator_force.copy(),
-            imu_orientation_wxyz=self._sensor_value("imu_orientation"),
-            imu_angular_velocity=self._sensor_value("imu_gyro"),
-            imu_linear_acceleration=self._sensor_value("imu_accelerometer"),
-            foot_force=-np.stack([self._sensor_value("l_ankle_force"), self._sensor_value("r_ankle_force")]),
-            foot_torque=-np.stack([self._sensor_value("l_ankle_torque"), self._sensor_value("r_ankle_torque")]),
+            imu_orientation_wxyz=sd[self._quat_index],
+            imu_angular_velocity=sd[self._gyro_index],
+            imu_linear_acceleration=sd[self._acc_index],
+            foot_force=ft[0::2],
+            foot_torque=ft[1::2],
         )
 
     def step(self, torque: np.ndarray) -> None:

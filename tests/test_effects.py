@@ -1,0 +1,430 @@
+"""Simulated real-robot effects: each off is the identity, each on changes what it should and only that,
+at its configured magnitude, deterministically under a seed."""
+
+from dataclasses import fields
+
+import numpy as np
+import pytest
+
+from atlas_env.controller.interfaces import SensorReadings
+from atlas_env.controller.sensor_processing import (
+    DEFAULT_JOINT_STIFFNESS_NM_PER_RAD, JointGroupValues, SensorProcessingConfig,
+)
+from atlas_env.envs.effects import (
+    DEFAULT_EFFECT_NAMES, EFFECT_NAMES, ActuatorEffect, ActuatorModel, EffectsConfig, EncoderEffect,
+    FootSlipEffect, ImuEffect, JointFrictionEffect, ModelErrorEffect, ModelSnapshot, PushEffect, PushSchedule,
+    SensorEffects, apply_model_effects, hinge_dof_indices, matching_sensor_processing, parse_effects, quat_mul_wxyz,
+    yaw_quat_wxyz,
+)
+from atlas_env.envs.simulation import Push
+from atlas_env.robot import JOINT_NAMES, NUM_JOINTS, load_mujoco
+
+DT = 0.001
+ARRAY_FIELDS = ("joint_position", "joint_velocity", "joint_torque", "imu_orientation_wxyz",
+                "imu_angular_velocity", "imu_linear_acceleration", "foot_force", "foot_torque")
+IMU_FIELDS = ("imu_orientation_wxyz", "imu_angular_velocity", "imu_linear_acceleration")
+ENCODER_FIELDS = ("joint_position", "joint_velocity")
+QUIET_IMU = ImuEffect(gyro_noise_std_rad_s=0.0, accelerometer_noise_std_m_s2=0.0, gyro_bias_initial_std_rad_s=0.0,
+                      gyro_bias_random_walk_rad_s_per_sqrt_s=0.0, accelerometer_bias_m_s2=0.0)
+QUIET_ENCODER = EncoderEffect(position_noise_std_rad=0.0, quantization_rad=0.0, stiffness_nm_per_rad=None,
+                              backlash_rad=0.0, velocity_noise_std_rad_s=0.0)
+
+
+def make_readings(t: float = 0.0, q=None, qd=None, tau=None, quat=(1.0, 0.0, 0.0, 0.0), seed: int = 0) -> SensorReadings:
+    rng = np.random.default_rng(seed)
+    return SensorReadings(
+        time_s=t,
+        joint_position=rng.uniform(-1, 1, NUM_JOINTS) if q is None else np.asarray(q, dtype=float),
+        joint_velocity=rng.uniform(-1, 1, NUM_JOINTS) if qd is None else np.asarray(qd, dtype=float),
+        joint_torque=rng.uniform(-200, 200, NUM_JOINTS) if tau is None else np.asarray(tau, dtype=float),
+        imu_orientation_wxyz=np.asarray(quat, dtype=float),
+        imu_angular_velocity=rng.uniform(-1, 1, 3),
+        imu_linear_acceleration=np.array([0.1, -0.2, 9.81]),
+        foot_force=rng.uniform(0, 800, (2, 3)),
+        foot_torque=rng.uniform(-20, 20, (2, 3)),
+    )
+
+
+def run(effects: SensorEffects, readings: list[SensorReadings]) -> list[SensorReadings]:
+    out, t_prev = [], None
+    for r in readings:
+        out.append(effects.apply(r, 0.0 if t_prev is None else r.time_s - t_prev))
+        t_prev = r.time_s
+    return out
+
+
+def started(config: EffectsConfig, seed: int = 0) -> SensorEffects:
+    effects = SensorEffects(config)
+    effects.reset(np.random.default_rng(seed))
+    return effects
+
+
+def assert_same(a: SensorReadings, b: SensorReadings, names=ARRAY_FIELDS) -> None:
+    assert a.time_s == b.time_s
+    for name in names:
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+# --- identity and separation ------------------------------------------------------------------------
+
+def test_all_effects_off_is_the_identity_bit_for_bit():
+    readings = [make_readings(t=k * DT, seed=k) for k in range(20)]
+    # Non-sensor effects on do not touch the readings either.
+    for config in (EffectsConfig(), parse_effects("stiction,actuator,slip,model_error,pushes")):
+        for r, out in zip(readings, run(started(config), readings)):
+            assert_same(r, out)
+    torque = np.linspace(-50, 50, NUM_JOINTS)
+    assert np.array_equal(ActuatorModel(None)(torque, DT), torque)
+    model, fresh = load_mujoco(), load_mujoco()
+    apply_model_effects(model, EffectsConfig(), np.random.default_rng(0))
+    for name in ("dof_frictionloss", "dof_damping", "geom_friction", "body_mass", "body_inertia", "body_subtreemass"):
+        assert np.array_equal(getattr(model, name), getattr(fresh, name)), name
+
+
+def test_imu_effect_changes_only_the_imu_and_encoders_only_the_encoders():
+    readings = [make_readings(t=k * DT, seed=k) for k in range(50)]
+    imu_only = run(started(EffectsConfig(imu=ImuEffect())), readings)
+    enc_only = run(started(EffectsConfig(encoders=EncoderEffect())), readings)
+    both = run(started(EffectsConfig(imu=ImuEffect(), encoders=EncoderEffect())), readings)
+    others = tuple(n for n in ARRAY_FIELDS if n not in IMU_FIELDS + ENCODER_FIELDS)
+    for r, a, b, ab in zip(readings, imu_only, enc_only, both):
+        assert_same(r, a, others + ENCODER_FIELDS)
+        assert_same(r, b, others + IMU_FIELDS)
+        assert_same(a, ab, IMU_FIELDS)  # separate random streams: adding encoders leaves the IMU samples alone
+        assert_same(b, ab, ENCODER_FIELDS)
+        assert not np.array_equal(r.imu_angular_velocity, a.imu_angular_velocity)
+        assert not np.array_equal(r.joint_position, b.joint_position)
+
+
+# --- IMU --------------------------------------------------------------------------------------------
+
+def test_imu_white_noise_std_matches_config():
+    imu = ImuEffect(gyro_bias_initial_std_rad_s=0.0, gyro_bias_random_walk_rad_s_per_sqrt_s=0.0,
+                    accelerometer_bias_m_s2=0.0)
+    effects = started(EffectsConfig(imu=imu), seed=3)
+    r = make_readings()
+    out = [effects.apply(r, DT) for _ in range(5000)]
+    gyro = np.array([o.imu_angular_velocity for o in out]) - r.imu_angular_velocity
+    acc = np.array([o.imu_linear_acceleration for o in out]) - r.imu_linear_acceleration
+    for err, std in ((gyro, imu.gyro_noise_std_rad_s), (acc, imu.accelerometer_noise_std_m_s2)):
+        assert np.all(np.abs(err.std(axis=0) / std - 1.0) < 0.1)
+        assert np.all(np.abs(err.mean(axis=0)) < 4 * std / np.sqrt(len(err)))
+    assert all(np.array_equal(o.imu_orientation_wxyz, r.imu_orientation_wxyz) for o in out)  # no bias: no drift
+
+
+def test_gyro_bias_random_walk_increments_have_the_configured_statistics():
+    imu = ImuEffect(gyro_noise_std_rad_s=0.0)
+    effects = started(EffectsConfig(imu=imu), seed=4)
+    r = make_readings()
+    biases = np.array([effects.apply(r, DT).imu_angular_velocity - r.imu_angular_velocity for _ in range(5000)])
+    steps = np.diff(biases, axis=0).ravel()
+    expected = imu.gyro_bias_random_walk_rad_s_per_sqrt_s * np.sqrt(DT)
+    assert abs(steps.std() / expected - 1.0) < 0.1
+    assert abs(steps.mean()) < 4 * expected / np.sqrt(len(steps))
+    np.testing.assert_allclose(biases[-1], effects.gyro_bias_rad_s, rtol=0, atol=1e-15)
+
+
+def test_initial_gyro_bias_and_accelerometer_bias_per_episode():
+    imu = ImuEffect(gyro_noise_std_rad_s=0.0, accelerometer_noise_std_m_s2=0.0,
+                    gyro_bias_random_walk_rad_s_per_sqrt_s=0.0)
+    initial, acc_bias = [], []
+    for seed in range(400):
+        effects = started(EffectsConfig(imu=imu), seed=seed)
+        r = make_readings()
+        outs = [effects.apply(r, DT) for _ in range(3)]
+        for o in outs:  # constant within the episode
+            np.testing.assert_allclose(o.imu_linear_acceleration - r.imu_linear_acceleration,
+                                       effects.accelerometer_bias_m_s2, rtol=0, atol=1e-15)
+        initial.append(effects.gyro_bias_rad_s)
+        acc_bias.append(effects.accelerometer_bias_m_s2)
+    np.testing.assert_allclose(np.linalg.norm(acc_bias, axis=1), imu.accelerometer_bias_m_s2, rtol=1e-12)
+    assert abs(np.std(initial) / imu.gyro_bias_initial_std_rad_s - 1.0) < 0.1
+
+
+def test_orientation_yaw_drift_is_the_integral_of_the_z_bias():
+    imu = ImuEffect(gyro_noise_std_rad_s=0.0, gyro_bias_initial_std_rad_s=1e-3)
+    effects = started(EffectsConfig(imu=imu), seed=5)
+    tilt = np.array([np.cos(0.1), np.sin(0.1), 0.0, 0.0])  # true orientation: rolled 0.2 rad
+    true_quat = quat_mul_wxyz(yaw_quat_wxyz(0.7), tilt)
+    r = make_readings(quat=true_quat)
+    yaw = 0.0
+    for _ in range(3000):
+        out = effects.apply(r, DT)
+        bias = out.imu_angular_velocity - r.imu_angular_velocity  # noise off: the bias itself
+        yaw += bias[2] * DT
+        np.testing.assert_allclose(out.imu_orientation_wxyz, quat_mul_wxyz(yaw_quat_wxyz(yaw), true_quat), atol=1e-12)
+    assert effects.yaw_drift_rad == pytest.approx(yaw, abs=1e-12)
+    assert abs(yaw) > 1e-4  # it does drift
+    no_drift = started(EffectsConfig(imu=ImuEffect(orientation_yaw_drift=False)))
+    assert np.array_equal(no_drift.apply(r, DT).imu_orientation_wxyz, true_quat)
+
+
+def test_uncompensated_yaw_drift_over_60_s_is_visible():
+    """The random-walk rate gives std(int b_z dt) = sigma sqrt(T^3/3) = 0.08 rad at 60 s (the bias alone,
+    simulated at 10 ms: its integral's statistics do not depend on the step)."""
+    imu = ImuEffect()
+    sigma, t_end, dt = imu.gyro_bias_random_walk_rad_s_per_sqrt_s, 60.0, 0.01
+    n = int(t_end / dt)
+    rng = np.random.default_rng(0)
+    bias = np.cumsum(sigma * np.sqrt(dt) * rng.normal(size=(2000, n)), axis=1)
+    drift = bias.sum(axis=1) * dt
+    expected = sigma * np.sqrt(t_end**3 / 3)
+    assert 0.05 < expected < 0.1
+    assert abs(drift.std() / expected - 1.0) < 0.1
+
+
+# --- encoders ---------------------------------------------------------------------------------------
+
+def test_encoder_quantization_step():
+    enc = EncoderEffect(position_noise_std_rad=0.0, stiffness_nm_per_rad=None, backlash_rad=0.0,
+                        velocity_noise_std_rad_s=0.0)
+    step = enc.quantization_rad
+    assert step == pytest.approx(2 * np.pi / 2**14)
+    effects = started(EffectsConfig(encoders=enc))
+    r = make_readings(q=np.linspace(-1.0, 1.0, NUM_JOINTS))
+    q = effects.apply(r, 0.0).joint_position
+    np.testing.assert_allclose(q / step, np.round(q / step), atol=1e-9)
+    assert np.all(np.abs(q - r.joint_position) <= step / 2 + 1e-15)
+    assert np.array_equal(effects.apply(r, DT).joint_velocity, r.joint_velocity)
+
+
+def test_encoder_reads_the_actuator_side_of_the_elastic_link():
+    enc = EncoderEffect(position_noise_std_rad=0.0, quantization_rad=0.0, backlash_rad=0.0,
+                        velocity_noise_std_rad_s=0.0)
+    r = make_readings()
+    out = started(EffectsConfig(encoders=enc)).apply(r, 0.0)
+    k = enc.stiffness_nm_per_rad.per_joint()
+    np.testing.assert_array_equal(out.joint_position, r.joint_position - r.joint_torque / k)
+    assert np.array_equal(out.joint_velocity, r.joint_velocity)
+    assert k[JOINT_NAMES.index("l_leg_kny")] == 2e4 and k[JOINT_NAMES.index("back_bky")] == 2e4
+    assert k[JOINT_NAMES.index("r_arm_shx")] == 5e3
+    assert k[JOINT_NAMES.index("l_arm_mwx")] == 1e3 and k[JOINT_NAMES.index("neck_ay")] == 1e3
+    assert enc.stiffness_nm_per_rad == DEFAULT_JOINT_STIFFNESS_NM_PER_RAD  # what the controller compensates
+
+
+def test_encoder_noise_std():
+    enc = EncoderEffect(quantization_rad=0.0, stiffness_nm_per_rad=None, backlash_rad=0.0)
+    effects = started(EffectsConfig(encoders=enc), seed=7)
+    r = make_readings()
+    out = [effects.apply(r, DT) for _ in range(5000)]
+    q_err = np.array([o.joint_position for o in out]) - r.joint_position
+    qd_err = np.array([o.joint_velocity for o in out]) - r.joint_velocity
+    assert abs(q_err.std() / enc.position_noise_std_rad - 1) < 0.1
+    assert abs(qd_err.std() / enc.velocity_noise_std_rad_s - 1) < 0.1
+
+
+def _sine_through_backlash(amplitude: float, width: float, n: int = 2000, freq_hz: float = 1.0):
+    enc = EncoderEffect(position_noise_std_rad=0.0, quantization_rad=0.0, stiffness_nm_per_rad=None,
+                        backlash_rad=width, velocity_noise_std_rad_s=0.0)
+    effects = started(EffectsConfig(encoders=enc))
+    t = np.arange(n) * DT
+    w = 2 * np.pi * freq_hz
+    x, xd = amplitude * np.sin(w * t), amplitude * w * np.cos(w * t)
+    out = run(effects, [make_readings(t=ti, q=np.full(NUM_JOINTS, xi), qd=np.full(NUM_JOINTS, vi), tau=np.zeros(NUM_JOINTS))
+                        for ti, xi, vi in zip(t, x, xd)])
+    return t, x, xd, np.array([o.joint_position[0] for o in out]), np.array([o.joint_velocity[0] for o in out])
+
+
+def test_backlash_deadband_on_a_sine():
+    amplitude, width = 0.01, 0.002
+    t, x, xd, q, qd = _sine_through_backlash(amplitude, width)
+    assert np.all(np.abs(q - x) <= width / 2 + 1e-15)
+    # The reading turns back a half play short of the joint's extremes.
+    assert q.max() == pytest.approx(amplitude - width / 2, abs=1e-6)
+    assert q.min() == pytest.approx(-amplitude + width / 2, abs=1e-6)
+    # After the top (t = 0.25 s) the reading stands still while the joint crosses the play:
+    # A (1 - cos(w tau)) = width, and reads zero velocity meanwhile; engaged, it reads the joint's velocity.
+    tau = np.arccos(1 - width / amplitude) / (2 * np.pi)
+    after_top = (t > 0.25) & (t < 0.75)
+    stuck = after_top & (qd == 0.0)
+    assert abs(stuck.sum() * DT - tau) <= 2 * DT
+    assert np.all(np.diff(q[stuck]) == 0.0)
+    engaged = after_top & (qd != 0.0)
+    np.testing.assert_array_equal(qd[engaged], xd[engaged])
+    np.testing.assert_allclose(q[engaged], x[engaged] + width / 2, atol=1e-15)
+
+
+def test_backlash_hides_motion_smaller_than_the_play():
+    t, x, xd, q, qd = _sine_through_backlash(0.0009, 0.002, n=1500)
+    assert np.all(q == q[0]) and np.all(qd[1:] == 0.0)
+
+
+# --- determinism ------------------------------------------------------------------------------------
+
+def test_same_seed_same_sequence_different_seed_different():
+    readings = [make_readings(t=k * DT, seed=k) for k in range(100)]
+    config = parse_effects("default")
+    a, b, c = (run(started(config, seed=s), readings) for s in (11, 11, 12))
+    for x, y in zip(a, b):
+        assert_same(x, y)
+    assert not np.array_equal(a[-1].imu_angular_velocity, c[-1].imu_angular_velocity)
+    assert not np.array_equal(a[-1].joint_position, c[-1].joint_position)
+    # reset restarts the episode from the generator's state, not from where the last one stopped
+    effects = started(config, seed=11)
+    run(effects, readings)
+    effects.reset(np.random.default_rng(11))
+    for x, y in zip(a, run(effects, readings)):
+        assert_same(x, y)
+
+
+def test_apply_before_reset_is_an_error():
+    with pytest.raises(RuntimeError):
+        SensorEffects(parse_effects("imu")).apply(make_readings(), DT)
+
+
+# --- configuration ----------------------------------------------------------------------------------
+
+def test_parse_effects():
+    assert parse_effects("none") == EffectsConfig()
+    assert parse_effects("default").enabled == DEFAULT_EFFECT_NAMES == ("imu", "encoders", "stiction", "actuator",
+                                                                          "model_error")
+    assert parse_effects(" slip , IMU ").enabled == ("imu", "slip")
+    assert parse_effects("default,pushes").enabled == DEFAULT_EFFECT_NAMES[:4] + ("model_error", "pushes")
+    everything = parse_effects(",".join(EFFECT_NAMES))
+    assert everything.enabled == EFFECT_NAMES
+    assert everything.imu == ImuEffect() and everything.pushes == PushEffect()
+    assert [f.name for f in fields(EffectsConfig)] == list(EFFECT_NAMES)
+
+
+@pytest.mark.parametrize("spec", ["imu,wind", "", "none,imu", "imu,,slip", "Default2"])
+def test_parse_effects_rejects_unknown_names_listing_the_valid_ones(spec):
+    with pytest.raises(ValueError) as err:
+        parse_effects(spec)
+    for name in EFFECT_NAMES:
+        assert name in str(err.value)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: ImuEffect(gyro_noise_std_rad_s=-1e-4),
+    lambda: ImuEffect(accelerometer_bias_m_s2=-0.1),
+    lambda: ImuEffect(gyro_bias_random_walk_rad_s_per_sqrt_s=float("nan")),
+    lambda: EncoderEffect(position_noise_std_rad=-1e-4),
+    lambda: EncoderEffect(quantization_rad=-1e-3),
+    lambda: EncoderEffect(backlash_rad=-0.002),
+    lambda: EncoderEffect(stiffness_nm_per_rad=JointGroupValues(2e4, 0.0, 1e3)),
+    lambda: JointFrictionEffect(frictionloss_nm=JointGroupValues(-10.0, 3.0, 1.0)),
+    lambda: JointFrictionEffect(extra_damping_nm_s_per_rad=JointGroupValues(1.0, -0.3, 0.05)),
+    lambda: JointFrictionEffect(frictionloss_scale_range=(2.0, 0.5)),
+    lambda: ActuatorEffect(bandwidth_hz=-100.0),
+    lambda: ActuatorEffect(delay_ticks=-1),
+    lambda: FootSlipEffect(friction=-0.4),
+    lambda: FootSlipEffect(friction_range=(-0.1, 1.0)),
+    lambda: ModelErrorEffect(chest_mass_fraction=-1.0),
+    lambda: ModelErrorEffect(chest_mass_spread_kg=-1.0),
+    lambda: PushEffect(velocity_change_m_s=(-0.1, 0.5)),
+    lambda: PushEffect(interval_s=(0.0, 15.0)),
+    lambda: PushEffect(duration_s=0.0),
+    lambda: EffectsConfig(imu=EncoderEffect()),
+])
+def test_negative_or_invalid_magnitudes_are_errors(make):
+    with pytest.raises(ValueError):
+        make()
+
+
+# --- model effects ----------------------------------------------------------------------------------
+
+def test_apply_model_effects_changes_the_right_fields():
+    fresh, model = load_mujoco(), load_mujoco()
+    config = parse_effects("stiction,slip,model_error")
+    apply_model_effects(model, config, np.random.default_rng(0))
+    dofs = hinge_dof_indices(model)
+    np.testing.assert_allclose(model.dof_frictionloss[dofs] - fresh.dof_frictionloss[dofs],
+                               config.stiction.frictionloss_nm.per_joint())
+    np.testing.assert_allclose(model.dof_damping[dofs] - fresh.dof_damping[dofs],
+                               config.stiction.extra_damping_nm_s_per_rad.per_joint())
+    assert model.dof_frictionloss[dofs[JOINT_NAMES.index("r_leg_kny")]] == 10.0
+    assert model.dof_frictionloss[dofs[JOINT_NAMES.index("l_arm_ely")]] == 3.0
+    assert model.dof_frictionloss[dofs[JOINT_NAMES.index("l_arm_lwy")]] == 1.0
+    free = [i for i in range(model.nv) if i not in set(dofs)]
+    assert np.array_equal(model.dof_frictionloss[free], fresh.dof_frictionloss[free])  # the free joint untouched
+    soles = [model.geom(n).id for n in ("l_sole", "r_sole", "floor")]
+    assert np.all(model.geom_friction[soles, 0] == 0.4)
+    np.testing.assert_array_equal(model.geom_friction[soles, 1:], fresh.geom_friction[soles, 1:])
+    others = [g for g in range(model.ngeom) if g not in soles]
+    np.testing.assert_array_equal(model.geom_friction[others], fresh.geom_friction[others])
+    chest = model.body("utorso").id
+    assert model.body_mass[chest] == pytest.approx(1.05 * fresh.body_mass[chest])
+    np.testing.assert_allclose(model.body_inertia[chest], 1.05 * fresh.body_inertia[chest])
+    bodies = [b for b in range(model.nbody) if b != chest]
+    np.testing.assert_array_equal(model.body_mass[bodies], fresh.body_mass[bodies])
+    assert model.body_subtreemass[0] == pytest.approx(fresh.body_subtreemass[0] + 0.05 * fresh.body_mass[chest])
+    # The snapshot of a fresh model undoes it all.
+    snapshot = ModelSnapshot.capture(fresh)
+    snapshot.restore(model)
+    for name in ("dof_frictionloss", "dof_damping", "geom_friction", "body_mass", "body_inertia"):
+        np.testing.assert_array_equal(getattr(model, name), getattr(fresh, name))
+    assert model.body_subtreemass[0] == pytest.approx(fresh.body_subtreemass[0])
+
+
+def test_randomized_model_effects_are_seeded():
+    config = EffectsConfig(stiction=JointFrictionEffect(frictionloss_scale_range=(0.5, 2.0)),
+                           slip=FootSlipEffect(friction_range=(0.4, 1.0)),
+                           model_error=ModelErrorEffect(chest_mass_spread_kg=1.0))
+    models = [load_mujoco() for _ in range(3)]
+    for model, seed in zip(models, (1, 1, 2)):
+        apply_model_effects(model, config, np.random.default_rng(seed))
+    fields_ = ("dof_frictionloss", "geom_friction", "body_mass")
+    assert all(np.array_equal(getattr(models[0], f), getattr(models[1], f)) for f in fields_)
+    assert not any(np.array_equal(getattr(models[0], f), getattr(models[2], f)) for f in fields_)
+    dofs = hinge_dof_indices(models[0])
+    ratio = models[0].dof_frictionloss[dofs] / config.stiction.frictionloss_nm.per_joint()
+    assert np.all((ratio >= 0.5) & (ratio <= 2.0)) and np.unique(ratio).size == NUM_JOINTS
+    assert 0.4 <= models[0].geom_friction[models[0].geom("l_sole").id, 0] <= 1.0
+
+
+# --- actuator ---------------------------------------------------------------------------------------
+
+def test_actuator_lag_step_response_is_first_order():
+    effect = ActuatorEffect(bandwidth_hz=50.0)
+    actuator = ActuatorModel(effect)
+    zero, step = np.zeros(NUM_JOINTS), np.linspace(-100, 100, NUM_JOINTS)
+    assert np.array_equal(actuator(zero, DT), zero)  # the first command sets the state: no start transient
+    response = np.array([actuator(step, DT) for _ in range(100)])
+    n = np.arange(1, 101)[:, None]
+    np.testing.assert_allclose(response, step * (1 - np.exp(-2 * np.pi * 50.0 * n * DT)), rtol=1e-12, atol=1e-12)
+    actuator.reset()
+    assert np.array_equal(actuator(step, DT), step)
+
+
+def test_actuator_delay_ticks():
+    actuator = ActuatorModel(ActuatorEffect(bandwidth_hz=None, delay_ticks=2))
+    commands = [np.full(NUM_JOINTS, float(k)) for k in range(6)]
+    out = [actuator(c, DT)[0] for c in commands]
+    assert out == [0.0, 0.0, 0.0, 1.0, 2.0, 3.0]
+
+
+# --- pushes -----------------------------------------------------------------------------------------
+
+def test_push_schedule():
+    effect, mass = PushEffect(), 174.0
+    schedule = PushSchedule(effect, total_mass_kg=mass)
+    pushes = schedule.pushes(600.0, np.random.default_rng(0))
+    assert pushes == schedule.pushes(600.0, np.random.default_rng(0))
+    assert pushes != schedule.pushes(600.0, np.random.default_rng(1))
+    assert all(isinstance(p, Push) and p.body == "pelvis" and p.duration_s == 0.1 and p.force_n[2] == 0.0
+               for p in pushes)
+    starts = np.array([p.start_s for p in pushes])
+    assert 5.0 <= starts[0] <= 15.0 and starts[-1] < 600.0
+    gaps = np.diff(starts)
+    assert np.all((gaps >= 5.0) & (gaps <= 15.0))
+    assert 600 / 15 <= len(pushes) <= 600 / 5
+    dv = np.array([np.hypot(*p.force_n[:2]) for p in pushes]) * effect.duration_s / mass
+    assert np.all((dv >= 0.1 - 1e-12) & (dv <= 0.5 + 1e-12))
+    assert schedule.force_n(0.5) == pytest.approx(870.0)
+    headings = np.array([np.arctan2(p.force_n[1], p.force_n[0]) for p in pushes])
+    assert headings.min() < -2.0 and headings.max() > 2.0  # all around
+    assert schedule.pushes(4.0, np.random.default_rng(0)) == []
+
+
+# --- the controller's matching configuration ----------------------------------------------------------
+
+def test_matching_sensor_processing():
+    assert matching_sensor_processing(parse_effects("none")) == SensorProcessingConfig.disabled()
+    assert matching_sensor_processing(parse_effects("stiction,actuator,slip,model_error,pushes")).is_disabled
+    assert matching_sensor_processing(parse_effects("default")) == SensorProcessingConfig()
+    stiff = JointGroupValues(1e4, 2e3, 5e2)
+    config = matching_sensor_processing(EffectsConfig(encoders=EncoderEffect(stiffness_nm_per_rad=stiff)))
+    assert config.stiffness_nm_per_rad == stiff and config.backlash_window_s > 0
+    imu_only = matching_sensor_processing(parse_effects("imu"),
+                                          SensorProcessingConfig(gyro_break_frequency_hz=50.0))
+    assert imu_only.stiffness_nm_per_rad is None and imu_only.gyro_break_frequency_hz == 50.0

@@ -1,0 +1,214 @@
+"""Walking acceptance (controller only, nominal model, flat ground) and the walking state machine."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from atlas_env.cli import main
+from atlas_env.controller.controller import AtlasController
+from atlas_env.controller.footsteps import Footstep
+from atlas_env.controller.walking import WalkingKnobs, WalkingState
+from atlas_env.envs.simulation import AtlasSimulation, Push
+from atlas_env.envs.walk import run_walking
+
+STEP_S = 0.85  # default swing 0.6 s + transfer 0.25 s
+SETTLE_S = 0.5
+
+
+@pytest.fixture(scope="module")
+def walk_04():
+    return run_walking(speed_mps=0.4, steps=20)
+
+
+def test_walks_20_steps_at_0_4_and_ends_standing(walk_04):
+    r = walk_04
+    assert not r.fell and r.ended_standing
+    assert r.steps_taken >= 20
+    assert r.distance_m > 0.9 * 0.4 * 20 * STEP_S
+    assert r.icp_error_rms_m < 0.02
+
+
+def test_walks_20_steps_at_0_6():
+    r = run_walking(speed_mps=0.6, steps=20)
+    assert not r.fell and r.ended_standing and r.steps_taken >= 20
+    # 0.6 m/s asks for 0.51 m steps; the step-length limit (0.5 m) clamps them slightly.
+    assert r.distance_m > 0.9 * 0.5 * 20
+
+
+def test_walks_sideways_at_0_2():
+    r = run_walking(speed_mps=0.0, lateral_mps=0.2, steps=10)
+    assert not r.fell and r.ended_standing
+    assert r.log.com[-1, 1] - r.log.com[0, 1] > 0.9 * 0.2 * 10 * STEP_S
+
+
+def test_turns_90_degrees_in_place():
+    steps = 8  # the lead foot opens by about 2 x 90 deg / 8 = 0.39 rad, within the 0.4 rad per step limit
+    r = run_walking(speed_mps=0.0, yaw_rate_radps=(np.pi / 2) / (steps * STEP_S), steps=steps)
+    assert not r.fell and r.ended_standing
+    assert r.final_yaw_rad == pytest.approx(np.pi / 2, abs=0.05)
+    assert r.distance_m < 0.1
+
+
+def _ten_footsteps() -> list[Footstep]:
+    """Forward, a little sideways and a turn of 0.3 rad: an explicit list, not from a command."""
+    steps, yaw = [], 0.0
+    x = 0.02
+    for i in range(10):
+        side = "l" if i % 2 == 0 else "r"
+        x += 0.2
+        yaw = min(0.3, yaw + 0.06)
+        lateral = (0.12 if side == "l" else -0.12) + 0.01 * i
+        c, s = np.cos(yaw), np.sin(yaw)
+        pos = np.array([x - s * lateral, c * lateral + 0.0 * s, 0.0])
+        steps.append(Footstep(side=side, position=pos, yaw_rad=yaw))
+    return steps
+
+
+def test_explicit_footsteps_are_placed_within_2_cm():
+    steps = _ten_footsteps()
+    r = run_walking(footsteps=steps)
+    assert not r.fell and r.ended_standing
+    assert r.steps_taken == 10
+    assert r.final_foot_error_m < 0.02
+
+
+@pytest.mark.parametrize("fy", [150.0, -150.0], ids=["left", "right"])
+def test_survives_sideways_push_at_mid_swing(fy):
+    # Swing k starts at settle + transfer + k * step; push in the middle of the 5th swing.
+    t_push = SETTLE_S + 0.25 + 4 * STEP_S + 0.3
+    r = run_walking(speed_mps=0.4, steps=10, pushes=(Push((0.0, fy, 0.0), t_push, 0.1),))
+    assert not r.fell and r.ended_standing
+
+
+def test_bigger_push_needs_the_step_adjustment():
+    """500 N x 0.1 s at mid-swing: the seed's controller (no step adjustment) falls, ours does not."""
+    from dataclasses import replace
+
+    from atlas_env.controller.controller import ControllerConfig
+    from atlas_env.controller.walking import WalkingConfig
+
+    t_push = SETTLE_S + 0.25 + 4 * STEP_S + 0.3
+    push = (Push((0.0, -500.0, 0.0), t_push, 0.1),)
+    seed_like = ControllerConfig(walking=replace(WalkingConfig(), step_adjust_threshold_m=np.inf))
+    assert run_walking(speed_mps=0.4, steps=8, pushes=push, config=seed_like).fell
+    adjusted = run_walking(speed_mps=0.4, steps=8, pushes=push)
+    assert not adjusted.fell and adjusted.step_adjustments >= 1
+
+
+# ---- state machine, driven with synthetic foot loads --------------------------------------------
+
+@pytest.fixture()
+def walker(robot):
+    sim = AtlasSimulation()
+    sim.reset(robot.q_nominal)
+    ctrl = AtlasController(robot)
+    ctrl.reset(sim.readings())
+    w = ctrl.walking
+    feet = w.feet_from_terms(ctrl.terms)
+    step = Footstep("l", feet["l"].position + np.array([0.2, 0.0, 0.0]), 0.0)
+    step2 = Footstep("r", feet["r"].position + np.array([0.4, 0.0, 0.0]), 0.0)
+    w.start([step, step2], ctrl.terms, 0.0)
+    return w, ctrl.terms, robot.total_mass * 9.81
+
+
+def _advance(w, terms, t0, t1, load_fn, dt=0.004):
+    t = t0
+    while t < t1 - 1e-9:
+        w.update(terms, load_fn(t), t)
+        t += dt
+    return t
+
+
+def test_state_machine_transfer_then_swing(walker):
+    w, terms, weight = walker
+    assert w.state is WalkingState.TRANSFER and w.feet_in_contact == (True, True)
+    _advance(w, terms, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
+    assert w.state is WalkingState.SWING and w.swing.side == "l"
+    assert w.feet_in_contact == (False, True)
+
+
+def test_early_touchdown_ends_the_swing(walker):
+    w, terms, weight = walker
+    t = _advance(w, terms, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
+    swing_start = w.state_start_time
+    # unloaded for 0.4 s (past half the swing), then the swing foot is loaded 0.1 s early
+    _advance(w, terms, t, swing_start + 0.5, lambda t: np.array([0.0 if t < swing_start + 0.45 else 0.5 * weight,
+                                                                   weight]))
+    assert w.state is WalkingState.TRANSFER and w.touchdowns[-1][1] == "early"
+    assert w.steps_taken == 1
+
+
+def test_touchdown_before_half_swing_is_ignored(walker):
+    w, terms, weight = walker
+    t = _advance(w, terms, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
+    _advance(w, terms, t, t + 0.2, lambda t: np.array([0.5 * weight, weight]))  # a scuff at lift-off
+    assert w.state is WalkingState.SWING
+
+
+def test_late_and_missing_touchdowns(walker):
+    w, terms, weight = walker
+    t = _advance(w, terms, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
+    end = w.swing.planned_end_time
+    t = _advance(w, terms, t, end + 0.1, lambda t: np.array([0.0 if t < end + 0.08 else weight, weight]))
+    assert w.touchdowns[-1][1] == "late"
+    # Next step: no load ever on the swing foot -> contact assumed after max_late_s.
+    t = _advance(w, terms, t, t + 0.26, lambda t: np.array([weight / 2] * 2))
+    assert w.state is WalkingState.SWING and w.swing.side == "r"
+    end = w.swing.planned_end_time
+    _advance(w, terms, t, end + w.config.max_late_s + 0.01, lambda t: np.array([weight, 0.0]))
+    assert w.touchdowns[-1][1] == "forced"
+
+
+def test_residual_can_retime_the_swing(walker):
+    w, terms, weight = walker
+    t = _advance(w, terms, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
+    w.set_knobs(WalkingKnobs(swing_remaining_s=0.3))
+    w.update(terms, np.array([0.0, weight]), t)
+    assert w.swing.planned_end_time == pytest.approx(t + 0.3)
+    with pytest.raises(ValueError):
+        WalkingKnobs(swing_duration_s=-1.0)
+
+
+def test_desired_icp_is_continuous_through_the_phases(walker):
+    from dataclasses import replace
+
+    w, terms, weight = walker
+    w.config = replace(w.config, step_adjust_threshold_m=np.inf)  # the synthetic robot does not move
+    omega0 = w.balance.omega0
+    previous, t, jumps = None, 0.0, []
+    while t < 2.0:
+        load = np.array([weight / 2] * 2) if w.state is not WalkingState.SWING else (
+            np.array([0.0, weight]) if w.swing.side == "l" else np.array([weight, 0.0]))
+        if w.state is WalkingState.SWING and t >= w.swing.planned_end_time:
+            load = np.array([weight, weight])
+        w.update(terms, load, t)
+        icp, _ = w.desired_icp(t, omega0)
+        w.icp_des, w.icp_rate_des = icp, w.desired_icp(t, omega0)[1]
+        if previous is not None:
+            jumps.append(np.linalg.norm(icp - previous))
+        previous = icp
+        t += 0.004
+    assert max(jumps) < 0.01  # m per 4 ms tick: no jumps at transfer, swing or touchdown
+
+
+def test_cli_walk_footsteps_file_and_errors(tmp_path, capsys):
+    steps = [s.to_dict() for s in _ten_footsteps()[:3]]
+    path = tmp_path / "steps.json"
+    path.write_text(json.dumps(steps))
+    out = tmp_path / "walk.json"
+    assert main(["walk", "--footsteps", str(path), "--quiet", "--json", str(out), "--plot",
+                 str(tmp_path / "w.png")]) == 0
+    metrics = json.loads(out.read_text())
+    for key in ("fell", "steps_taken", "distance_m", "icp_error_rms_m", "realtime_factor"):
+        assert key in metrics
+    assert metrics["steps_taken"] == 3 and not metrics["fell"]
+    assert (tmp_path / "w.png").stat().st_size > 10_000
+    assert main(["walk", "--footsteps", str(tmp_path / "missing.json"), "--quiet"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps([{"side": "x", "x": 0, "y": 0, "z": 0, "yaw": 0}]))
+    assert main(["walk", "--footsteps", str(bad), "--quiet"]) == 2
+    assert main(["walk", "--steps", "0", "--quiet"]) == 2
