@@ -41,7 +41,8 @@ def cmd_stand(args: argparse.Namespace) -> int:
 
         recorder = VideoRecorder(args.video)
     result = run_standing(seconds=args.seconds, task=args.task, pushes=pushes, qp_rate_hz=args.qp_rate_hz,
-                          frame_callback=recorder, progress=None if args.quiet else _progress("stand"))
+                          frame_callback=recorder, progress=None if args.quiet else _progress("stand"),
+                          effects=args.effects, seed=args.seed)
     if not args.quiet:
         print(file=sys.stderr)
     metrics = result.metrics()
@@ -70,7 +71,8 @@ def cmd_walk(args: argparse.Namespace) -> int:
         recorder = VideoRecorder(args.video)
     result = run_walking(speed_mps=args.speed, lateral_mps=args.lateral, yaw_rate_radps=args.yaw_rate,
                          steps=args.steps, footsteps_file=args.footsteps, pushes=pushes, qp_rate_hz=args.qp_rate_hz,
-                         frame_callback=recorder, progress=None if args.quiet else _progress("walk"))
+                         frame_callback=recorder, progress=None if args.quiet else _progress("walk"),
+                         effects=args.effects, seed=args.seed)
     if not args.quiet:
         print(file=sys.stderr)
     metrics = result.metrics()
@@ -95,6 +97,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_effects(parser: argparse.ArgumentParser) -> None:
+    from .envs.effects import EFFECT_NAMES
+
+    parser.add_argument("--effects", default="none", metavar="none|default|LIST",
+                        help=f"real-robot effects: none, default, or a comma list of {', '.join(EFFECT_NAMES)}")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the effects' randomness")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="atlas-env", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -110,6 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     stand.add_argument("--plot", metavar="PATH", help="CoM, CoP and ICP over time (PNG)")
     stand.add_argument("--video", metavar="PATH", help="offscreen MP4 (set MUJOCO_GL=egl without a screen)")
     stand.add_argument("--quiet", action="store_true")
+    _add_effects(stand)
     stand.set_defaults(func=cmd_stand)
 
     walk = sub.add_parser("walk", help="walk the controller-only baseline and print its metrics")
@@ -127,6 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     walk.add_argument("--plot", metavar="PATH", help="footprints with the ICP, CMP and CoM tracks (PNG)")
     walk.add_argument("--video", metavar="PATH", help="offscreen MP4 (set MUJOCO_GL=egl without a screen)")
     walk.add_argument("--quiet", action="store_true")
+    _add_effects(walk)
     walk.set_defaults(func=cmd_walk)
 
     bench = sub.add_parser("bench", help="controller tick timing breakdown")

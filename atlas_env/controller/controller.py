@@ -24,6 +24,7 @@ from .dynamics import compute_terms, gravity_wrench, inverse_dynamics
 from .estimation import EstimatorConfig, StateEstimator
 from .interfaces import ActuatorCommand, EstimatedState, SensorReadings
 from .joint_servo import JointServo, JointServoGains
+from .sensor_processing import SensorProcessingConfig, SensorProcessor
 from .qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
 from .walking import WalkingConfig, WalkingController, WalkingKnobs
 
@@ -39,6 +40,9 @@ class ControllerConfig:
     servo: JointServoGains = JointServoGains()
     estimator: EstimatorConfig = EstimatorConfig()
     walking: WalkingConfig = WalkingConfig()
+    # Off by default: the simulated sensors are ideal unless effects are on; runs with effects use
+    # atlas_env.envs.effects.matching_sensor_processing(effects).
+    sensor_processing: SensorProcessingConfig = SensorProcessingConfig.disabled()
 
     @property
     def qp_period_ticks(self) -> int:
@@ -78,6 +82,7 @@ class AtlasController:
         self.walking = WalkingController(robot, self.balance, config.walking)
         self.qp = MomentumQP(robot.nv, len(SIDES) * 4 * BASIS_PER_POINT, config.qp)
         self.servo = JointServo(config.servo)
+        self.sensor_processor = SensorProcessor(config.sensor_processing)
         self._basis = friction_pyramid_basis(config.balance.friction_coefficient)
         self._gravity = gravity_wrench(robot.total_mass)
         self.diagnostics = TickDiagnostics()
@@ -89,6 +94,9 @@ class AtlasController:
 
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> None:
         readings.validate()
+        self.sensor_processor.reset()
+        self.servo.reset()
+        readings = self.sensor_processor.process(readings, self.config.physics_dt_s)
         self.state = self.estimator.reset(readings, base_xy)
         self.terms = self._compute_terms(self.state)
         self.balance.reset(self.terms)
@@ -126,13 +134,15 @@ class AtlasController:
         readings.validate()
         self._time = readings.time_s
         t0 = time.perf_counter()
+        readings = self.sensor_processor.process(readings, self.config.physics_dt_s)
         self.state = self.estimator.update(readings)
         t_est = time.perf_counter()
         self.qp_ticked = self._tick % self._period == 0
         if self.qp_ticked:
             self._qp_tick(readings, t0, t_est)
         self._tick += 1
-        torque = self.servo(readings.joint_position, readings.joint_velocity, self.config.physics_dt_s)
+        torque = self.servo(readings.joint_position, readings.joint_velocity, readings.joint_torque,
+                            self.config.physics_dt_s)
         limit = self.robot.effort_limit
         if not np.isfinite(torque).all():  # never send NaN: hold the last good command
             torque = self._last_torque
@@ -172,6 +182,7 @@ class AtlasController:
         jac = np.concatenate([terms.contact_point_jacobians(s) for s in SIDES])
         tau, base = inverse_dynamics(self.robot, self._data, terms.q, terms.v, sol.vdot, jac, forces)
         t_id = time.perf_counter()
+        self.servo.set_support_ankles(self.feet_in_contact)
         self.servo.set_reference(readings.joint_position, readings.joint_velocity, sol.vdot[6:], tau)
         d = self.diagnostics
         d.time_s = readings.time_s

@@ -1,16 +1,26 @@
-"""State estimation from sensor readings only: IMU for orientation and angular velocity, IMU and leg
-kinematics fused for the pelvis position and linear velocity (the seed's complementary filter):
+"""State estimation from sensor readings only.
 
-    xd^t = a_v (xd^(t-1) + xdd_IMU dt) + (1 - a_v) xd_kin
-    x^t  = a_x (x^(t-1)  + xd^t dt)    + (1 - a_x) x_kin,        a = (1 - pi f dt) / (1 + pi f dt)
+* Orientation and angular velocity: the IMU, after drift compensation. The IMU's own orientation
+  output drifts in yaw (its filter integrates a biased gyro about the vertical, which gravity cannot
+  correct). A trusted foot does not turn, so its yaw is anchored when it becomes trusted and any later
+  change of its estimated yaw is IMU drift: a yaw correction ``dpsi`` integrates it away
+  (``yaw_correction_rate_per_s``). Gyro and accelerometer biases are learned (slow low-pass of what
+  the sensors read minus what a still robot would read) while both feet are trusted and the robot is
+  still.
+* Pelvis position and linear velocity: the IMU and leg kinematics fused by the seed's complementary
+  filter
 
-with ``x_kin``, ``xd_kin`` from the kinematics of the trusted (loaded, still) feet, each anchored where it
-was when it became trusted. A foot is trusted after ``trust_delay_s`` of carrying at least
-``trust_load_fraction`` of the robot's weight.
+      xd^t = a_v (xd^(t-1) + xdd_IMU dt) + (1 - a_v) xd_kin
+      x^t  = a_x (x^(t-1)  + xd^t dt)    + (1 - a_x) x_kin,        a = (1 - pi f dt) / (1 + pi f dt)
+
+  with ``x_kin``, ``xd_kin`` from the kinematics of the trusted feet, each anchored where it was when it
+  became trusted. A foot is trusted after ``trust_delay_s`` of carrying at least ``trust_load_fraction``
+  of the robot's weight.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,16 +28,9 @@ import pinocchio as pin
 
 from ..robot import GRAVITY, SIDES, SOLE_FRAMES, RobotModel
 from .interfaces import EstimatedState, SensorReadings
+from .sensor_processing import low_pass_alpha
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
-def complementary_alpha(break_frequency_hz: float, dt_s: float) -> float:
-    """Discrete first-order filter coefficient ``(1 - pi f dt) / (1 + pi f dt)`` (bilinear transform)."""
-    if break_frequency_hz < 0 or dt_s <= 0:
-        raise ValueError("break frequency must be >= 0 and dt > 0")
-    k = np.pi * break_frequency_hz * dt_s
-    return (1.0 - k) / (1.0 + k)
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,20 @@ class EstimatorConfig:
     position_break_frequency_hz: float = 11.79
     trust_load_fraction: float = 0.3
     trust_delay_s: float = 0.02
+    yaw_drift_compensation: bool = True
+    yaw_correction_rate_per_s: float = 2.0
+    bias_learning: bool = True
+    bias_break_frequency_hz: float = 0.05  # ~3 s time constant
+    still_joint_velocity_radps: float = 0.05  # "still": every joint slower than this
+    still_angular_velocity_radps: float = 0.02
+
+
+def _yaw(rot: np.ndarray) -> float:
+    return math.atan2(rot[1, 0], rot[0, 0])
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class StateEstimator:
@@ -44,49 +61,61 @@ class StateEstimator:
     def __init__(self, robot: RobotModel, dt_s: float, config: EstimatorConfig = EstimatorConfig()):
         self.robot, self.dt, self.config = robot, dt_s, config
         self._data = robot.model.createData()
-        self._alpha_v = complementary_alpha(config.velocity_break_frequency_hz, dt_s)
-        self._alpha_x = complementary_alpha(config.position_break_frequency_hz, dt_s)
+        self._alpha_v = low_pass_alpha(config.velocity_break_frequency_hz, dt_s)
+        self._alpha_x = low_pass_alpha(config.position_break_frequency_hz, dt_s)
+        self._alpha_bias = low_pass_alpha(config.bias_break_frequency_hz, dt_s)
         self._sole_ids = [robot.frame_ids[SOLE_FRAMES[s]] for s in SIDES]
         self._weight = robot.total_mass * GRAVITY
-        self._q = np.zeros(robot.nq)  # scratch: the base at the origin, IMU orientation, joints
+        self._q = np.zeros(robot.nq)  # scratch: the base at the origin, corrected orientation, joints
         self._v = np.zeros(robot.nv)
         self.reset_called = False
 
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> EstimatedState:
         """Start at rest with both soles on the ground (z = 0) and the pelvis above ``base_xy``."""
-        rel, _, rot = self._feet_relative(readings)
+        self.yaw_correction_rad = 0.0
+        self.gyro_bias = np.zeros(3)
+        self.accelerometer_bias = np.zeros(3)
+        rel, _, rot, foot_yaw = self._feet_relative(readings)
         lowest = min(rel[0][2], rel[1][2])
         self._position = np.array([base_xy[0], base_xy[1], -lowest])
         self._velocity = np.zeros(3)
         self._anchor = [self._position + rel[i] for i in range(2)]
+        self._anchor_yaw = list(foot_yaw)
         self._trusted = [True, True]
         self._loaded_since = [readings.time_s - self.config.trust_delay_s] * 2
         self.reset_called = True
-        return self._state(readings, rot, np.array([self._weight / 2] * 2))
+        return self._state(rot, np.array([self._weight / 2] * 2))
 
     def _feet_relative(self, readings: SensorReadings):
-        """Sole positions and velocities relative to the pelvis origin (world-aligned), and the
-        pelvis rotation, from one kinematics pass with the base at the origin."""
+        """Sole positions, velocities and yaws relative to the pelvis origin (world-aligned, with the yaw
+        correction), and the pelvis rotation, from one kinematics pass with the base at the origin."""
         model, data, q, v = self.robot.model, self._data, self._q, self._v
         quat = readings.imu_orientation_wxyz
-        q[3:6], q[6] = quat[1:4], quat[0]
+        half = 0.5 * self.yaw_correction_rad
+        cz, sz = math.cos(half), math.sin(half)
+        w, x, y, z = quat
+        # Rz(dpsi) * q_imu, stored (x, y, z, w) as Pinocchio wants it
+        q[3:7] = (cz * x - sz * y, cz * y + sz * x, cz * z + sz * w, cz * w - sz * z)
         q[3:7] /= np.linalg.norm(q[3:7])
         q[7:] = readings.joint_position
-        v[3:6] = readings.imu_angular_velocity
+        v[3:6] = readings.imu_angular_velocity - self.gyro_bias
         v[6:] = readings.joint_velocity
         pin.forwardKinematics(model, data, q, v)
-        rel, vel = [], []
+        rel, vel, yaw = [], [], []
         for fid in self._sole_ids:
-            rel.append(pin.updateFramePlacement(model, data, fid).translation.copy())
+            placement = pin.updateFramePlacement(model, data, fid)
+            rel.append(placement.translation.copy())
+            yaw.append(_yaw(placement.rotation))
             vel.append(pin.getFrameVelocity(model, data, fid, LWA).linear)
-        return rel, vel, data.oMi[1].rotation.copy()
+        return rel, vel, data.oMi[1].rotation.copy(), yaw
 
     def update(self, readings: SensorReadings) -> EstimatedState:
         if not self.reset_called:
             raise RuntimeError("StateEstimator.update before reset")
-        rel, vel, rot = self._feet_relative(readings)
+        cfg = self.config
+        rel, vel, rot, foot_yaw = self._feet_relative(readings)
         load = np.maximum(readings.foot_force[:, 2], 0.0)
-        t, cfg = readings.time_s, self.config
+        t = readings.time_s
         threshold = cfg.trust_load_fraction * self._weight
         for i in range(2):
             if load[i] < threshold:
@@ -98,7 +127,18 @@ class StateEstimator:
             if not self._trusted[i] and t - self._loaded_since[i] >= cfg.trust_delay_s - 1e-9:
                 self._trusted[i] = True
                 self._anchor[i] = self._position + rel[i]  # anchor the foot where we believe it is
-        acc_world = rot @ readings.imu_linear_acceleration
+                self._anchor_yaw[i] = foot_yaw[i]
+        if cfg.yaw_drift_compensation:
+            errors = [_wrap(self._anchor_yaw[i] - foot_yaw[i]) for i in range(2) if self._trusted[i]]
+            if errors:
+                self.yaw_correction_rad += cfg.yaw_correction_rate_per_s * self.dt * sum(errors) / len(errors)
+        if cfg.bias_learning and self._trusted[0] and self._trusted[1] and self._is_still(readings):
+            a = self._alpha_bias
+            self.gyro_bias = a * self.gyro_bias + (1 - a) * readings.imu_angular_velocity
+            still_specific_force = rot.T @ np.array([0.0, 0.0, GRAVITY])
+            self.accelerometer_bias = a * self.accelerometer_bias + (1 - a) * (
+                readings.imu_linear_acceleration - still_specific_force)
+        acc_world = rot @ (readings.imu_linear_acceleration - self.accelerometer_bias)
         acc_world[2] -= GRAVITY
         predicted_v = self._velocity + acc_world * self.dt
         w0 = load[0] if self._trusted[0] else 0.0
@@ -112,10 +152,15 @@ class StateEstimator:
         else:  # no trusted foot (flight, or both feet slipping): IMU dead reckoning
             self._velocity = predicted_v
             self._position = self._position + self._velocity * self.dt
-        return self._state(readings, rot, load)
+        return self._state(rot, load)
 
-    def _state(self, readings: SensorReadings, rot: np.ndarray, load: np.ndarray) -> EstimatedState:
-        q = self._q.copy()  # orientation and joints as read in _feet_relative
+    def _is_still(self, readings: SensorReadings) -> bool:
+        cfg = self.config
+        return (np.abs(readings.joint_velocity).max() < cfg.still_joint_velocity_radps
+                and np.abs(readings.imu_angular_velocity - self.gyro_bias).max() < cfg.still_angular_velocity_radps)
+
+    def _state(self, rot: np.ndarray, load: np.ndarray) -> EstimatedState:
+        q = self._q.copy()  # corrected orientation and joints as set in _feet_relative
         q[0:3] = self._position
         v = self._v.copy()
         v[0:3] = rot.T @ self._velocity

@@ -1,14 +1,27 @@
-"""Joint-level servo at the physics rate (1 kHz), between the slower QP ticks.
+"""The seed's hybrid joint servo, at the physics rate (1 kHz), between the slower QP ticks.
 
-The QP gives a feed-forward torque ``tau_ff`` and joint accelerations ``qdd_d``. At each QP tick the
-desired joint state is reset to the measured one and then integrated from ``qdd_d``:
-``qd_d += qdd_d dt``, ``q_d += qd_d dt``; the servo adds ``Kp (q_d - q) + Kd (qd_d - qd)``. This is the
-seed's "velocity from integrating the QP's accelerations", and it is what keeps a 250 Hz QP with held
-torques stable at high task gains (measured on the throwaway prototype, see DESIGN.md).
+    tau_cmd = tau_ref + i_tau,   tau_ref = tau_d + k_ff qd + i_qd + i_q
+    i_tau = k_tau_p (tau_ref - tau) + k_tau_i int(tau_ref - tau) dt        torque PI on the measured torque
+    i_qd  = k_qd (qd_d - qd),  qd_d = int(qdd_d) dt                       velocity P on the integrated QP acceleration
+    i_q   = k_q_p (q_d - q) + k_q_v (qd_d - qd) + k_q_i int(q_d - q) dt   position PID
+
+Per group, as on Atlas: arms torque + position; other joints torque + velocity; support-leg ankles
+torque only (a position or velocity loop there would fight the QP's centre of pressure).
+
+The desired velocity and position are integrated from the QP's accelerations and leak toward the
+measured state (time constants ``velocity_leak_s``, ``position_leak_s``), so they cannot drift away,
+and while stiction holds a joint still they build up and the loop pushes it free. That is the seed's
+answer to stiction; with the leaks short it is also what keeps a 250 Hz QP with held torques stable at
+high task gains (measured on a throwaway prototype, DESIGN.md). The seed wrote this in valve current;
+here the actuators take torque, so the loops add to the feed-forward torque ``tau_d``, and the torque
+loop tracks their sum (on the seed's valves it tracked ``tau_d`` alone; here that would have the torque
+integral undo the velocity and position loops). With ideal actuators the torque loop has nothing to do;
+with a lagging actuator it speeds up the response.
 """
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,38 +29,112 @@ import numpy as np
 from ..robot import JOINT_NAMES
 
 
+class ServoMode(enum.Enum):
+    TORQUE = "torque"
+    TORQUE_VELOCITY = "torque+velocity"
+    TORQUE_POSITION = "torque+position"
+
+
+@dataclass(frozen=True)
+class GroupGains:
+    k_ff_qd: float = 0.0  # N m s/rad, viscous feed-forward (the QP's inverse dynamics already has the damping)
+    k_tau_p: float = 0.0
+    k_tau_i: float = 0.0  # 1/s
+    k_qd: float = 0.0  # N m s/rad
+    k_q_p: float = 0.0  # N m/rad
+    k_q_v: float = 0.0  # N m s/rad
+    k_q_i: float = 0.0  # N m/(rad s)
+
+
 @dataclass(frozen=True)
 class JointServoGains:
-    """Per-group PD gains (N m/rad, N m s/rad); light links get low gains so the explicit loop is stable."""
+    """Gains per joint group; light links get low gains so the explicit 1 kHz loop stays stable."""
 
-    legs_back: tuple[float, float] = (1000.0, 30.0)
-    arms: tuple[float, float] = (300.0, 10.0)
-    wrists_neck: tuple[float, float] = (50.0, 2.0)
+    legs_back: GroupGains = GroupGains(k_tau_p=0.3, k_qd=40.0)
+    arms: GroupGains = GroupGains(k_tau_p=0.3, k_q_p=300.0, k_q_v=10.0, k_q_i=100.0)
+    wrists_neck: GroupGains = GroupGains(k_tau_p=0.3, k_q_p=50.0, k_q_v=2.0, k_q_i=20.0)
+    velocity_leak_s: float = 0.02
+    position_leak_s: float = 0.05
+    integral_limit_nm: float = 20.0  # cap on each integral term's torque (anti-windup)
+    hybrid: bool = True  # False: torque only (tau_d and the torque loop), for comparison
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        kp, kd = np.empty(len(JOINT_NAMES)), np.empty(len(JOINT_NAMES))
+    def per_joint(self) -> dict[str, np.ndarray]:
+        out = {f: np.empty(len(JOINT_NAMES)) for f in GroupGains.__dataclass_fields__}
         for i, name in enumerate(JOINT_NAMES):
-            if name.startswith("neck") or name.endswith(("uwy", "mwx", "lwy")):
-                kp[i], kd[i] = self.wrists_neck
-            elif "_arm_" in name:
-                kp[i], kd[i] = self.arms
-            else:
-                kp[i], kd[i] = self.legs_back
-        return kp, kd
+            group = self.group_of(name)
+            for f in out:
+                out[f][i] = getattr(group, f)
+        return out
+
+    def group_of(self, name: str) -> GroupGains:
+        if name.startswith("neck") or name.endswith(("uwy", "mwx", "lwy")):
+            return self.wrists_neck
+        if "_arm_" in name:
+            return self.arms
+        return self.legs_back
+
+
+def default_modes() -> np.ndarray:
+    return np.array([ServoMode.TORQUE_POSITION if "_arm_" in n or n.startswith("neck") else ServoMode.TORQUE_VELOCITY
+                     for n in JOINT_NAMES])
+
+
+ANKLE_INDICES = {side: np.array([JOINT_NAMES.index(f"{side}_leg_aky"), JOINT_NAMES.index(f"{side}_leg_akx")])
+                 for side in ("l", "r")}
 
 
 class JointServo:
     def __init__(self, gains: JointServoGains = JointServoGains()):
-        self.kp, self.kd = gains.arrays()
+        self.gains = gains
+        g = gains.per_joint()
+        self._k = g
+        self._base_modes = default_modes()
+        self._velocity_mask = np.array([m is ServoMode.TORQUE_VELOCITY for m in self._base_modes])
+        self._position_mask = np.array([m is ServoMode.TORQUE_POSITION for m in self._base_modes])
+        self.reset()
+
+    def reset(self) -> None:
         n = len(JOINT_NAMES)
-        self.q_des, self.qd_des, self.qdd_des, self.tau_ff = (np.zeros(n) for _ in range(4))
+        self.q_des = self.qd_des = self.qdd_des = self.tau_ff = None
+        self._tau_int, self._q_int = np.zeros(n), np.zeros(n)
+        self._torque_only = np.zeros(n, dtype=bool)
+
+    def set_support_ankles(self, feet_in_contact: tuple[bool, bool]) -> None:
+        """Ankles of legs in contact are torque-only; a swing leg's ankle servos like the rest."""
+        mask = np.zeros(len(JOINT_NAMES), dtype=bool)
+        for side, contact in zip(("l", "r"), feet_in_contact):
+            if contact:
+                mask[ANKLE_INDICES[side]] = True
+        self._torque_only = mask
 
     def set_reference(self, q: np.ndarray, qd: np.ndarray, qdd_des: np.ndarray, tau_ff: np.ndarray) -> None:
-        self.q_des, self.qd_des = q.copy(), qd.copy()
+        """A new QP solution. The desired state starts from the measured one the first time only."""
+        if self.q_des is None:
+            self.q_des, self.qd_des = q.copy(), qd.copy()
         self.qdd_des, self.tau_ff = qdd_des.copy(), tau_ff.copy()
 
-    def __call__(self, q: np.ndarray, qd: np.ndarray, dt_s: float) -> np.ndarray:
-        tau = self.tau_ff + self.kp * (self.q_des - q) + self.kd * (self.qd_des - qd)
-        self.qd_des = self.qd_des + self.qdd_des * dt_s
-        self.q_des = self.q_des + self.qd_des * dt_s
-        return tau
+    @property
+    def modes(self) -> np.ndarray:
+        modes = self._base_modes.copy()
+        modes[self._torque_only] = ServoMode.TORQUE
+        return modes
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray, tau_measured: np.ndarray, dt_s: float) -> np.ndarray:
+        if self.tau_ff is None:
+            raise RuntimeError("JointServo called before set_reference")
+        k, g = self._k, self.gains
+        # Integrate the QP's acceleration, leaking toward the measured state.
+        self.qd_des = qd + np.exp(-dt_s / g.velocity_leak_s) * (self.qd_des + self.qdd_des * dt_s - qd)
+        self.q_des = q + np.exp(-dt_s / g.position_leak_s) * (self.q_des + self.qd_des * dt_s - q)
+        torque = self.tau_ff + k["k_ff_qd"] * qd
+        if g.hybrid:
+            vel_err, pos_err = self.qd_des - qd, self.q_des - q
+            velocity_on = self._velocity_mask & ~self._torque_only
+            position_on = self._position_mask & ~self._torque_only
+            self._q_int = np.where(position_on, np.clip(self._q_int + k["k_q_i"] * pos_err * dt_s,
+                                                        -g.integral_limit_nm, g.integral_limit_nm), 0.0)
+            torque = torque + np.where(velocity_on, k["k_qd"] * vel_err, 0.0)
+            torque = torque + np.where(position_on, k["k_q_p"] * pos_err + k["k_q_v"] * vel_err + self._q_int, 0.0)
+        tau_err = torque - tau_measured
+        self._tau_int = np.clip(self._tau_int + k["k_tau_i"] * tau_err * dt_s, -g.integral_limit_nm, g.integral_limit_nm)
+        return torque + k["k_tau_p"] * tau_err + self._tau_int

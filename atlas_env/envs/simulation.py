@@ -12,7 +12,8 @@ import mujoco
 import numpy as np
 
 from ..controller.interfaces import SensorReadings
-from ..robot import NUM_JOINTS, RobotModel, load_mujoco, mj_qvel_to_pin_v, mj_qpos_to_pin_q, pin_q_to_mj_qpos
+from ..robot import NUM_JOINTS, load_mujoco, mj_qvel_to_pin_v, mj_qpos_to_pin_q, pin_q_to_mj_qpos
+from .effects import ActuatorModel, EffectsConfig, ModelSnapshot, PushSchedule, SensorEffects, apply_model_effects
 
 
 @dataclass(frozen=True)
@@ -38,11 +39,20 @@ class Truth:
 
 
 class AtlasSimulation:
-    def __init__(self, physics_dt_s: float = 0.001):
+    """Atlas in MuJoCo with the real-robot effects of ``effects`` (none by default)."""
+
+    def __init__(self, physics_dt_s: float = 0.001, effects: EffectsConfig = EffectsConfig()):
         if not (np.isfinite(physics_dt_s) and 0.0 < physics_dt_s <= 0.002):
             raise ValueError(f"physics_dt_s must be in (0, 0.002], got {physics_dt_s}")
+        if not isinstance(effects, EffectsConfig):
+            raise TypeError("effects must be an EffectsConfig (see atlas_env.envs.effects.parse_effects)")
         self.model = load_mujoco()
         self.model.opt.timestep = physics_dt_s
+        self.effects = effects
+        self._nominal_model = ModelSnapshot.capture(self.model)
+        self.sensor_effects = SensorEffects(effects)
+        self.actuator = ActuatorModel(effects.actuator)
+        self._last_readings: SensorReadings | None = None
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._sensor = {name: (m.sensor(name).adr[0], m.sensor(name).dim[0]) for name in (
@@ -75,19 +85,43 @@ class AtlasSimulation:
     def time(self) -> float:
         return float(self.data.time)
 
-    def reset(self, q: np.ndarray) -> None:
-        """Start at rest at configuration q (Pinocchio convention)."""
+    def reset(self, q: np.ndarray, rng: np.random.Generator | None = None,
+              episode_length_s: float | None = None) -> None:
+        """Start at rest at configuration q (Pinocchio convention). ``rng`` draws the episode's effects
+        (model changes, sensor noise and drift, random pushes over ``episode_length_s``)."""
+        model_rng, sensor_rng, push_rng = (rng if rng is not None else np.random.default_rng(0)).spawn(3)
+        self._nominal_model.restore(self.model)
+        apply_model_effects(self.model, self.effects, model_rng)
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = pin_q_to_mj_qpos(q)
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
-        self.pushes = []
+        self.sensor_effects.reset(sensor_rng)
+        self.actuator.reset()
+        self._last_readings = None
+        self.pushes = ([] if self.effects.pushes is None or episode_length_s is None else
+                       PushSchedule(self.effects.pushes, float(self.model.body_subtreemass[self._root_id]))
+                       .pushes(episode_length_s, push_rng))
 
     def _sensor_value(self, name: str) -> np.ndarray:
         adr, dim = self._sensor[name]
         return self.data.sensordata[adr:adr + dim].copy()
 
     def readings(self) -> SensorReadings:
+        """What the robot's sensors report now; the effects advance once per physics tick, so repeated
+        calls within a tick agree."""
+        t = float(self.data.time)
+        last = self._last_readings
+        if last is not None and last.time_s == t:
+            return last
+        ideal = self.ideal_readings()
+        if not self.sensor_effects.active:
+            return ideal
+        self._last_readings = self.sensor_effects.apply(ideal, 0.0 if last is None else t - last.time_s)
+        return self._last_readings
+
+    def ideal_readings(self) -> SensorReadings:
+        """Perfect sensors (for analysis; the controller gets :meth:`readings`)."""
         d, sd = self.data, self.data.sensordata
         # MuJoCo's force/torque sensor gives what the foot exerts on the ankle; the robot's sensor
         # reads the load the foot carries, so the sign is flipped (+z when standing).
@@ -108,7 +142,7 @@ class AtlasSimulation:
         torque = np.asarray(torque, dtype=float)
         if torque.shape != (NUM_JOINTS,) or not np.isfinite(torque).all():
             raise ValueError("torque command must be 30 finite numbers")
-        self.data.ctrl[:] = torque
+        self.data.ctrl[:] = self.actuator(torque, self.dt)
         self.data.xfrc_applied[:] = 0.0
         t = self.data.time
         for push in self.pushes:

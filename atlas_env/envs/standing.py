@@ -6,7 +6,7 @@ Used by ``atlas-env stand``, the tests and the benchmarks. Ground truth is used 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
@@ -15,6 +15,7 @@ from ..controller.balance import CONTROLLED_FRAMES, POINT_FRAMES, ChestRotationG
 from ..controller.dynamics import compute_terms
 from ..controller.controller import AtlasController, ControllerConfig
 from ..robot import RobotModel, load_robot_model
+from .effects import EffectsConfig, matching_sensor_processing, parse_effects
 from .simulation import AtlasSimulation, Push, Truth
 
 # The seed's three whole-body tasks, as goals for a robot standing at the origin in the nominal posture.
@@ -61,6 +62,10 @@ class RunLog:
     qp_solved: list = field(default_factory=list)
     task_error_m: list = field(default_factory=list)
     task_error_rad: list = field(default_factory=list)
+    pelvis: list = field(default_factory=list)  # truth
+    pelvis_est: list = field(default_factory=list)
+    yaw: list = field(default_factory=list)  # truth
+    yaw_est: list = field(default_factory=list)
 
     def finish(self) -> "RunLog":
         for k, v in vars(self).items():
@@ -72,6 +77,7 @@ class RunLog:
 class StandResult:
     fell: bool
     seconds: float
+    effects: tuple[str, ...]
     com_xy_max_dev_m: float  # after the first second
     com_xy_final_dev_m: float
     task: str | None
@@ -80,11 +86,12 @@ class StandResult:
     task_converged_s: float | None  # first time within 2 cm / 0.05 rad and staying there
     qp_rate_hz: float
     realtime_factor: float
+    yaw_error_max_rad: float  # |estimated - true pelvis yaw|, largest over the run
     log: RunLog
 
     def metrics(self) -> dict:
-        keys = ("fell", "seconds", "com_xy_max_dev_m", "com_xy_final_dev_m", "task", "task_error_m",
-                "task_error_rad", "task_converged_s", "qp_rate_hz", "realtime_factor")
+        keys = ("fell", "seconds", "effects", "com_xy_max_dev_m", "com_xy_final_dev_m", "task", "task_error_m",
+                "task_error_rad", "task_converged_s", "yaw_error_max_rad", "qp_rate_hz", "realtime_factor")
         return {k: getattr(self, k) for k in keys}
 
 
@@ -101,19 +108,17 @@ def parse_push(text: str, start_s: float) -> Push:
 
 def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Push, ...] = (),
                  qp_rate_hz: float = 250.0, robot: RobotModel | None = None,
-                 frame_callback=None, frame_rate_hz: float = 30.0, progress=None) -> StandResult:
+                 frame_callback=None, frame_rate_hz: float = 30.0, progress=None,
+                 effects: EffectsConfig | str | None = None, seed: int = 0,
+                 config: ControllerConfig | None = None) -> StandResult:
     """Stand for ``seconds``; optionally run a whole-body task (started at t = 0.5 s) and pushes."""
     import time
 
     if not (np.isfinite(seconds) and seconds > 0):
         raise ValueError(f"seconds must be positive, got {seconds}")
     goal = task_goal(task) if task is not None else None
-    robot = robot or load_robot_model()
-    sim = AtlasSimulation()
-    controller = AtlasController(robot, ControllerConfig(qp_rate_hz=qp_rate_hz, physics_dt_s=sim.dt))
-    sim.reset(robot.q_nominal)
-    sim.pushes = list(pushes)
-    controller.reset(sim.readings(), base_xy=robot.q_nominal[:2])
+    robot, sim, controller = make_run(effects, seed, qp_rate_hz, robot, config, episode_length_s=seconds)
+    sim.pushes = sim.pushes + list(pushes)
     com_set = controller.balance.com_setpoint_xy.copy()
     truth_data = robot.model.createData()
     log = RunLog()
@@ -153,14 +158,15 @@ def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Pu
         if first_ok_index < len(ok):
             converged = float(log.time_s[first_ok_index] - 0.5)
     return StandResult(
-        fell=fell, seconds=float(log.time_s[-1]) if len(log.time_s) else 0.0,
+        fell=fell, seconds=float(log.time_s[-1]) if len(log.time_s) else 0.0, effects=sim.effects.enabled,
         com_xy_max_dev_m=float(after_1s.max()) if len(after_1s) else float("nan"),
         com_xy_final_dev_m=float(dev[-1]),
         task=task,
         task_error_m=float(log.task_error_m[-1]) if goal is not None else None,
         task_error_rad=float(log.task_error_rad[-1]) if goal is not None else None,
         task_converged_s=converged, qp_rate_hz=qp_rate_hz,
-        realtime_factor=float(len(log.time_s) and (k + 1) * sim.dt / wall), log=log,
+        realtime_factor=float(len(log.time_s) and (k + 1) * sim.dt / wall),
+        yaw_error_max_rad=float(np.abs(wrapped(log.yaw_est - log.yaw)).max()), log=log,
     )
 
 
@@ -174,7 +180,38 @@ def record_tick(log: RunLog, sim: AtlasSimulation, controller: AtlasController, 
     for name in ("icp", "icp_des", "cmp_des", "cop", "rho_min", "newton_euler_residual",
                  "base_residual", "torque_ratio_max", "qp_solved"):
         getattr(log, name).append(getattr(d, name))
+    est = controller.state.q
+    log.pelvis.append(truth.q[:3].copy())
+    log.pelvis_est.append(est[:3].copy())
+    log.yaw.append(yaw_of_quat_xyzw(truth.q[3:7]))
+    log.yaw_est.append(yaw_of_quat_xyzw(est[3:7]))
     return truth
+
+
+def yaw_of_quat_xyzw(quat: np.ndarray) -> float:
+    x, y, z, w = quat
+    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
+def wrapped(angle: np.ndarray) -> np.ndarray:
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def make_run(effects: "EffectsConfig | str | None", seed: int, qp_rate_hz: float, robot: RobotModel | None,
+             config: ControllerConfig | None = None, episode_length_s: float | None = None):
+    """A simulation with ``effects`` and a controller configured for that robot, both reset."""
+    if isinstance(effects, str):
+        effects = parse_effects(effects)
+    effects = effects or EffectsConfig()
+    robot = robot or load_robot_model()
+    sim = AtlasSimulation(effects=effects)
+    base = config or ControllerConfig()
+    processing = matching_sensor_processing(effects)
+    controller = AtlasController(robot, replace(base, qp_rate_hz=qp_rate_hz, physics_dt_s=sim.dt,
+                                                sensor_processing=processing))
+    sim.reset(robot.q_nominal, rng=np.random.default_rng(seed), episode_length_s=episode_length_s)
+    controller.reset(sim.readings(), base_xy=robot.q_nominal[:2])
+    return robot, sim, controller
 
 
 def _task_error(controller: AtlasController, goal, truth, truth_data) -> tuple[float, float]:

@@ -7,17 +7,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..controller.controller import AtlasController, ControllerConfig
+from ..controller.controller import ControllerConfig
 from ..controller.footsteps import Footstep, FootstepLimits, footsteps_from_velocity, load_footsteps_file
-from ..robot import SIDES, RobotModel, load_robot_model
-from .simulation import AtlasSimulation, Push
-from .standing import RunLog, record_tick
+from ..robot import SIDES, RobotModel
+from .simulation import Push
+from .effects import EffectsConfig, PushSchedule
+from .standing import RunLog, make_run, record_tick
 
 
 @dataclass(frozen=True)
 class WalkResult:
     fell: bool
     seconds: float
+    effects: tuple[str, ...]
     steps_planned: int
     steps_taken: int
     distance_m: float  # horizontal distance of the pelvis from start to end (truth)
@@ -29,13 +31,16 @@ class WalkResult:
     touchdowns: dict
     step_adjustments: int
     qp_rate_hz: float
+    estimator_drift_horizontal_m_per_step: float  # growth of |estimated - true pelvis| over the walk, per step
+    estimator_drift_vertical_m_per_step: float
     log: RunLog
     footprints: list
 
     def metrics(self) -> dict:
-        keys = ("fell", "seconds", "steps_planned", "steps_taken", "distance_m", "icp_error_rms_m",
+        keys = ("fell", "seconds", "effects", "steps_planned", "steps_taken", "distance_m", "icp_error_rms_m",
                 "realtime_factor", "ended_standing", "final_foot_error_m", "final_yaw_rad", "touchdowns",
-                "step_adjustments", "qp_rate_hz")
+                "step_adjustments", "estimator_drift_horizontal_m_per_step", "estimator_drift_vertical_m_per_step",
+                "qp_rate_hz")
         return {k: getattr(self, k) for k in keys}
 
 
@@ -50,16 +55,10 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
                 footsteps_file: str | None = None, footsteps: list[Footstep] | None = None,
                 pushes: tuple[Push, ...] = (), qp_rate_hz: float = 250.0, robot: RobotModel | None = None,
                 settle_s: float = 0.5, after_s: float = 1.5, frame_callback=None, frame_rate_hz: float = 30.0,
-                progress=None, config: ControllerConfig | None = None) -> WalkResult:
+                progress=None, config: ControllerConfig | None = None,
+                effects: EffectsConfig | str | None = None, seed: int = 0) -> WalkResult:
     """Stand ``settle_s``, walk the plan, then stand ``after_s`` more."""
-    robot = robot or load_robot_model()
-    sim = AtlasSimulation()
-    config = config or ControllerConfig()
-    controller = AtlasController(robot, ControllerConfig(**{**vars(config), "qp_rate_hz": qp_rate_hz,
-                                                            "physics_dt_s": sim.dt}))
-    sim.reset(robot.q_nominal)
-    sim.pushes = list(pushes)
-    controller.reset(sim.readings(), base_xy=robot.q_nominal[:2])
+    robot, sim, controller = make_run(effects, seed, qp_rate_hz, robot, config)
     feet = controller.walking.feet_from_terms(controller.terms)
     if footsteps is None:
         if footsteps_file is not None:
@@ -73,6 +72,9 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
     knobs = controller.walking.knobs
     step_time = knobs.swing_duration_s + knobs.transfer_duration_s
     budget_s = settle_s + len(footsteps) * (step_time + 0.3) + knobs.transfer_duration_s + after_s
+    if sim.effects.pushes is not None:
+        sim.pushes = PushSchedule(sim.effects.pushes, robot.total_mass).pushes(budget_s, np.random.default_rng(seed + 1))
+    sim.pushes = sim.pushes + list(pushes)
     truth_data = robot.model.createData()
     log = RunLog()
     n_steps = int(round(budget_s / sim.dt))
@@ -120,13 +122,19 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
     kinds = {}
     for _, kind, _ in w.touchdowns:
         kinds[kind] = kinds.get(kind, 0) + 1
+    err = log.pelvis_est - log.pelvis
+    started_at = int(np.searchsorted(log.time_s, settle_s))
+    n = max(w.steps_taken, 1)
+    drift_h = float(max(np.linalg.norm(err[-1, :2]) - np.linalg.norm(err[started_at, :2]), 0.0) / n)
+    drift_v = float(max(abs(err[-1, 2]) - abs(err[started_at, 2]), 0.0) / n)
     return WalkResult(
-        fell=fell, seconds=float(sim_time), steps_planned=len(footsteps), steps_taken=w.steps_taken,
+        fell=fell, seconds=float(sim_time), effects=sim.effects.enabled, steps_planned=len(footsteps), steps_taken=w.steps_taken,
         distance_m=float(np.linalg.norm(truth.q[:2] - start_pelvis)),
         icp_error_rms_m=float(np.sqrt(np.mean(np.square(icp_err)))) if icp_err else float("nan"),
         realtime_factor=float(sim_time / wall), ended_standing=(not fell and finished_at is not None),
         final_foot_error_m=float(foot_err), final_yaw_rad=float(_yaw_of_pelvis(truth.q)),
-        touchdowns=kinds, step_adjustments=len(w.step_adjustments), qp_rate_hz=qp_rate_hz, log=log,
+        touchdowns=kinds, step_adjustments=len(w.step_adjustments), qp_rate_hz=qp_rate_hz,
+        estimator_drift_horizontal_m_per_step=drift_h, estimator_drift_vertical_m_per_step=drift_v, log=log,
         footprints=[f.to_dict() for f in w.footprints],
     )
 
