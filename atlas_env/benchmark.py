@@ -68,3 +68,153 @@ def controller_tick_benchmark(seconds: float = 3.0, qp_rate_hz: float = 1000.0) 
     median = {s: 1e3 * float(np.median(samples[s])) for s in STAGES}
     p95 = {s: 1e3 * float(np.percentile(samples[s], 95)) for s in STAGES}
     return TickReport(qp_rate_hz, len(samples["total"]), median, p95, 1e3 * float(np.median(bare)))
+
+
+# ---------------------------------------------------------------------------------------------------
+# Real-time factor: controller-only walking vs bare MuJoCo stepping, same model, same run
+# ---------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class RealtimeReport:
+    qp_rate_hz: float
+    simulated_s: float
+    realtime_factor: float  # simulated seconds per wall second, controller + simulation
+    bare_mujoco_realtime_factor: float  # from the time spent in mj_step alone during the same run
+    fell: bool
+
+    def line(self) -> str:
+        return (f"QP {self.qp_rate_hz:6g} Hz: {self.realtime_factor:6.2f}x real time "
+                f"(bare MuJoCo stepping {self.bare_mujoco_realtime_factor:6.1f}x; ratio "
+                f"{self.realtime_factor / self.bare_mujoco_realtime_factor:.3f}){'  FELL' if self.fell else ''}")
+
+
+def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4) -> RealtimeReport:
+    import time
+
+    import mujoco
+
+    from .envs.standing import make_run
+    from .envs.walk import plan_from_command
+
+    robot, sim, controller = make_run(None, 0, qp_rate_hz, None)
+    feet = controller.walking.feet_from_terms(controller.terms)
+    controller.walk(plan_from_command(speed_mps, 0.0, 0.0, steps, feet["l"].position, feet["r"].position))
+    n = int(round((steps + 1) * 0.85 / sim.dt))
+    step_time = 0.0
+    wall0 = time.perf_counter()
+    for _ in range(n):
+        torque = controller.tick(sim.readings()).torque
+        sim.data.ctrl[:] = torque
+        t0 = time.perf_counter()
+        mujoco.mj_step(sim.model, sim.data)
+        step_time += time.perf_counter() - t0
+    wall = time.perf_counter() - wall0
+    fell = bool(sim.truth().com[2] < 0.6)
+    simulated = n * sim.dt
+    return RealtimeReport(qp_rate_hz, simulated, simulated / wall, simulated / step_time, fell)
+
+
+# ---------------------------------------------------------------------------------------------------
+# Largest push survived (bisection on the force of a 0.1 s push on the pelvis)
+# ---------------------------------------------------------------------------------------------------
+
+def largest_push(survives, low_n: float = 0.0, high_n: float = 2000.0, tolerance_n: float = 25.0) -> float:
+    """Largest force for which ``survives(force)`` holds, by bisection (assumes monotone)."""
+    if not survives(low_n):
+        return float("nan")
+    while high_n - low_n > tolerance_n:
+        mid = 0.5 * (low_n + high_n)
+        if survives(mid):
+            low_n = mid
+        else:
+            high_n = mid
+    return low_n
+
+
+def standing_push_survived(direction_xy: tuple[float, float], force_n: float) -> bool:
+    from .envs.simulation import Push
+    from .envs.standing import run_standing
+
+    push = Push((direction_xy[0] * force_n, direction_xy[1] * force_n, 0.0), 1.0, 0.1)
+    return not run_standing(seconds=4.0, pushes=(push,)).fell
+
+
+def walking_push_survived(direction_y: float, force_n: float, step_adjustment: bool = True) -> bool:
+    """A sideways push at mid-swing of the 5th step while walking at 0.4 m/s (8 steps)."""
+    from dataclasses import replace
+
+    from .controller.controller import ControllerConfig
+    from .controller.walking import WalkingConfig
+    from .envs.simulation import Push
+    from .envs.walk import run_walking
+
+    config = ControllerConfig(walking=replace(WalkingConfig(), step_adjust_threshold_m=(
+        WalkingConfig().step_adjust_threshold_m if step_adjustment else np.inf)))
+    t_push = 0.5 + 0.25 + 4 * 0.85 + 0.3
+    push = Push((0.0, direction_y * force_n, 0.0), t_push, 0.1)
+    return not run_walking(speed_mps=0.4, steps=8, pushes=(push,), config=config).fell
+
+
+# ---------------------------------------------------------------------------------------------------
+# Real-robot effects: estimator drift, yaw drift, stiction
+# ---------------------------------------------------------------------------------------------------
+
+def estimator_drift(seed: int, steps: int = 20, effects: str = "default") -> dict:
+    from .envs.walk import run_walking
+
+    r = run_walking(speed_mps=0.4, steps=steps, effects=effects, seed=seed)
+    return {"seed": seed, "fell": r.fell, "steps_taken": r.steps_taken,
+            "horizontal_m_per_step": r.estimator_drift_horizontal_m_per_step,
+            "vertical_m_per_step": r.estimator_drift_vertical_m_per_step, "icp_error_rms_m": r.icp_error_rms_m}
+
+
+def yaw_drift(seconds: float, compensation: bool, seed: int = 0) -> dict:
+    from dataclasses import replace
+
+    from .controller.controller import ControllerConfig
+    from .controller.estimation import EstimatorConfig
+    from .envs.standing import run_standing, wrapped
+
+    config = ControllerConfig(estimator=replace(EstimatorConfig(), yaw_drift_compensation=compensation))
+    r = run_standing(seconds=seconds, effects="imu", seed=seed, config=config)
+    err = np.abs(wrapped(r.log.yaw_est - r.log.yaw))
+    return {"compensation": compensation, "fell": r.fell, "yaw_error_max_rad": float(err.max()),
+            "yaw_error_final_rad": float(err[-1]), "seconds": r.seconds, "log_time_s": r.log.time_s,
+            "log_yaw_error_rad": wrapped(r.log.yaw_est - r.log.yaw)}
+
+
+def stiction_tracking(hybrid: bool, task: str = "chest", effects: str = "stiction") -> dict:
+    """Joint tracking under stiction: RMS of (minimum-jerk reference - joint angle) over the task's motion,
+    for the joints the task moves in joint space (chest: the back; scratch-head: the right arm)."""
+    from dataclasses import replace
+
+    from .controller.controller import ControllerConfig
+    from .controller.joint_servo import JointServoGains
+    from .controller.trajectories import minimum_jerk
+    from .envs.standing import make_run, task_goal
+
+    config = ControllerConfig(servo=replace(JointServoGains(), hybrid=hybrid))
+    robot, sim, controller = make_run(effects, 0, 250.0, None, config)
+    goal = task_goal(task)
+    errors = []
+    start_s, seconds = 0.5, 3.0
+    for k in range(int(round((start_s + seconds) / sim.dt))):
+        t = k * sim.dt
+        if abs(t - start_s) < 1e-9:
+            controller.set_goal(goal)
+            if task == "chest":
+                active = controller.balance.chest_goal
+                idx, q0, q1, duration = controller.balance._back_idx, active.start, active.target, goal.duration_s
+            else:
+                active = controller.balance.hand_goals[goal.side]
+                idx = controller.balance._posture_idx[active.posture_slots]
+                q0, q1, duration = active.posture_start, active.posture_ref, goal.duration_s
+        readings = sim.readings()
+        torque = controller.tick(readings).torque
+        if t >= start_s:
+            ref, _, _ = minimum_jerk(q0, q1, duration, t - start_s)
+            errors.append(ref - sim.ideal_readings().joint_position[idx])
+        sim.step(torque)
+    errors = np.asarray(errors)
+    return {"hybrid": hybrid, "task": task, "tracking_rms_rad": float(np.sqrt(np.mean(errors ** 2))),
+            "final_error_rad": float(np.abs(errors[-1]).max()), "fell": bool(sim.truth().com[2] < 0.6)}

@@ -89,11 +89,64 @@ def cmd_walk(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from .benchmark import controller_tick_benchmark
+    import numpy as np
 
-    report = controller_tick_benchmark(seconds=args.seconds, qp_rate_hz=args.qp_rate_hz)
-    print(report.table())
-    _write_json(args.json, report.as_dict())
+    from . import benchmark as b
+
+    if args.seconds is None:
+        args.seconds = 60.0 if args.which == "yaw" else 3.0
+
+    payload: dict = {}
+    if args.which == "tick":
+        for rate in args.qp_rate_hz or [1000.0, 250.0]:
+            report = b.controller_tick_benchmark(seconds=args.seconds, qp_rate_hz=rate)
+            print(report.table())
+            payload[f"{rate:g}"] = report.as_dict()
+        first = next(iter(payload.values()))
+        payload["tick_total_median_ms"] = first["tick_total_median_ms"]
+    elif args.which == "realtime":
+        for rate in args.qp_rate_hz or [250.0, 1000.0]:
+            report = b.realtime_benchmark(rate)
+            print(report.line())
+            payload[f"{rate:g}"] = vars(report)
+    elif args.which == "push":
+        directions = {"forward": (1, 0), "backward": (-1, 0), "left": (0, 1), "right": (0, -1)}
+        for name, d in directions.items():
+            force = b.largest_push(lambda f, d=d: b.standing_push_survived(d, f))
+            print(f"standing, no stepping, {name:8s}: survives {force:6.0f} N x 0.1 s")
+            payload[f"standing_{name}_n"] = force
+        for name, dy in (("left", 1.0), ("right", -1.0)):
+            for adjust in (False, True):
+                force = b.largest_push(lambda f, dy=dy, a=adjust: b.walking_push_survived(dy, f, a), high_n=1500.0)
+                label = "with step adjustment" if adjust else "seed (no adjustment)"
+                print(f"walking 0.4 m/s, mid-swing, {name:5s}, {label}: survives {force:6.0f} N x 0.1 s")
+                payload[f"walking_{name}_{'adjusted' if adjust else 'seed'}_n"] = force
+    elif args.which == "drift":
+        rows = [b.estimator_drift(seed) for seed in range(args.seeds)]
+        for r in rows:
+            print(f"seed {r['seed']}: {r['steps_taken']} steps, drift {100 * r['horizontal_m_per_step']:.3f} cm/step "
+                  f"horizontal, {100 * r['vertical_m_per_step']:.3f} cm/step vertical, fell={r['fell']}")
+        h = float(np.median([r["horizontal_m_per_step"] for r in rows]))
+        v = float(np.median([r["vertical_m_per_step"] for r in rows]))
+        print(f"median: {100 * h:.3f} cm/step horizontal (seed talk: ~2.54), {100 * v:.3f} cm/step vertical (~0.51)")
+        payload = {"runs": rows, "horizontal_m_per_step_median": h, "vertical_m_per_step_median": v}
+    elif args.which == "yaw":
+        runs = [b.yaw_drift(args.seconds, comp, seed) for seed in range(args.seeds) for comp in (True, False)]
+        for r in runs:
+            print(f"standing {r['seconds']:.0f} s, IMU drifting, compensation {'on ' if r['compensation'] else 'off'}: "
+                  f"yaw error max {r['yaw_error_max_rad']:.4f} rad, final {r['yaw_error_final_rad']:.4f} rad")
+        if args.plot:
+            from .plotting import plot_yaw_drift
+
+            print(f"plot: {plot_yaw_drift(runs, args.plot)}")
+        payload = {"runs": [{k: v for k, v in r.items() if not k.startswith("log_")} for r in runs]}
+    elif args.which == "stiction":
+        rows = [b.stiction_tracking(h, task) for task in ("chest", "scratch-head") for h in (True, False)]
+        for r in rows:
+            print(f"{r['task']:13s} {'hybrid servo' if r['hybrid'] else 'torque only ':12s}: joint tracking RMS "
+                  f"{r['tracking_rms_rad']:.4f} rad, final error {r['final_error_rad']:.4f} rad")
+        payload = {"runs": rows}
+    _write_json(args.json, payload)
     return 0
 
 
@@ -141,9 +194,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_effects(walk)
     walk.set_defaults(func=cmd_walk)
 
-    bench = sub.add_parser("bench", help="controller tick timing breakdown")
-    bench.add_argument("--seconds", type=float, default=3.0, help="simulated standing time to sample")
-    bench.add_argument("--qp-rate-hz", type=float, default=1000.0)
+    bench = sub.add_parser("bench", help="benchmarks: tick timing (default), realtime, push, drift, yaw, stiction")
+    bench.add_argument("which", nargs="?", default="tick",
+                       choices=("tick", "realtime", "push", "drift", "yaw", "stiction"))
+    bench.add_argument("--seconds", type=float, default=None,
+                       help="tick: simulated standing time to sample (3); yaw: standing time (60)")
+    bench.add_argument("--qp-rate-hz", type=float, action="append", help="tick, realtime: repeatable")
+    bench.add_argument("--seeds", type=int, default=3, help="drift, yaw: number of seeds")
+    bench.add_argument("--plot", metavar="PATH", help="yaw: the yaw error over time (PNG)")
     bench.add_argument("--json", metavar="PATH")
     bench.set_defaults(func=cmd_bench)
     return parser

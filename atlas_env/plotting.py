@@ -99,3 +99,28 @@ def plot_walking(log, footprints: list[dict], path: Path | str, title: str = "Wa
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_yaw_drift(runs: list[dict], path: Path | str) -> Path:
+    """Estimated minus true pelvis yaw while standing with a drifting IMU, with and without compensation."""
+    plt = _pyplot()
+    path = Path(path)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for r in runs:
+        style = "-" if r["compensation"] else "--"
+        label = f"compensation {'on' if r['compensation'] else 'off'}"
+        ax.plot(r["log_time_s"], r["log_yaw_error_rad"], style, lw=1, label=label)
+    ax.axhline(0.02, color="k", lw=0.6, ls=":")
+    ax.axhline(-0.02, color="k", lw=0.6, ls=":")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("yaw error (rad)")
+    ax.grid(alpha=0.3)
+    handles, labels = ax.get_legend_handles_labels()
+    unique = dict(zip(labels, handles))
+    ax.legend(unique.values(), unique.keys(), fontsize=8)
+    ax.set_title("Estimated pelvis yaw error, standing, IMU gyro bias drifting (limit 0.02 rad dotted)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -62,8 +62,7 @@ class AtlasSimulation:
             adr, dim = self._sensor[name]
             return np.arange(adr, adr + dim)
 
-        self._quat_index, self._gyro_index, self._acc_index = (
-            index("imu_orientation"), index("imu_gyro"), index("imu_accelerometer"))
+        self._acc_index = index("imu_accelerometer")
         self._ft_index = np.concatenate([index(n) for n in ("l_ankle_force", "l_ankle_torque",
                                                             "r_ankle_force", "r_ankle_torque")])
         self._jnt_qpos = np.array([m.joint(i).qposadr[0] for i in range(1, m.njnt)])
@@ -121,7 +120,14 @@ class AtlasSimulation:
         return self._last_readings
 
     def ideal_readings(self) -> SensorReadings:
-        """Perfect sensors (for analysis; the controller gets :meth:`readings`)."""
+        """Perfect sensors (for analysis; the controller gets :meth:`readings`).
+
+        After ``mj_step`` MuJoCo's sensor values are those of the state before the step. The encoders and
+        the IMU's orientation and rate are read from the current state instead (the IMU site sits at the
+        pelvis origin, axes aligned, so they are the free joint's); the accelerometer and the ankle
+        force-torque sensors keep MuJoCo's values: the acceleration and contact forces of the step just
+        taken, which is what a 1 kHz robot reads too.
+        """
         d, sd = self.data, self.data.sensordata
         # MuJoCo's force/torque sensor gives what the foot exerts on the ankle; the robot's sensor
         # reads the load the foot carries, so the sign is flipped (+z when standing).
@@ -131,8 +137,8 @@ class AtlasSimulation:
             joint_position=d.qpos[self._jnt_qpos],
             joint_velocity=d.qvel[self._jnt_dof],
             joint_torque=d.actuator_force.copy(),
-            imu_orientation_wxyz=sd[self._quat_index],
-            imu_angular_velocity=sd[self._gyro_index],
+            imu_orientation_wxyz=d.qpos[3:7].copy(),
+            imu_angular_velocity=d.qvel[3:6].copy(),
             imu_linear_acceleration=sd[self._acc_index],
             foot_force=ft[0::2],
             foot_torque=ft[1::2],

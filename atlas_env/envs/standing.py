@@ -207,8 +207,11 @@ def make_run(effects: "EffectsConfig | str | None", seed: int, qp_rate_hz: float
     sim = AtlasSimulation(effects=effects)
     base = config or ControllerConfig()
     processing = matching_sensor_processing(effects)
+    estimator = base.estimator
+    if effects.imu is None:  # an ideal IMU has no drift or bias to learn: the estimate can equal the truth
+        estimator = replace(estimator, yaw_drift_compensation=False, bias_learning=False)
     controller = AtlasController(robot, replace(base, qp_rate_hz=qp_rate_hz, physics_dt_s=sim.dt,
-                                                sensor_processing=processing))
+                                                sensor_processing=processing, estimator=estimator))
     sim.reset(robot.q_nominal, rng=np.random.default_rng(seed), episode_length_s=episode_length_s)
     controller.reset(sim.readings(), base_xy=robot.q_nominal[:2])
     return robot, sim, controller

@@ -1,0 +1,36 @@
+"""Smoke tests of the benchmarks (the figures themselves come from `atlas-env bench`, not from tests)."""
+
+from __future__ import annotations
+
+import json
+
+from atlas_env import benchmark as b
+from atlas_env.cli import main
+
+
+def test_tick_benchmark_json(tmp_path):
+    out = tmp_path / "tick.json"
+    assert main(["bench", "--seconds", "0.3", "--qp-rate-hz", "1000", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["tick_total_median_ms"] > 0
+    for stage in b.STAGES:
+        assert data["1000"][f"tick_{stage}_median_ms"] >= 0
+        assert data["1000"][f"tick_{stage}_p95_ms"] >= data["1000"][f"tick_{stage}_median_ms"]
+
+
+def test_realtime_benchmark_runs():
+    report = b.realtime_benchmark(250.0, steps=1)
+    assert not report.fell
+    assert report.realtime_factor > 0 and report.bare_mujoco_realtime_factor > report.realtime_factor
+    assert "real time" in report.line()
+
+
+def test_largest_push_bisection():
+    assert b.largest_push(lambda f: f <= 300.0, high_n=1000.0, tolerance_n=10.0) == pytest_approx(300.0, 10.0)
+    assert b.largest_push(lambda f: False) != b.largest_push(lambda f: False)  # nan: never survives
+
+
+def pytest_approx(value, tol):
+    import pytest
+
+    return pytest.approx(value, abs=tol)

@@ -1,0 +1,139 @@
+"""Real-robot effects and the controller's answers: estimator, drift compensation, hybrid servo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from atlas_env.benchmark import stiction_tracking, yaw_drift
+from atlas_env.cli import main
+from atlas_env.controller.estimation import StateEstimator
+from atlas_env.controller.interfaces import SensorReadings
+from atlas_env.controller.joint_servo import JointServo, JointServoGains, ServoMode
+from atlas_env.envs.standing import make_run, run_standing, wrapped, yaw_of_quat_xyzw
+from atlas_env.envs.walk import run_walking
+from atlas_env.robot import GRAVITY
+
+
+def test_with_every_effect_off_the_estimate_equals_the_truth():
+    """Orientation, angular velocity and joint states equal the simulator's to rounding. The fused pelvis
+    position and velocity come from leg kinematics off feet that MuJoCo's soft contact lets sink and
+    creep by about a millimetre, so they agree to that (not to rounding)."""
+    robot, sim, ctrl = make_run("none", 0, 250.0, None)
+    feet = ctrl.walking.feet_from_terms(ctrl.terms)
+    from atlas_env.envs.walk import plan_from_command
+
+    ctrl.walk(plan_from_command(0.4, 0.0, 0.0, 3, feet["l"].position, feet["r"].position))
+    worst = np.zeros(5)
+    for k in range(3000):
+        torque = ctrl.tick(sim.readings()).torque
+        if k % 10 == 0:
+            truth, est = sim.truth(), ctrl.state
+            rot_err = np.abs(np.abs(est.q[3:7] @ truth.q[3:7]) - 1.0)
+            worst = np.maximum(worst, [rot_err, np.abs(est.v[3:6] - truth.v[3:6]).max(),
+                                       np.abs(est.q[7:] - truth.q[7:]).max(),
+                                       np.linalg.norm(est.q[:3] - truth.q[:3]),
+                                       np.linalg.norm(est.v[:3] - truth.v[:3])])
+        sim.step(torque)
+    assert worst[0] < 1e-12 and worst[1] < 1e-9 and worst[2] < 1e-12
+    assert worst[3] < 3e-3 and worst[4] < 0.02
+
+
+def test_estimator_dead_reckons_with_the_imu_when_no_foot_is_trusted(robot):
+    """Both feet unloaded: v^t = v^(t-1) + (R a_imu - g) dt, the seed's filter with no kinematic term."""
+    est = StateEstimator(robot, 0.001)
+    n = robot.model.nv - 6
+    quat = np.array([1.0, 0.0, 0.0, 0.0])
+    loaded = SensorReadings(0.0, robot.q_nominal[7:], np.zeros(n), np.zeros(n), quat, np.zeros(3),
+                            np.array([0.0, 0.0, GRAVITY]), np.array([[0, 0, 900.0]] * 2), np.zeros((2, 3)))
+    est.reset(loaded)
+    acc = np.array([0.3, -0.2, GRAVITY + 0.5])  # specific force: 0.3, -0.2, 0.5 m/s^2 of acceleration
+    flying = SensorReadings(**{**vars(loaded), "imu_linear_acceleration": acc, "foot_force": np.zeros((2, 3))})
+    v = np.zeros(3)
+    for k in range(1, 11):
+        state = est.update(SensorReadings(**{**vars(flying), "time_s": k * 0.001}))
+        v = v + np.array([0.3, -0.2, 0.5]) * 0.001
+    assert state.foot_trusted == (False, False)
+    assert np.allclose(state.v[:3], v, atol=1e-12)
+
+
+def test_stands_30_s_with_default_effects():
+    r = run_standing(seconds=30.0, effects="default", seed=1)
+    assert not r.fell
+    assert r.com_xy_max_dev_m < 0.02
+    assert r.yaw_error_max_rad < 0.02
+
+
+def test_walks_20_steps_with_default_effects_and_small_estimator_drift():
+    r = run_walking(speed_mps=0.4, steps=20, effects="default", seed=2)
+    assert not r.fell and r.ended_standing and r.steps_taken >= 20
+    assert r.estimator_drift_horizontal_m_per_step <= 0.0254
+    assert r.estimator_drift_vertical_m_per_step <= 0.005
+
+
+def test_yaw_drift_is_compensated_while_standing_60_s():
+    with_comp = yaw_drift(60.0, compensation=True, seed=3)
+    assert not with_comp["fell"] and with_comp["seconds"] > 59.9
+    assert with_comp["yaw_error_max_rad"] < 0.02
+
+
+def test_hybrid_servo_tracks_better_than_torque_only_under_stiction():
+    for task in ("chest", "scratch-head"):
+        hybrid = stiction_tracking(True, task)
+        torque_only = stiction_tracking(False, task)
+        assert not hybrid["fell"] and not torque_only["fell"]
+        assert hybrid["tracking_rms_rad"] < torque_only["tracking_rms_rad"]
+
+
+def test_servo_modes_per_group_and_support_ankles():
+    servo = JointServo(JointServoGains())
+    modes = servo.modes
+    from atlas_env.robot import JOINT_NAMES
+
+    index = {n: i for i, n in enumerate(JOINT_NAMES)}
+    assert modes[index["l_arm_shx"]] is ServoMode.TORQUE_POSITION
+    assert modes[index["back_bkz"]] is ServoMode.TORQUE_VELOCITY
+    servo.set_support_ankles((True, False))
+    modes = servo.modes
+    assert modes[index["l_leg_aky"]] is ServoMode.TORQUE and modes[index["l_leg_akx"]] is ServoMode.TORQUE
+    assert modes[index["r_leg_aky"]] is ServoMode.TORQUE_VELOCITY
+
+
+def test_servo_velocity_loop_matches_its_formula():
+    """One tick from rest: qd_d = leak (qdd_d dt), tau = tau_d + k_qd qd_d for a torque+velocity joint,
+    tau = tau_d for a support ankle (torque only)."""
+    gains = JointServoGains(legs_back=JointServoGains().legs_back.__class__(k_qd=40.0))
+    servo = JointServo(gains)
+    n = 30
+    servo.set_support_ankles((True, True))
+    servo.set_reference(np.zeros(n), np.zeros(n), np.full(n, 2.0), np.full(n, 5.0))
+    tau = servo(np.zeros(n), np.zeros(n), np.full(n, 5.0), 0.001)
+    from atlas_env.robot import JOINT_NAMES
+
+    knee, ankle = JOINT_NAMES.index("l_leg_kny"), JOINT_NAMES.index("l_leg_aky")
+    qd_des = np.exp(-0.001 / gains.velocity_leak_s) * 2.0 * 0.001
+    assert tau[knee] == pytest.approx(5.0 + 40.0 * qd_des)
+    assert tau[ankle] == pytest.approx(5.0)
+
+
+def test_effects_are_deterministic_under_a_seed():
+    a = run_standing(seconds=0.5, effects="default", seed=5)
+    b = run_standing(seconds=0.5, effects="default", seed=5)
+    c = run_standing(seconds=0.5, effects="default", seed=6)
+    assert np.allclose(a.log.pelvis_est, b.log.pelvis_est, rtol=0, atol=1e-9)
+    assert not np.allclose(a.log.pelvis_est, c.log.pelvis_est, rtol=0, atol=1e-6)
+
+
+def test_bad_effects_give_clear_errors(capsys):
+    assert main(["stand", "--seconds", "0.1", "--quiet", "--effects", "imu,wobble"]) == 2
+    err = capsys.readouterr().err
+    assert "wobble" in err and "imu" in err
+    from atlas_env.envs.effects import ImuEffect
+
+    with pytest.raises(ValueError):
+        ImuEffect(gyro_noise_std_rad_s=-1.0)
+
+
+def test_yaw_helpers():
+    assert yaw_of_quat_xyzw(np.array([0.0, 0.0, np.sin(0.3), np.cos(0.3)])) == pytest.approx(0.6)
+    assert wrapped(np.array([3.5]))[0] == pytest.approx(3.5 - 2 * np.pi)
