@@ -150,9 +150,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_effects(parser: argparse.ArgumentParser) -> None:
+def _add_run_options(parser: argparse.ArgumentParser, push_at_s: float, plot_help: str) -> None:
+    """Options that ``stand`` and ``walk`` share."""
     from .envs.effects import EFFECT_NAMES
 
+    parser.add_argument("--push", action="append", metavar="FX,FY,DURATION_S",
+                        help="a force on the pelvis (N, N, s); repeatable")
+    parser.add_argument("--push-at", type=float, default=push_at_s, metavar="SECONDS", help="when pushes start")
+    parser.add_argument("--qp-rate-hz", type=float, default=250.0)
+    parser.add_argument("--json", metavar="PATH")
+    parser.add_argument("--plot", metavar="PATH", help=plot_help)
+    parser.add_argument("--video", metavar="PATH", help="offscreen MP4 (set MUJOCO_GL=egl without a screen)")
+    parser.add_argument("--quiet", action="store_true")
     parser.add_argument("--effects", default="none", metavar="none|default|LIST",
                         help=f"real-robot effects: none, default, or a comma list of {', '.join(EFFECT_NAMES)}")
     parser.add_argument("--seed", type=int, default=0, help="seed of the effects' randomness")
@@ -165,15 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     stand = sub.add_parser("stand", help="stand (and optionally do a whole-body task or take pushes)")
     stand.add_argument("--seconds", type=float, default=5.0)
     stand.add_argument("--task", choices=("chest", "scratch-head", "reach-torus"), default=None)
-    stand.add_argument("--push", action="append", metavar="FX,FY,DURATION_S",
-                       help="a force on the pelvis (N, N, s); repeatable")
-    stand.add_argument("--push-at", type=float, default=1.0, metavar="SECONDS", help="when pushes start")
-    stand.add_argument("--qp-rate-hz", type=float, default=250.0)
-    stand.add_argument("--json", metavar="PATH")
-    stand.add_argument("--plot", metavar="PATH", help="CoM, CoP and ICP over time (PNG)")
-    stand.add_argument("--video", metavar="PATH", help="offscreen MP4 (set MUJOCO_GL=egl without a screen)")
-    stand.add_argument("--quiet", action="store_true")
-    _add_effects(stand)
+    _add_run_options(stand, push_at_s=1.0, plot_help="CoM, CoP and ICP over time (PNG)")
     stand.set_defaults(func=cmd_stand)
 
     walk = sub.add_parser("walk", help="walk the controller-only baseline and print its metrics")
@@ -183,15 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
     walk.add_argument("--steps", type=int, default=10, help="number of steps (a squaring-up step may follow)")
     walk.add_argument("--footsteps", metavar="FILE", help="JSON or YAML list of footsteps "
                       "({side: l|r, x, y, z, yaw}, sole centres in the world); overrides the velocity command")
-    walk.add_argument("--push", action="append", metavar="FX,FY,DURATION_S",
-                      help="a force on the pelvis (N, N, s); repeatable")
-    walk.add_argument("--push-at", type=float, default=2.0, metavar="SECONDS", help="when pushes start")
-    walk.add_argument("--qp-rate-hz", type=float, default=250.0)
-    walk.add_argument("--json", metavar="PATH")
-    walk.add_argument("--plot", metavar="PATH", help="footprints with the ICP, CMP and CoM tracks (PNG)")
-    walk.add_argument("--video", metavar="PATH", help="offscreen MP4 (set MUJOCO_GL=egl without a screen)")
-    walk.add_argument("--quiet", action="store_true")
-    _add_effects(walk)
+    _add_run_options(walk, push_at_s=2.0, plot_help="footprints with the ICP, CMP and CoM tracks (PNG)")
     walk.set_defaults(func=cmd_walk)
 
     bench = sub.add_parser("bench", help="benchmarks: tick timing (default), realtime, push, drift, yaw, stiction")

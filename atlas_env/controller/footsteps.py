@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
+from .validation import finite_float
 
 __all__ = [
     "Footstep",
@@ -41,18 +42,6 @@ __all__ = [
 _SIDES = {"l": "l", "r": "r", "left": "l", "right": "r"}
 # Slack for limit checks (m, rad), so that a step generated exactly at a limit passes.
 _LIMIT_TOL = 1e-9
-
-
-def _finite_float(value: Any, name: str) -> float:
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real number, got {value!r}") from exc
-    if not np.isfinite(out):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return out
 
 
 def _position(value: Any, name: str) -> np.ndarray:
@@ -104,7 +93,7 @@ class Footstep:
         pos = _position(self.position, "position").copy()
         pos.setflags(write=False)
         object.__setattr__(self, "position", pos)
-        object.__setattr__(self, "yaw_rad", _finite_float(self.yaw_rad, "yaw_rad"))
+        object.__setattr__(self, "yaw_rad", finite_float(self.yaw_rad, "yaw_rad"))
 
     def _key(self) -> tuple[str, float, float, float, float]:
         return (self.side, *(float(v) for v in self.position), self.yaw_rad)
@@ -161,10 +150,10 @@ class FootstepLimits:
     def __post_init__(self) -> None:
         for name in ("max_step_forward_m", "max_step_backward_m", "max_step_lateral_m",
                      "max_yaw_per_step_rad", "transfer_duration_s"):
-            if _finite_float(getattr(self, name), name) < 0.0:
+            if finite_float(getattr(self, name), name) < 0.0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("stance_width_m", "min_stance_width_m", "swing_duration_s"):
-            if _finite_float(getattr(self, name), name) <= 0.0:
+            if finite_float(getattr(self, name), name) <= 0.0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
         if self.min_stance_width_m > self.stance_width_m:
             raise ValueError(f"min_stance_width_m ({self.min_stance_width_m}) must not exceed "
@@ -213,7 +202,7 @@ def _violations(stance: Footstep, step: Footstep, limits: FootstepLimits) -> lis
 
 def _check_start(start_left_pos: Any, start_right_pos: Any, start_yaw_rad: float
                  ) -> tuple[Footstep, Footstep]:
-    yaw = _finite_float(start_yaw_rad, "start_yaw_rad")
+    yaw = finite_float(start_yaw_rad, "start_yaw_rad")
     left = Footstep("l", _position(start_left_pos, "start_left_pos"), yaw)
     right = Footstep("r", _position(start_right_pos, "start_right_pos"), yaw)
     if relative_pose(right, left)[1] <= 0.0:
@@ -259,13 +248,13 @@ def footsteps_from_velocity(
     limits = FootstepLimits() if limits is None else limits
     if not isinstance(limits, FootstepLimits):
         raise ValueError(f"limits must be FootstepLimits, got {type(limits).__name__}")
-    vx = _finite_float(vx_mps, "vx_mps")
-    vy = _finite_float(vy_mps, "vy_mps")
-    yaw_rate = _finite_float(yaw_rate_radps, "yaw_rate_radps")
+    vx = finite_float(vx_mps, "vx_mps")
+    vy = finite_float(vy_mps, "vy_mps")
+    yaw_rate = finite_float(yaw_rate_radps, "yaw_rate_radps")
     if isinstance(num_steps, bool) or int(num_steps) != num_steps or num_steps < 1:
         raise ValueError(f"num_steps must be an integer >= 1, got {num_steps!r}")
     num_steps = int(num_steps)
-    duration = limits.step_duration_s if step_duration_s is None else _finite_float(
+    duration = limits.step_duration_s if step_duration_s is None else finite_float(
         step_duration_s, "step_duration_s")
     if duration <= 0.0:
         raise ValueError(f"step_duration_s must be > 0, got {step_duration_s!r}")
@@ -379,9 +368,9 @@ def footsteps_from_list(
                     raise ValueError(f"missing key {key!r}")
             step = Footstep(
                 _side(entry["side"]),
-                np.array([_finite_float(entry["x"], "x"), _finite_float(entry["y"], "y"),
-                          _finite_float(entry.get("z", 0.0), "z")]),
-                _finite_float(entry.get("yaw", 0.0), "yaw"),
+                np.array([finite_float(entry["x"], "x"), finite_float(entry["y"], "y"),
+                          finite_float(entry.get("z", 0.0), "z")]),
+                finite_float(entry.get("yaw", 0.0), "yaw"),
             )
             stance = feet.get(_other(step.side))
             if stance is not None:

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from itertools import combinations
 
 import numpy as np
+from .validation import finite_float
 
 __all__ = [
     "omega0_from_height",
@@ -66,25 +67,15 @@ _GEOM_TOL_M = 1e-12
 # ----------------------------------------------------------------------------------------------
 
 
-def _finite_float(value: float, name: str) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real number, got {value!r}") from exc
-    if not np.isfinite(out):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return out
-
-
 def _positive(value: float, name: str) -> float:
-    out = _finite_float(value, name)
+    out = finite_float(value, name)
     if out <= 0.0:
         raise ValueError(f"{name} must be > 0, got {value!r}")
     return out
 
 
 def _non_negative(value: float, name: str) -> float:
-    out = _finite_float(value, name)
+    out = finite_float(value, name)
     if out < 0.0:
         raise ValueError(f"{name} must be >= 0, got {value!r}")
     return out
@@ -103,7 +94,7 @@ def _points(value: object, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
         raise ValueError(f"{name} must have shape (N, 2) with N >= 1, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not math.isfinite(arr.sum()):  # NaN or inf anywhere makes the sum so; cheaper than isfinite().all()
         raise ValueError(f"{name} must be finite")
     return arr
 
@@ -143,7 +134,7 @@ def icp_from_com(com_xy: np.ndarray, com_vel_xy: np.ndarray, omega0: float) -> n
     if com.shape != vel.shape or com.shape[-1:] != (2,):
         raise ValueError(f"com_xy and com_vel_xy must have the same shape (..., 2), "
                          f"got {com.shape} and {vel.shape}")
-    if not (np.all(np.isfinite(com)) and np.all(np.isfinite(vel))):
+    if not (math.isfinite(com.sum()) and math.isfinite(vel.sum())):
         raise ValueError("com_xy and com_vel_xy must be finite")
     return com + vel / omega0
 
@@ -165,7 +156,7 @@ def linear_momentum_rate_from_cmp(
     omega0 = _positive(omega0, "omega0")
     com = _xy(com_xy, "com_xy")
     cmp = _xy(cmp_xy, "cmp_xy")
-    z_acc = _finite_float(com_z_acc_des, "com_z_acc_des")
+    z_acc = finite_float(com_z_acc_des, "com_z_acc_des")
     return mass * np.array([*(omega0**2 * (com - cmp)), z_acc])
 
 
@@ -551,12 +542,12 @@ class IcpPlan:
         return float(self.segment_start_times_s[-1] + self.step_durations_s[-1])
 
     def finished(self, t_s: float) -> bool:
-        return _finite_float(t_s, "t_s") >= self.total_duration_s
+        return finite_float(t_s, "t_s") >= self.total_duration_s
 
     def segment_at(self, t_s: float) -> tuple[int, float]:
         """``(index, time_in_segment)``; always a valid index: after the end it is the last
         segment with a time beyond its duration (check :meth:`finished`)."""
-        t = max(_finite_float(t_s, "t_s"), 0.0)
+        t = max(finite_float(t_s, "t_s"), 0.0)
         # side="right" skips zero-length segments that start at the same time
         index = int(np.searchsorted(self.segment_start_times_s, t, side="right") - 1)
         index = min(max(index, 0), self.num_segments - 1)
@@ -658,13 +649,13 @@ class IcpPlanWithDoubleSupport:
         return float(self.phase_start_times_s[-1] + self.transfer_durations_s[-1])
 
     def finished(self, t_s: float) -> bool:
-        return _finite_float(t_s, "t_s") >= self.total_duration_s
+        return finite_float(t_s, "t_s") >= self.total_duration_s
 
     def phase_at(self, t_s: float) -> tuple[str, int, float]:
         """``(kind, index, time_in_phase)`` with kind ``'transfer'`` (index 0..N, transfer i
         shifts the weight onto support ``i``; N is the final one), ``'single_support'`` (index
         0..N-1, the stance of ``base.cmp_points_xy[index]``) or ``'done'`` after the end."""
-        t = max(_finite_float(t_s, "t_s"), 0.0)
+        t = max(finite_float(t_s, "t_s"), 0.0)
         if t >= self.total_duration_s:
             return "done", self.base.num_segments, t - self.total_duration_s
         k = int(np.searchsorted(self.phase_start_times_s, t, side="right") - 1)
@@ -680,7 +671,7 @@ class IcpPlanWithDoubleSupport:
         if kind == "transfer":
             p0, v0, p1, v1 = self.transfer_boundaries[index]
             return _hermite(p0, v0, p1, v1, float(self.transfer_durations_s[index]), tau)
-        return self.base.desired(max(_finite_float(t_s, "t_s"), 0.0) - self.base_time_offset_s)
+        return self.base.desired(max(finite_float(t_s, "t_s"), 0.0) - self.base_time_offset_s)
 
     def cmp_at(self, t_s: float) -> np.ndarray:
         """Feed-forward CMP ``xi_d - xi_dot_d / omega0`` (moves continuously in transfers)."""
@@ -719,7 +710,7 @@ def plan_icp_with_double_support(
     omega0 = _positive(omega0, "omega0")
     initial = _xy(initial_icp_xy, "initial_icp_xy")
     final = _xy(final_icp_xy, "final_icp_xy")
-    split = _finite_float(transfer_split, "transfer_split")
+    split = finite_float(transfer_split, "transfer_split")
     if not 0.0 <= split <= 1.0:
         raise ValueError(f"transfer_split must be in [0, 1], got {transfer_split!r}")
 

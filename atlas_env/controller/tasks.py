@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
 
@@ -70,9 +72,9 @@ class AccelerationLimiter:
 
 
 def _clip_norm(x: np.ndarray, limit: float) -> np.ndarray:
-    if not np.isfinite(limit):
+    if limit == np.inf:
         return x
-    n = np.linalg.norm(x)
+    n = math.sqrt(x @ x)
     return x if n <= limit else x * (limit / n)
 
 
@@ -86,8 +88,10 @@ def joint_task(name: str, nv: int, v_indices: np.ndarray, vdot_des: np.ndarray, 
 def spatial_task(name: str, jacobian6: np.ndarray, drift6: np.ndarray, acc_des6: np.ndarray, weight6,
                  rows: np.ndarray | None = None) -> MotionTask:
     """A frame's [linear; angular] world-aligned acceleration task; ``rows`` is the selection S."""
-    weight6 = np.broadcast_to(np.asarray(weight6, dtype=float), (6,))
-    target = np.asarray(acc_des6, dtype=float) - drift6
+    weight6 = np.asarray(weight6, dtype=float)
+    if weight6.shape != (6,):
+        weight6 = np.full(6, float(weight6))
+    target = acc_des6 - drift6
     if rows is None:
         return MotionTask(name, jacobian6, target, weight6)
     return MotionTask(name, jacobian6[rows], target[rows], weight6[rows])

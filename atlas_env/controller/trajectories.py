@@ -21,6 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from .validation import finite_array, finite_float
 
 __all__ = [
     "hat",
@@ -57,25 +58,8 @@ _EYE3.setflags(write=False)  # a constant, shared read-only
 # ----------------------------------------------------------------------------------------------
 
 
-def _finite_array(value: object, name: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return arr
-
-
-def _finite_float(value: float, name: str) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real number, got {value!r}") from exc
-    if not np.isfinite(out):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return out
-
-
 def _duration(value: float, name: str, *, allow_zero: bool) -> float:
-    out = _finite_float(value, name)
+    out = finite_float(value, name)
     if out < 0.0 or (out == 0.0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
         raise ValueError(f"{name} must be {bound} seconds, got {value!r}")
@@ -83,7 +67,7 @@ def _duration(value: float, name: str, *, allow_zero: bool) -> float:
 
 
 def _vector3(value: object, name: str) -> np.ndarray:
-    arr = _finite_array(value, name)
+    arr = finite_array(value, name)
     if arr.shape != (3,):
         raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
     return arr
@@ -96,7 +80,7 @@ def _det3(m: np.ndarray) -> float:
 
 
 def _rotation(value: object, name: str) -> np.ndarray:
-    rot = _finite_array(value, name)
+    rot = finite_array(value, name)
     if rot.shape != (3, 3):
         raise ValueError(f"{name} must be a 3x3 rotation matrix, got shape {rot.shape}")
     # (cheap checks: this runs on every rotation_error call)
@@ -148,7 +132,7 @@ def _sinc_terms(angle: float) -> tuple[float, float, float]:
 
 def so3_exp(w: np.ndarray) -> np.ndarray:
     """Rotation matrix ``exp([w])`` of a rotation vector ``w`` (axis * angle, rad)."""
-    w = _finite_array(w, "rotation vector")
+    w = finite_array(w, "rotation vector")
     if w.shape != (3,):
         raise ValueError(f"rotation vector must have shape (3,), got {w.shape}")
     sinc, cosc, _ = _sinc_terms(math.sqrt(float(w @ w)))
@@ -163,7 +147,7 @@ def so3_log(rot: np.ndarray) -> np.ndarray:
     both signs of the axis are valid and the one aligned with the residual antisymmetric part,
     or else the positive one, is returned).
     """
-    rot = _finite_array(rot, "rotation matrix")
+    rot = finite_array(rot, "rotation matrix")
     if rot.shape != (3, 3):
         raise ValueError(f"rotation matrix must have shape (3, 3), got {rot.shape}")
     axis_sin2 = 2.0 * vee(rot)  # = 2 sin(theta) u
@@ -247,7 +231,7 @@ def minimum_jerk_profile(duration_s: float, t: float) -> tuple[float, float, flo
     gives ``(1, 0, 0)`` (the goal, at rest).
     """
     duration = _duration(duration_s, "duration_s", allow_zero=True)
-    t = _finite_float(t, "t")
+    t = finite_float(t, "t")
     if duration == 0.0:
         return 1.0, 0.0, 0.0
     x = min(max(t / duration, 0.0), 1.0)
@@ -265,8 +249,8 @@ def minimum_jerk(
     ``start`` and ``goal`` are arrays of the same (any) shape or floats; the results are arrays of
     that shape. ``t`` is clipped to ``[0, duration_s]``; ``duration_s == 0`` gives the goal at rest.
     """
-    p0 = _finite_array(start, "start")
-    p1 = _finite_array(goal, "goal")
+    p0 = finite_array(start, "start")
+    p1 = finite_array(goal, "goal")
     if p0.shape != p1.shape:
         raise ValueError(f"start and goal must have the same shape, got {p0.shape} and {p1.shape}")
     s, s_dot, s_ddot = minimum_jerk_profile(duration_s, t)
@@ -304,7 +288,7 @@ def quintic_coefficients(
     accelerations are converted with ``duration`` and ``duration**2``.
     """
     duration = _duration(duration_s, "duration_s", allow_zero=False)
-    arrays = [_finite_array(v, n) for v, n in zip(
+    arrays = [finite_array(v, n) for v, n in zip(
         (p0, v0, a0, p1, v1, a1), ("p0", "v0", "a0", "p1", "v1", "a1"))]
     shape = np.broadcast_shapes(*(a.shape for a in arrays))
     p0, v0, a0, p1, v1, a1 = (np.broadcast_to(a, shape) for a in arrays)
@@ -390,7 +374,7 @@ class SwingTrajectory:
 
     def evaluate(self, t: float) -> SwingState:
         """Reference at time ``t`` since the start of this (re)plan; see the class docstring."""
-        t = _finite_float(t, "t")
+        t = finite_float(t, "t")
         duration = self.duration_s
         tc = min(max(t, 0.0), duration)
 
@@ -457,10 +441,10 @@ def _vertical_pieces(
 
 
 def _check_swing_shape(swing_height_m: float, touchdown_velocity_mps: float) -> tuple[float, float]:
-    height = _finite_float(swing_height_m, "swing_height_m")
+    height = finite_float(swing_height_m, "swing_height_m")
     if height < 0.0:
         raise ValueError(f"swing_height_m must be >= 0, got {swing_height_m!r}")
-    v_td = _finite_float(touchdown_velocity_mps, "touchdown_velocity_mps")
+    v_td = finite_float(touchdown_velocity_mps, "touchdown_velocity_mps")
     if v_td > 0.0:
         raise ValueError(
             f"touchdown_velocity_mps must be <= 0 (negative = downward), got {touchdown_velocity_mps!r}")
@@ -552,7 +536,7 @@ def replan_swing(
     remaining = _duration(remaining_s, "remaining_s", allow_zero=False)
     height, v_td = _check_swing_shape(swing_height_m, touchdown_velocity_mps)
     min_rise = _duration(min_rise_s, "min_rise_s", allow_zero=True)
-    apex_z = p1[2] + height if apex_z_m is None else _finite_float(apex_z_m, "apex_z_m")
+    apex_z = p1[2] + height if apex_z_m is None else finite_float(apex_z_m, "apex_z_m")
     if apex_z < p1[2]:
         raise ValueError(f"apex_z_m ({apex_z}) must not be below the goal height ({p1[2]})")
 
