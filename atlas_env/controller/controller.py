@@ -122,6 +122,11 @@ class AtlasController:
         self.walking.set_knobs(knobs)
 
     @property
+    def time_s(self) -> float:
+        """Time of the last readings."""
+        return self._time
+
+    @property
     def feet_in_contact(self) -> tuple[bool, bool]:
         return self.walking.feet_in_contact
 

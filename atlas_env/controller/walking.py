@@ -47,8 +47,9 @@ class WalkingState(enum.Enum):
 class WalkingKnobs:
     """What the residual policy turns: the ICP feedback gains and the step timing.
 
-    ``swing_remaining_s`` (optional) overrides the remaining time of the current swing (it can only
-    be shortened or lengthened within ``[0.1, 2 * swing_duration_s]``).
+    ``swing_remaining_s`` (optional, one-shot) re-times the rest of the current swing once, within
+    ``[0.1, 2 * swing_duration_s]``; the controller then clears it. Gains and durations stay in force
+    until changed (new durations apply from the next step).
     """
 
     icp_gains: IcpFeedbackGains = IcpFeedbackGains(kp_parallel=7.5, kp_perpendicular=5.0, ki=2.0,
@@ -222,8 +223,9 @@ class WalkingController:
         elif self.state is WalkingState.SWING:
             swing = self.swing
             remaining = self.knobs.swing_remaining_s
-            if remaining is not None:  # the residual re-times the rest of this swing
+            if remaining is not None:  # the residual re-times the rest of this swing, once
                 self._retime_swing(terms, time_s, remaining)
+                self.knobs = replace(self.knobs, swing_remaining_s=None)
             elapsed = time_s - self.state_start_time
             duration = swing.planned_end_time - self.state_start_time
             loaded = foot_load_n[SIDES.index(swing.side)] >= c.touchdown_load_fraction * self._weight

@@ -1,0 +1,98 @@
+"""The Gymnasium environment: API conformance, residual semantics, determinism, bad input."""
+
+from __future__ import annotations
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import atlas_env  # noqa: F401  (registers AtlasWalk-v0)
+from atlas_env.envs.atlas_walk import ACTION_SIZE, OBSERVATION_SIZE, AtlasWalkEnv
+
+
+def test_env_checker_passes():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("AtlasWalk-v0", randomize=False, render_mode="rgb_array", episode_s=1.0)
+    check_env(env.unwrapped, skip_render_check=False)
+    env.close()
+
+
+def test_spaces_and_reward_terms():
+    env = gym.make("AtlasWalk-v0", episode_s=0.6, speed_mps=0.3)
+    obs, info = env.reset(seed=1)
+    assert obs.shape == (OBSERVATION_SIZE,) and env.action_space.shape == (ACTION_SIZE,)
+    assert env.spec.max_episode_steps == 250
+    total, done = 0.0, False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert np.isfinite(obs).all()
+        assert reward == pytest.approx(sum(info["reward_terms"].values()))
+        done = terminated or truncated
+    assert truncated and not info["fell"]
+    assert "slip" in info["effects"] and "pushes" in info["effects"]  # the randomized training condition
+
+
+def test_zero_residual_is_the_controller_only_baseline():
+    a = AtlasWalkEnv(randomize=False, residual=True, episode_s=0.8, speed_mps=0.4)
+    b = AtlasWalkEnv(randomize=False, residual=False, episode_s=0.8, speed_mps=0.4)
+    oa, _ = a.reset(seed=2)
+    ob, _ = b.reset(seed=2)
+    for _ in range(20):
+        oa, ra, *_ = a.step(np.zeros(ACTION_SIZE))
+        ob, rb, *_ = b.step(np.ones(ACTION_SIZE))  # ignored: residual=False
+    assert np.allclose(oa[:-ACTION_SIZE], ob[:-ACTION_SIZE], atol=1e-9)
+
+
+def test_residual_changes_the_knobs():
+    env = AtlasWalkEnv(randomize=False, episode_s=1.0, speed_mps=0.4)
+    env.reset(seed=0)
+    env.step(np.array([1.0, -1.0, 0.5, 1.0, -1.0, 0.0]))
+    knobs = env.controller.walking.knobs
+    assert knobs.icp_gains.kp_parallel == pytest.approx(7.5 * 1.5)
+    assert knobs.icp_gains.kp_perpendicular == pytest.approx(5.0 * 0.5)
+    assert knobs.swing_duration_s == pytest.approx(0.75) and knobs.transfer_duration_s == pytest.approx(0.15)
+
+
+def test_deterministic_under_a_seed():
+    def rollout(seed):
+        env = gym.make("AtlasWalk-v0", episode_s=0.5)
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        for _ in range(8):
+            out.append(env.step(np.full(ACTION_SIZE, 0.2))[0])
+        return np.array(out)
+
+    assert np.allclose(rollout(4), rollout(4), rtol=0, atol=1e-9)
+    assert not np.allclose(rollout(4), rollout(5), atol=1e-6)
+
+
+def test_bad_input_is_refused():
+    env = AtlasWalkEnv(randomize=False, episode_s=0.5)
+    with pytest.raises(RuntimeError):
+        env.step(np.zeros(ACTION_SIZE))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.full(ACTION_SIZE, np.nan))
+    with pytest.raises(ValueError):
+        env.step(np.zeros(3))
+    with pytest.raises(TypeError):
+        gym.make("AtlasWalk-v0", sped=0.3)
+    with pytest.raises(ValueError):
+        AtlasWalkEnv(speed_mps=2.0)
+    with pytest.raises(ValueError):
+        AtlasWalkEnv(randomize=False, effects="wobble")
+    with pytest.raises(ValueError):
+        AtlasWalkEnv(policy_rate_hz=33.0)
+
+
+def test_pickles_and_renders():
+    env = AtlasWalkEnv(randomize=False, episode_s=0.5, render_mode="rgb_array")
+    clone = pickle.loads(pickle.dumps(env))
+    assert isinstance(clone, AtlasWalkEnv) and clone.episode_s == 0.5
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (480, 640, 3) and frame.std() > 1.0
+    env.close()
