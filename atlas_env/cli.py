@@ -150,6 +150,33 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    try:
+        from training.train import train
+    except ImportError as err:
+        raise SystemExit(f"training needs the 'train' extra (pip install -e '.[train]'): {err}")
+    out = train(args.config, out_dir=args.out, total_timesteps=args.timesteps, progress=not args.quiet)
+    print(f"trained policy: {out / 'model.zip'}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from training.evaluate import evaluate, write_summary
+
+    env_kwargs = {"randomize": not args.nominal, "episode_s": args.episode_s}
+    summary = evaluate(args.policy, env_kwargs, args.episodes, args.seed,
+                       progress=None if args.quiet else lambda k, n: print(f"\repisode {k}/{n}", end="",
+                                                                             file=sys.stderr, flush=True))
+    if not args.quiet:
+        print(file=sys.stderr)
+    for name, s in summary.items():
+        print(f"{name:9s}: mean return {s['mean_return']:8.2f}, falls {s['falls']}/{s['episodes']}, "
+              f"mean steps {s['mean_steps']:.1f}, mean ICP error {100 * s['mean_icp_error_m']:.2f} cm")
+    if args.json:
+        write_summary(summary, args.json)
+    return 0
+
+
 def _add_run_options(parser: argparse.ArgumentParser, push_at_s: float, plot_help: str) -> None:
     """Options that ``stand`` and ``walk`` share."""
     from .envs.effects import EFFECT_NAMES
@@ -186,6 +213,23 @@ def build_parser() -> argparse.ArgumentParser:
                       "({side: l|r, x, y, z, yaw}, sole centres in the world); overrides the velocity command")
     _add_run_options(walk, push_at_s=2.0, plot_help="footprints with the ICP, CMP and CoM tracks (PNG)")
     walk.set_defaults(func=cmd_walk)
+
+    train = sub.add_parser("train", help="train the residual policy (PPO) from a YAML config")
+    train.add_argument("--config", default="training/configs/ppo_residual.yaml")
+    train.add_argument("--out", metavar="DIR", help="run folder (default runs/<name>)")
+    train.add_argument("--timesteps", type=int, help="override total_timesteps")
+    train.add_argument("--quiet", action="store_true")
+    train.set_defaults(func=cmd_train)
+
+    ev = sub.add_parser("evaluate", help="residual policy vs the controller-only baseline, same seeded episodes")
+    ev.add_argument("--policy", metavar="DIR", help="a run or policies/ folder with model.zip (none: baseline only)")
+    ev.add_argument("--episodes", type=int, default=10)
+    ev.add_argument("--seed", type=int, default=1000)
+    ev.add_argument("--episode-s", type=float, default=10.0)
+    ev.add_argument("--nominal", action="store_true", help="no randomized effects")
+    ev.add_argument("--json", metavar="PATH")
+    ev.add_argument("--quiet", action="store_true")
+    ev.set_defaults(func=cmd_evaluate)
 
     bench = sub.add_parser("bench", help="benchmarks: tick timing (default), realtime, push, drift, yaw, stiction")
     bench.add_argument("which", nargs="?", default="tick",

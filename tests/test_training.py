@@ -1,0 +1,43 @@
+"""Smoke test of PPO training and evaluation (real training runs are long: `atlas-env train`)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+
+pytest.importorskip("stable_baselines3")
+
+from atlas_env.cli import main  # noqa: E402
+from training.train import TrainConfig  # noqa: E402
+
+
+def test_train_save_load_and_evaluate(tmp_path):
+    config = yaml.safe_load(open("training/configs/ppo_residual.yaml"))
+    config.update(total_timesteps=64, n_envs=1, checkpoint_every_steps=32)
+    config["env"]["episode_s"] = 0.4
+    config["ppo"].update(n_steps=32, batch_size=32, n_epochs=1)
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(config))
+    run = tmp_path / "run"
+    assert main(["train", "--config", str(path), "--out", str(run), "--quiet"]) == 0
+    assert (run / "model.zip").is_file() and (run / "vecnormalize.pkl").is_file()
+    assert any((run / "checkpoints").iterdir())
+    out = tmp_path / "eval.json"
+    assert main(["evaluate", "--policy", str(run), "--episodes", "1", "--episode-s", "0.4", "--quiet",
+                 "--json", str(out)]) == 0
+    summary = json.loads(out.read_text())
+    assert set(summary) == {"baseline", "policy"}
+    assert summary["policy"]["episodes"] == 1
+
+
+def test_missing_policy_and_bad_config_give_clear_errors(tmp_path, capsys):
+    assert main(["evaluate", "--policy", str(tmp_path / "nope"), "--episodes", "1", "--quiet"]) == 2
+    assert "no policy" in capsys.readouterr().err
+    with pytest.raises(FileNotFoundError):
+        TrainConfig.load(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nseed: 0\n")
+    with pytest.raises(ValueError, match="lacks"):
+        TrainConfig.load(bad)
