@@ -16,9 +16,8 @@ from atlas_env.robot import GRAVITY
 
 
 def test_with_every_effect_off_the_estimate_equals_the_truth():
-    """Orientation, angular velocity and joint states equal the simulator's to rounding. The fused pelvis
-    position and velocity come from leg kinematics off feet that MuJoCo's soft contact lets sink and
-    creep by about a millimetre, so they agree to that (not to rounding)."""
+    """Every effect off: orientation, angular velocity, joint states and the dead-reckoned pelvis position
+    and velocity equal the simulator's to rounding, through 3 s of standing and walking."""
     robot, sim, ctrl = make_run("none", 0, 250.0, None)
     feet = ctrl.walking.feet_from_terms(ctrl.terms)
     from atlas_env.envs.walk import plan_from_command
@@ -36,7 +35,7 @@ def test_with_every_effect_off_the_estimate_equals_the_truth():
                                        np.linalg.norm(est.v[:3] - truth.v[:3])])
         sim.step(torque)
     assert worst[0] < 1e-12 and worst[1] < 1e-9 and worst[2] < 1e-12
-    assert worst[3] < 3e-3 and worst[4] < 0.02
+    assert worst[3] < 1e-9 and worst[4] < 1e-9
 
 
 def test_estimator_dead_reckons_with_the_imu_when_no_foot_is_trusted(robot):

@@ -1,7 +1,12 @@
 <!-- Atlas on flat ground: 1 kHz physics, a floor and a light. -->
 <mujoco model="atlas_scene">
   <include file="atlas.xml"/>
-  <option timestep="0.001" integrator="implicitfast"/>
+  <!-- Semi-implicit Euler with explicit damping: the joints' damping (0.1 to ~1 N m s/rad against 0.01 to
+       0.05 kg m^2 of armature) needs no implicit integration at 1 ms, and then v' = v + qacc dt exactly,
+       so a perfect accelerometer integrates to the simulated velocity. -->
+  <option timestep="0.001" integrator="Euler">
+    <flag eulerdamp="disable"/>
+  </option>
   <visual>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/>
     <global offwidth="1280" offheight="720"/>

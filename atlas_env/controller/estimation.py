@@ -82,6 +82,8 @@ class StateEstimator:
         self._anchor = [self._position + rel[i] for i in range(2)]
         self._anchor_yaw = list(foot_yaw)
         self._trusted = [True, True]
+        self._previous_rotation = rot
+        self._last_time = readings.time_s
         self._loaded_since = [readings.time_s - self.config.trust_delay_s] * 2
         self.reset_called = True
         return self._state(rot, np.array([self._weight / 2] * 2))
@@ -138,9 +140,16 @@ class StateEstimator:
             still_specific_force = rot.T @ np.array([0.0, 0.0, GRAVITY])
             self.accelerometer_bias = a * self.accelerometer_bias + (1 - a) * (
                 readings.imu_linear_acceleration - still_specific_force)
-        acc_world = rot @ (readings.imu_linear_acceleration - self.accelerometer_bias)
+        # The accelerometer reports the step just taken (see AtlasSimulation.ideal_readings): rotate it with
+        # the orientation of that step.
+        acc_world = self._previous_rotation @ (readings.imu_linear_acceleration - self.accelerometer_bias)
+        self._previous_rotation = rot
         acc_world[2] -= GRAVITY
-        predicted_v = self._velocity + acc_world * self.dt
+        # Integrate over the time since the last readings: none at the first tick after reset, where no
+        # step has been taken yet and the accelerometer's value is not of this run.
+        dt = readings.time_s - self._last_time
+        self._last_time = readings.time_s
+        predicted_v = self._velocity + acc_world * dt
         w0 = load[0] if self._trusted[0] else 0.0
         w1 = load[1] if self._trusted[1] else 0.0
         if w0 + w1 > 0.0:
@@ -148,10 +157,10 @@ class StateEstimator:
             x_kin = a0 * (self._anchor[0] - rel[0]) + (1.0 - a0) * (self._anchor[1] - rel[1])
             v_kin = -(a0 * vel[0] + (1.0 - a0) * vel[1])
             self._velocity = self._alpha_v * predicted_v + (1 - self._alpha_v) * v_kin
-            self._position = self._alpha_x * (self._position + self._velocity * self.dt) + (1 - self._alpha_x) * x_kin
+            self._position = self._alpha_x * (self._position + self._velocity * dt) + (1 - self._alpha_x) * x_kin
         else:  # no trusted foot (flight, or both feet slipping): IMU dead reckoning
             self._velocity = predicted_v
-            self._position = self._position + self._velocity * self.dt
+            self._position = self._position + self._velocity * dt
         return self._state(rot, load)
 
     def _is_still(self, readings: SensorReadings) -> bool:

@@ -114,7 +114,8 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         self.qp_rate_hz, self.reward_scales, self.residual_scales = qp_rate_hz, reward, residual_scales
         self.render_mode = render_mode
         self.robot = load_robot_model()
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBSERVATION_SIZE,), dtype=np.float64)
+        # float32: what SB3 consumes.
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBSERVATION_SIZE,), dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), dtype=np.float64)
         self._nominal = WalkingKnobs()
         self._renderer = None
@@ -242,7 +243,7 @@ class AtlasWalkEnv(gym.Env, EzPickle):
             to_heading @ (d.icp - d.icp_des), np.r_[to_heading @ terms.com_velocity[:2], terms.com_velocity[2]],
             [roll, pitch], ctrl.state.v[3:6], state, [phase], swing_offset, next_rel, [self.speed_mps],
             self._last_action])
-        return obs.astype(np.float64)
+        return obs.astype(np.float32)
 
     def _info(self, terms: dict) -> dict:
         truth = self.sim.truth()

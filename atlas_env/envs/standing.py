@@ -208,8 +208,11 @@ def make_run(effects: "EffectsConfig | str | None", seed: int, qp_rate_hz: float
     base = config or ControllerConfig()
     processing = matching_sensor_processing(effects)
     estimator = base.estimator
-    if effects.imu is None:  # an ideal IMU has no drift or bias to learn: the estimate can equal the truth
-        estimator = replace(estimator, yaw_drift_compensation=False, bias_learning=False)
+    if effects.imu is None:
+        # A perfect IMU has no drift or bias to learn, and dead reckoning on it is exact (the leg kinematics
+        # would only add the soft contact's sinking and creep): the estimate then equals the truth.
+        estimator = replace(estimator, yaw_drift_compensation=False, bias_learning=False,
+                            velocity_break_frequency_hz=0.0, position_break_frequency_hz=0.0)
     controller = AtlasController(robot, replace(base, qp_rate_hz=qp_rate_hz, physics_dt_s=sim.dt,
                                                 sensor_processing=processing, estimator=estimator))
     sim.reset(robot.q_nominal, rng=np.random.default_rng(seed), episode_length_s=episode_length_s)
