@@ -212,3 +212,36 @@ def test_cli_walk_footsteps_file_and_errors(tmp_path, capsys):
     bad.write_text(json.dumps([{"side": "x", "x": 0, "y": 0, "z": 0, "yaw": 0}]))
     assert main(["walk", "--footsteps", str(bad), "--quiet"]) == 2
     assert main(["walk", "--steps", "0", "--quiet"]) == 2
+
+
+def test_plan_can_be_replaced_while_walking():
+    """Mid-walk the 10-step plan is replaced by 2 slower steps and a square-up: the robot takes the new
+    plan and ends standing where it says."""
+    from atlas_env.controller.footsteps import footsteps_from_velocity
+    from atlas_env.envs.standing import make_run
+    from atlas_env.envs.walk import plan_from_command
+
+    robot, sim, ctrl = make_run(None, 0, 250.0, None)
+    w = ctrl.walking
+    feet = w.feet_from_terms(ctrl.terms)
+    ctrl.walk(plan_from_command(0.4, 0.0, 0.0, 10, feet["l"].position, feet["r"].position))
+    replaced, t = False, 0.0
+    while t < 12.0:
+        if not replaced and t >= 2.0 and w.state is WalkingState.SWING:
+            current = dict(w.stance_feet)
+            current[w.swing.side] = w.swing.step
+            nxt = "r" if w.swing.side == "l" else "l"
+            new = footsteps_from_velocity(0.2, 0.0, 0.0, 2, current["l"].position, current["r"].position,
+                                          first_side=nxt)
+            ctrl.walk(new)
+            replaced, final = True, new
+            taken_before = w.steps_taken
+        sim.step(ctrl.tick(sim.readings()).torque)
+        t += sim.dt
+        if replaced and not w.walking:
+            break
+    assert replaced and not w.walking
+    assert sim.truth().com[2] > 0.9  # standing, not fallen
+    assert w.steps_taken == taken_before + 1 + len(final)  # the swing in progress, then the new plan
+    last = {s.side: s for s in final}
+    assert np.linalg.norm(w.stance_feet["l"].position - last["l"].position) < 1e-9
