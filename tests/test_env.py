@@ -110,3 +110,18 @@ def test_pickles_and_renders():
     frame = env.render()
     assert frame.shape == (480, 640, 3) and frame.std() > 1.0
     env.close()
+
+
+def test_swing_is_retimed_at_most_once():
+    env = AtlasWalkEnv(randomize=False, episode_s=2.0, speed_mps=0.4)
+    env.reset(seed=0)
+    ends = []
+    for _ in range(30):
+        env.step(np.array([0, 0, 0, 0, 0, 1.0]))
+        swing = env.controller.walking.swing
+        if swing is not None:
+            ends.append((id(swing), swing.planned_end_time))
+    by_swing = {}
+    for key, end in ends:
+        by_swing.setdefault(key, set()).add(round(end, 6))
+    assert by_swing and all(len(v) <= 2 for v in by_swing.values())  # planned end, then at most one re-timing

@@ -11,7 +11,9 @@ controller's knobs (:class:`~atlas_env.controller.walking.WalkingKnobs`), applie
     3      swing duration (next steps)       nominal + residual.swing_duration_s * a
     4      transfer duration                 nominal + residual.transfer_duration_s * a
     5      rest of the current swing         planned remaining * (1 + residual.swing_remaining_fraction * a),
-                                             applied when |a| > 0.1 (one-shot re-timing)
+                                             once per swing, the first time |a| > retime_deadband
+                                             (re-timing every 40 ms under exploration noise made the
+                                             swing foot jerk and the robot fall)
 
 Observation (from the controller's estimated state only, in the heading frame of the feet): ICP error
 (2), CoM velocity (3), pelvis roll and pitch (2), pelvis angular velocity (3), walking state one-hot (3),
@@ -78,6 +80,7 @@ class ResidualScales:
     swing_duration_s: float = 0.15
     transfer_duration_s: float = 0.1
     swing_remaining_fraction: float = 0.3
+    retime_deadband: float = 0.3
 
 
 def training_effects() -> EffectsConfig:
@@ -134,6 +137,7 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         self.controller.walk(plan_from_command(self.speed_mps, 0.0, 0.0, steps, feet["l"].position, feet["r"].position))
         self._last_action = np.zeros(ACTION_SIZE)
         self._fell = False
+        self._retimed_swing = None
         return self._observation(), self._info({})
 
     def step(self, action):
@@ -198,9 +202,10 @@ class AtlasWalkEnv(gym.Env, EzPickle):
                         ki=max(g.ki * (1 + r.ki_fraction * a[2]), 0.0))
         remaining = None
         swing = self.controller.walking.swing
-        if swing is not None and abs(a[5]) > 0.1:
+        if swing is not None and abs(a[5]) > r.retime_deadband and swing is not self._retimed_swing:
             left = max(swing.planned_end_time - self.sim.time, 0.0)
             remaining = left * (1 + r.swing_remaining_fraction * a[5])
+            self._retimed_swing = swing
         return WalkingKnobs(icp_gains=gains, swing_duration_s=n.swing_duration_s + r.swing_duration_s * a[3],
                             transfer_duration_s=n.transfer_duration_s + r.transfer_duration_s * a[4],
                             swing_remaining_s=remaining)
