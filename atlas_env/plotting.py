@@ -16,6 +16,14 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_standing(log, path: Path | str, title: str = "Standing") -> Path:
     """CoM (true and estimated), CoP, ICP and desired CMP over time, x and y, plus a top view."""
     plt = _pyplot()
@@ -44,11 +52,7 @@ def plot_standing(log, path: Path | str, title: str = "Standing") -> Path:
     ax.legend(fontsize=8)
     ax.set_title("top view")
     fig.suptitle(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def draw_support(ax, points_xy: np.ndarray, **kwargs) -> None:
@@ -94,11 +98,7 @@ def plot_walking(log, footprints: list[dict], path: Path | str, title: str = "Wa
             ax.legend(fontsize=7, ncol=4)
     ax.set_xlabel("time (s)")
     fig.suptitle(title)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def plot_yaw_drift(runs: list[dict], path: Path | str) -> Path:
@@ -119,8 +119,4 @@ def plot_yaw_drift(runs: list[dict], path: Path | str) -> Path:
     unique = dict(zip(labels, handles))
     ax.legend(unique.values(), unique.keys(), fontsize=8)
     ax.set_title("Estimated pelvis yaw error, standing, IMU gyro bias drifting (limit 0.02 rad dotted)")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)

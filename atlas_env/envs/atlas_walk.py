@@ -180,11 +180,10 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         import mujoco
 
         if self._renderer is None:
+            from .video import tracking_camera
+
             self._renderer = mujoco.Renderer(self.sim.model, height=480, width=640)
-            self._camera = mujoco.MjvCamera()
-            self._camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-            self._camera.trackbodyid = self.sim.model.body("pelvis").id
-            self._camera.distance, self._camera.azimuth, self._camera.elevation = 3.5, 150.0, -15.0
+            self._camera = tracking_camera(self.sim.model)
         self._renderer.update_scene(self.sim.data, camera=self._camera)
         return self._renderer.render().copy()
 

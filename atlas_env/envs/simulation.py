@@ -35,7 +35,6 @@ class Truth:
     v: np.ndarray
     com: np.ndarray
     com_velocity: np.ndarray
-    foot_contact_force: np.ndarray  # (2,) total normal force on each sole from the floor
 
 
 class AtlasSimulation:
@@ -102,10 +101,6 @@ class AtlasSimulation:
                        PushSchedule(self.effects.pushes, float(self.model.body_subtreemass[self._root_id]))
                        .pushes(episode_length_s, push_rng))
 
-    def _sensor_value(self, name: str) -> np.ndarray:
-        adr, dim = self._sensor[name]
-        return self.data.sensordata[adr:adr + dim].copy()
-
     def readings(self) -> SensorReadings:
         """What the robot's sensors report now; the effects advance once per physics tick, so repeated
         calls within a tick agree."""
@@ -163,9 +158,10 @@ class AtlasSimulation:
         com = d.subtree_com[self._root_id].copy()
         mujoco.mj_subtreeVel(m, d)
         com_vel = d.subtree_linvel[self._root_id].copy()
-        return Truth(q=q, v=v, com=com, com_velocity=com_vel, foot_contact_force=self.sole_normal_forces())
+        return Truth(q=q, v=v, com=com, com_velocity=com_vel)
 
     def sole_normal_forces(self) -> np.ndarray:
+        """(2,) total normal force of the floor on each sole (truth, for analysis)."""
         forces = np.zeros(2)
         wrench = np.zeros(6)
         for i in range(self.data.ncon):

@@ -8,6 +8,17 @@ from pathlib import Path
 import numpy as np
 
 
+def tracking_camera(model):
+    """A camera that follows the pelvis from behind and to the side."""
+    import mujoco
+
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+    camera.trackbodyid = model.body("pelvis").id
+    camera.distance, camera.azimuth, camera.elevation = 3.5, 150.0, -15.0
+    return camera
+
+
 class VideoRecorder:
     """Collects frames from a tracking camera and writes an MP4 (H.264 through imageio-ffmpeg)."""
 
@@ -22,10 +33,7 @@ class VideoRecorder:
 
         if self._renderer is None:
             self._renderer = mujoco.Renderer(sim.model, height=self.height, width=self.width)
-            self._camera = mujoco.MjvCamera()
-            self._camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-            self._camera.trackbodyid = sim.model.body("pelvis").id
-            self._camera.distance, self._camera.azimuth, self._camera.elevation = 3.5, 150.0, -15.0
+            self._camera = tracking_camera(sim.model)
         self._renderer.update_scene(sim.data, camera=self._camera)
         self.frames.append(self._renderer.render().copy())
 
