@@ -45,6 +45,9 @@ class EstimatorConfig:
     bias_break_frequency_hz: float = 0.05  # ~3 s time constant
     still_joint_velocity_radps: float = 0.05  # "still": every joint slower than this
     still_angular_velocity_radps: float = 0.02
+    # While walking, the accelerometer bias is learned from the kinematic velocity: the fused velocity
+    # lags a biased accelerometer by b / (2 pi f_v), and integrating (v_kin - v) into the bias removes it.
+    accelerometer_bias_gain_per_s2: float = 0.5
 
 
 def _yaw(rot: np.ndarray) -> float:
@@ -157,6 +160,10 @@ class StateEstimator:
             x_kin = a0 * (self._anchor[0] - rel[0]) + (1.0 - a0) * (self._anchor[1] - rel[1])
             v_kin = -(a0 * vel[0] + (1.0 - a0) * vel[1])
             self._velocity = self._alpha_v * predicted_v + (1 - self._alpha_v) * v_kin
+            if cfg.bias_learning and cfg.accelerometer_bias_gain_per_s2 > 0.0:
+                # world-frame velocity error -> body-frame accelerometer bias (the bias adds to a_world)
+                self.accelerometer_bias -= cfg.accelerometer_bias_gain_per_s2 * dt * (
+                    self._previous_rotation.T @ (v_kin - self._velocity))
             self._position = self._alpha_x * (self._position + self._velocity * dt) + (1 - self._alpha_x) * x_kin
         else:  # no trusted foot (flight, or both feet slipping): IMU dead reckoning
             self._velocity = predicted_v
