@@ -39,7 +39,7 @@ def test_spaces_and_reward_terms():
     obs, info = env.reset(seed=1)
     assert obs.shape == (OBSERVATION_SIZE,) and env.action_space.shape == (ACTION_SIZE,)
     assert env.spec.max_episode_steps == 250
-    total, done = 0.0, False
+    done = False
     while not done:
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert np.isfinite(obs).all()

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..robot import CHEST_FRAME, HAND_FRAMES, HEAD_FRAME, NUM_JOINTS, PELVIS_FRAME, SIDES, RobotModel
+from ..robot import CHEST_FRAME, HAND_FRAMES, HEAD_FRAME, PELVIS_FRAME, SIDES, RobotModel
 from .dynamics import WholeBodyTerms
 from .icp import IcpFeedback, IcpFeedbackGains, convex_hull_2d, icp_from_com, linear_momentum_rate_from_cmp
 from .tasks import AccelerationLimiter, MotionTask, PDGains, joint_task, momentum_rate_task, pd_acceleration, spatial_task
@@ -408,4 +408,4 @@ def _yaw_of(*rotations: np.ndarray) -> float:
     return float(np.arctan2(x[1], x[0]))
 
 
-__all__ = ["BalanceConfig", "ChestRotationGoal", "HandGoal", "StandingBalance", "CONTROLLED_FRAMES", "NUM_JOINTS"]
+__all__ = ["BalanceConfig", "ChestRotationGoal", "HandGoal", "StandingBalance", "CONTROLLED_FRAMES"]

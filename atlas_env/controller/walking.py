@@ -24,7 +24,7 @@ the remaining swing is shortened and the footstep moved toward the predicted ICP
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 

@@ -52,9 +52,8 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from ..controller.controller import ControllerConfig
-from ..controller.icp import IcpFeedbackGains
 from ..controller.walking import WalkingKnobs, WalkingState
-from ..robot import SIDES, load_robot_model
+from ..robot import load_robot_model
 from .effects import (ActuatorEffect, EffectsConfig, EncoderEffect, FootSlipEffect, ImuEffect, JointFrictionEffect,
                       ModelErrorEffect, PushEffect, parse_effects)
 from .standing import make_run, yaw_of_quat_xyzw
