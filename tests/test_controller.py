@@ -126,15 +126,25 @@ def test_contact_point_jacobians_match_finite_differences(robot):
         assert np.allclose(terms.contact_point_jacobians(side) @ v, fd, atol=1e-5)
 
 
+def _fresh_qp_with_hold_task(robot, ctrl):
+    """A new QP, a task holding every joint, and a solve function over the controller's last terms."""
+    terms = ctrl.terms
+    qp = MomentumQP(robot.nv, 32, QPSettings())
+    hold = joint_task("hold", robot.nv, np.arange(6, robot.nv), np.zeros(robot.nv - 6), 1.0)
+    wrench = contact_wrench_matrix(np.concatenate([terms.contact_points[s] for s in SIDES]), terms.com, ctrl._basis)
+
+    def solve(tasks, active):
+        return qp.solve(tasks, terms.centroidal_map, terms.centroidal_drift, gravity_wrench(robot.total_mass),
+                        wrench, np.full(32, active))
+    return hold, solve
+
+
 def test_qp_without_contact_gives_free_fall(robot, standing_tick):
     """No contact: the QP still solves (Newton-Euler is always feasible) and the CoM falls at g."""
     ctrl, _ = standing_tick
     terms = ctrl.terms
-    qp = MomentumQP(robot.nv, 32, QPSettings())
-    task = joint_task("hold", robot.nv, np.arange(6, robot.nv), np.zeros(robot.nv - 6), 1.0)
-    wrench = contact_wrench_matrix(np.concatenate([terms.contact_points[s] for s in SIDES]), terms.com, ctrl._basis)
-    sol = qp.solve([task], terms.centroidal_map, terms.centroidal_drift, gravity_wrench(robot.total_mass), wrench,
-                   np.zeros(32, dtype=bool))
+    hold, solve = _fresh_qp_with_hold_task(robot, ctrl)
+    sol = solve([hold], False)
     assert sol.solved
     assert np.allclose(sol.rho, 0.0)
     com_acc = (terms.centroidal_map @ sol.vdot + terms.centroidal_drift)[:3] / robot.total_mass
@@ -143,15 +153,9 @@ def test_qp_without_contact_gives_free_fall(robot, standing_tick):
 
 def test_qp_falls_back_safely_on_nan_input(robot, standing_tick):
     ctrl, _ = standing_tick
-    terms = ctrl.terms
-    qp = MomentumQP(robot.nv, 32, QPSettings())
-    task = joint_task("hold", robot.nv, np.arange(6, robot.nv), np.zeros(robot.nv - 6), 1.0)
-    wrench = contact_wrench_matrix(np.concatenate([terms.contact_points[s] for s in SIDES]), terms.com, ctrl._basis)
-    good = qp.solve([task], terms.centroidal_map, terms.centroidal_drift, gravity_wrench(robot.total_mass), wrench,
-                    np.ones(32, dtype=bool))
-    bad_task = joint_task("nan", robot.nv, [6], [np.nan], 1.0)
-    sol = qp.solve([task, bad_task], terms.centroidal_map, terms.centroidal_drift, gravity_wrench(robot.total_mass),
-                   wrench, np.ones(32, dtype=bool))
+    hold, solve = _fresh_qp_with_hold_task(robot, ctrl)
+    good = solve([hold], True)
+    sol = solve([hold, joint_task("nan", robot.nv, [6], [np.nan], 1.0)], True)
     assert not sol.solved
     assert np.array_equal(sol.vdot, good.vdot) and np.isfinite(sol.vdot).all()
 
