@@ -20,7 +20,7 @@ from ..robot import CHEST_FRAME, HAND_FRAMES, HEAD_FRAME, PELVIS_FRAME, SIDES, R
 from .dynamics import WholeBodyTerms
 from .icp import IcpFeedback, IcpFeedbackGains, convex_hull_2d, icp_from_com, linear_momentum_rate_from_cmp
 from .tasks import AccelerationLimiter, MotionTask, PDGains, joint_task, momentum_rate_task, pd_acceleration, spatial_task
-from .trajectories import minimum_jerk, minimum_jerk_rotation, rotation_error
+from .trajectories import minimum_jerk, minimum_jerk_rotation, rot_z, rotation_error
 
 # Frames the controller can control; balance needs only the first four, goals add the others.
 BALANCE_FRAMES = (PELVIS_FRAME, CHEST_FRAME, "l_foot", "r_foot")
@@ -156,8 +156,8 @@ class StandingBalance:
         self.standing_pelvis_height = self.pelvis_height
         self._height_move = (self.pelvis_height, self.pelvis_height, 1.0, 0.0)  # start, goal, duration, t0
         yaw = _yaw_of(terms.frames["l_foot"].rotation, terms.frames["r_foot"].rotation)
-        self.pelvis_rotation_ref = _rot_z(yaw)
-        self.chest_rotation_ref = _rot_z(yaw)
+        self.pelvis_rotation_ref = rot_z(yaw)
+        self.chest_rotation_ref = rot_z(yaw)
         q = terms.q[7:]
         self.posture_ref = self.robot.q_nominal[7:][self._posture_idx].copy()
         self.back_hold = q[self._back_idx].copy()
@@ -395,11 +395,6 @@ class StandingBalance:
 def _check_duration(duration_s: float) -> None:
     if not (np.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"goal duration must be positive, got {duration_s}")
-
-
-def _rot_z(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _yaw_of(*rotations: np.ndarray) -> float:

@@ -28,7 +28,9 @@ import pinocchio as pin
 
 from ..robot import GRAVITY, SIDES, SOLE_FRAMES, RobotModel
 from .interfaces import EstimatedState, SensorReadings
+from .footsteps import wrap_angle
 from .sensor_processing import low_pass_alpha
+from .trajectories import yaw_of
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -48,14 +50,6 @@ class EstimatorConfig:
     # While walking, the accelerometer bias is learned from the kinematic velocity: the fused velocity
     # lags a biased accelerometer by b / (2 pi f_v), and integrating (v_kin - v) into the bias removes it.
     accelerometer_bias_gain_per_s2: float = 0.5
-
-
-def _yaw(rot: np.ndarray) -> float:
-    return math.atan2(rot[1, 0], rot[0, 0])
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class StateEstimator:
@@ -110,7 +104,7 @@ class StateEstimator:
         for fid in self._sole_ids:
             placement = pin.updateFramePlacement(model, data, fid)
             rel.append(placement.translation.copy())
-            yaw.append(_yaw(placement.rotation))
+            yaw.append(yaw_of(placement.rotation))
             vel.append(pin.getFrameVelocity(model, data, fid, LWA).linear)
         return rel, vel, data.oMi[1].rotation.copy(), yaw
 
@@ -134,7 +128,7 @@ class StateEstimator:
                 self._anchor[i] = self._position + rel[i]  # anchor the foot where we believe it is
                 self._anchor_yaw[i] = foot_yaw[i]
         if cfg.yaw_drift_compensation:
-            errors = [_wrap(self._anchor_yaw[i] - foot_yaw[i]) for i in range(2) if self._trusted[i]]
+            errors = [wrap_angle(self._anchor_yaw[i] - foot_yaw[i]) for i in range(2) if self._trusted[i]]
             if errors:
                 self.yaw_correction_rad += cfg.yaw_correction_rate_per_s * self.dt * sum(errors) / len(errors)
         if cfg.bias_learning and self._trusted[0] and self._trusted[1] and self._is_still(readings):

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
+from .trajectories import rot_z
 from .validation import finite_float
 
 __all__ = [
@@ -109,8 +110,7 @@ class Footstep:
 
     def rotation(self) -> np.ndarray:
         """World rotation matrix of the sole (yaw only)."""
-        c, s = np.cos(self.yaw_rad), np.sin(self.yaw_rad)
-        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return rot_z(self.yaw_rad)
 
     def to_dict(self) -> dict[str, float | str]:
         """The file format of :func:`footsteps_from_list`."""

@@ -605,9 +605,11 @@ def plan_icp(
     )
 
 
-def _hermite(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray,
-             duration: float, tau: float) -> tuple[np.ndarray, np.ndarray]:
-    """Cubic Hermite position and rate at ``tau`` in ``[0, duration]``."""
+def cubic_hermite(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray,
+                  duration: float, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cubic Hermite position and rate at ``tau`` in ``[0, duration]`` (a zero duration: the end state)."""
+    if duration <= 0.0:
+        return np.asarray(p1, dtype=float), np.asarray(v1, dtype=float)
     x = min(max(tau / duration, 0.0), 1.0)
     h00, h10, h01, h11 = 2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x, -2 * x**3 + 3 * x**2, x**3 - x**2
     d00, d10, d01, d11 = 6 * x**2 - 6 * x, 3 * x**2 - 4 * x + 1, -6 * x**2 + 6 * x, 3 * x**2 - 2 * x
@@ -670,7 +672,7 @@ class IcpPlanWithDoubleSupport:
             return self.final_icp_xy.copy(), np.zeros(2)
         if kind == "transfer":
             p0, v0, p1, v1 = self.transfer_boundaries[index]
-            return _hermite(p0, v0, p1, v1, float(self.transfer_durations_s[index]), tau)
+            return cubic_hermite(p0, v0, p1, v1, float(self.transfer_durations_s[index]), tau)
         return self.base.desired(max(finite_float(t_s, "t_s"), 0.0) - self.base_time_offset_s)
 
     def cmp_at(self, t_s: float) -> np.ndarray:

@@ -169,6 +169,17 @@ def so3_log(rot: np.ndarray) -> np.ndarray:
     return theta / (2.0 * math.sin(theta)) * axis_sin2
 
 
+def rot_z(yaw_rad: float) -> np.ndarray:
+    """Rotation about the world z axis (a heading)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def yaw_of(rot: np.ndarray) -> float:
+    """Heading of a rotation: the angle of its x axis projected on the ground."""
+    return math.atan2(rot[1, 0], rot[0, 0])
+
+
 def rotation_error(rot_ref: np.ndarray, rot: np.ndarray) -> np.ndarray:
     """World-frame rotation vector ``log(R_ref R^T)`` (3,).
 

@@ -32,9 +32,9 @@ from ..robot import GRAVITY, SIDES, RobotModel
 from .balance import StandingBalance
 from .dynamics import WholeBodyTerms
 from .footsteps import Footstep, FootstepLimits, FootstepPlan
-from .icp import IcpFeedbackGains
+from .icp import IcpFeedbackGains, cubic_hermite
 from .tasks import AccelerationLimiter, MotionTask, PDGains, pd_acceleration, spatial_task
-from .trajectories import SwingTrajectory, plan_swing, replan_swing, rotation_error
+from .trajectories import SwingTrajectory, plan_swing, replan_swing, rot_z, rotation_error, yaw_of
 
 
 class WalkingState(enum.Enum):
@@ -100,26 +100,8 @@ class _Swing:
 
 def _sole_to_foot(robot: RobotModel, step: Footstep) -> tuple[np.ndarray, np.ndarray]:
     """Foot frame pose for a footstep given at the sole centre."""
-    rot = _rot_z(step.yaw_rad)
+    rot = step.rotation()
     return np.asarray(step.position, dtype=float) - rot @ robot.sole_in_foot[step.side], rot
-
-
-def _rot_z(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _yaw(rot: np.ndarray) -> float:
-    return float(np.arctan2(rot[1, 0], rot[0, 0]))
-
-
-def _hermite(p0, v0, p1, v1, duration: float, t: float) -> tuple[np.ndarray, np.ndarray]:
-    s = min(max(t / duration, 0.0), 1.0) if duration > 0 else 1.0
-    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
-    pos = h00 * p0 + h10 * duration * v0 + h01 * p1 + h11 * duration * v1
-    vel = (d00 * p0 + d01 * p1) / duration + d10 * v0 + d11 * v1 if duration > 0 else np.zeros(2)
-    return pos, vel
 
 
 class WalkingController:
@@ -152,7 +134,7 @@ class WalkingController:
         for side in SIDES:
             foot = terms.frames[f"{side}_foot"]
             sole = foot.position + foot.rotation @ self.robot.sole_in_foot[side]
-            feet[side] = Footstep(side=side, position=np.array([sole[0], sole[1], 0.0]), yaw_rad=_yaw(foot.rotation))
+            feet[side] = Footstep(side=side, position=np.array([sole[0], sole[1], 0.0]), yaw_rad=yaw_of(foot.rotation))
         return feet
 
     def start(self, steps: list[Footstep], terms: WholeBodyTerms, time_s: float) -> None:
@@ -292,7 +274,7 @@ class WalkingController:
         else:  # the final transfer: come to rest between the feet
             end_icp, end_rate = final_mid, np.zeros(2)
         p0, v0 = self._transfer_start
-        return _hermite(p0, v0, end_icp, end_rate, duration, elapsed)
+        return cubic_hermite(p0, v0, end_icp, end_rate, duration, elapsed)
 
     def support_points(self, terms: WholeBodyTerms) -> np.ndarray:
         return np.concatenate([terms.contact_points[s] for k, s in enumerate(SIDES) if self.feet_in_contact[k]])
@@ -329,7 +311,7 @@ class WalkingController:
 
     def _keep_width(self, stance: Footstep, side: str, xy: np.ndarray) -> np.ndarray:
         """Do not cross the stance foot: keep at least the minimum width along its lateral axis."""
-        lateral = _rot_z(stance.yaw_rad)[:2, 1] * (1.0 if side == "l" else -1.0)
+        lateral = stance.rotation()[:2, 1] * (1.0 if side == "l" else -1.0)
         rel = xy - np.asarray(stance.position[:2])
         width = rel @ lateral
         min_width = self.config.limits.min_stance_width_m
@@ -378,4 +360,4 @@ class WalkingController:
             nxt = self.plan.peek()
             feet[nxt.side] = nxt
         x = sum(np.array([np.cos(f.yaw_rad), np.sin(f.yaw_rad)]) for f in feet.values())
-        return _rot_z(float(np.arctan2(x[1], x[0])))
+        return rot_z(float(np.arctan2(x[1], x[0])))

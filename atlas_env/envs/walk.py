@@ -12,7 +12,7 @@ from ..controller.footsteps import Footstep, FootstepLimits, footsteps_from_velo
 from ..robot import SIDES, RobotModel
 from .simulation import Push
 from .effects import EffectsConfig, PushSchedule
-from .standing import RunLog, make_run, record_tick
+from .standing import RunLog, make_run, record_tick, yaw_of_quat_xyzw
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,7 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
         distance_m=float(np.linalg.norm(truth.q[:2] - start_pelvis)),
         icp_error_rms_m=float(np.sqrt(np.mean(np.square(icp_err)))) if icp_err else float("nan"),
         realtime_factor=float(sim_time / wall), ended_standing=(not fell and finished_at is not None),
-        final_foot_error_m=float(foot_err), final_yaw_rad=float(_yaw_of_pelvis(truth.q)),
+        final_foot_error_m=float(foot_err), final_yaw_rad=yaw_of_quat_xyzw(truth.q[3:7]),
         touchdowns=kinds, step_adjustments=len(w.step_adjustments), qp_rate_hz=qp_rate_hz,
         estimator_drift_horizontal_m_per_step=drift_h, estimator_drift_vertical_m_per_step=drift_v, log=log,
         footprints=[f.to_dict() for f in w.footprints],
@@ -145,7 +145,3 @@ def _true_soles(robot: RobotModel, truth, data) -> dict[str, np.ndarray]:
     pin.framesForwardKinematics(robot.model, data, truth.q)
     return {s: data.oMf[robot.frame_ids[f"{s}_sole"]].translation.copy() for s in SIDES}
 
-
-def _yaw_of_pelvis(q: np.ndarray) -> float:
-    x, y, z, w = q[3:7]
-    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
