@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
 import time
 
 import numpy as np
@@ -51,6 +52,9 @@ class QPSolution:
     newton_euler_residual: float  # |A vdot - Q rho - (W_g - Adot v)|
 
 
+_SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+
+
 class QPFailure(RuntimeError):
     """Raised by callers that want a hard stop when the QP cannot be solved."""
 
@@ -69,6 +73,8 @@ class MomentumQP:
         self._lower[:6], self._upper[:6] = -1e8, 1e8  # floating base: free
         self._lower[6:nv] = -settings.max_joint_acceleration
         self._upper[6:nv] = settings.max_joint_acceleration
+        # The rho block of the cost is constant: written once.
+        self._h[nv:, nv:] = np.diag(np.full(n_rho, settings.rho_weight + settings.rho_rate_weight))
         self.reset()
 
     def reset(self) -> None:
@@ -91,10 +97,9 @@ class MomentumQP:
         weight = np.concatenate([t.weight for t in tasks])
         weighted = jac * weight[:, None]
         h, g = self._h, self._g
-        h[:nv, :nv] = weighted.T @ jac
-        h[np.diag_indices(nv)] += s.vdot_weight
-        rho_diag = s.rho_weight + s.rho_rate_weight
-        h[nv:, nv:] = np.diag(np.full(self.n_rho, rho_diag))
+        h_v = weighted.T @ jac
+        h_v.flat[::nv + 1] += s.vdot_weight
+        h[:nv, :nv] = h_v
         g[:nv] = -(weighted.T @ target)
         g[nv:] = -s.rho_rate_weight * self._previous.rho
         self._a_eq[:, :nv] = centroidal_map
@@ -107,8 +112,8 @@ class MomentumQP:
 
         t1 = time.perf_counter()
         self.last_assembly_s = t1 - t0
-        if not (np.isfinite(h).all() and np.isfinite(g).all() and np.isfinite(self._a_eq).all()
-                and np.isfinite(b_eq).all()):
+        # One sum per array: a NaN or inf anywhere makes it non-finite.
+        if not all(math.isfinite(float(a.sum())) for a in (h_v, g, self._a_eq, b_eq)):
             return self._fallback()
         if not self._initialized:
             self._qp.init(h, g, self._a_eq, b_eq, None, None, None, self._lower, self._upper)
@@ -120,10 +125,11 @@ class MomentumQP:
         self.last_solve_s = time.perf_counter() - t1
         info = self._qp.results.info
         x = self._qp.results.x
-        if info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED or not np.isfinite(x).all():
+        if info.status != _SOLVED or not math.isfinite(float(x.sum())):
             return self._fallback()
         vdot, rho = x[:nv].copy(), np.maximum(x[nv:], 0.0)
-        residual = float(np.linalg.norm(centroidal_map @ vdot - wrench_matrix @ rho - b_eq))
+        r = centroidal_map @ vdot - wrench_matrix @ rho - b_eq
+        residual = math.sqrt(float(r @ r))
         self._previous = QPSolution(vdot, rho, True, int(info.iter), residual)
         return self._previous
 
