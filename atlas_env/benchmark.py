@@ -81,11 +81,32 @@ class RealtimeReport:
     realtime_factor: float  # simulated seconds per wall second, controller + simulation
     bare_mujoco_realtime_factor: float  # from the time spent in mj_step alone during the same run
     fell: bool
+    # Where the wall time goes, in µs per simulated millisecond (one physics step):
+    mujoco_us: float  # mj_step
+    readings_us: float  # the simulated sensors (AtlasSimulation.readings)
+    controller_every_tick_us: float  # estimator, joint servo, checks: paid at 1 kHz whatever the QP rate
+    qp_tick_python_us: float  # kinematics, tasks, QP assembly, inverse dynamics, amortized over the QP period
+    qp_solver_us: float  # proxsuite's solve, amortized over the QP period
+
+    @property
+    def ceiling_realtime_factor(self) -> float:
+        """The real-time factor if everything but MuJoCo and proxsuite took no time."""
+        return 1e3 / (self.mujoco_us + self.qp_solver_us)
 
     def line(self) -> str:
         return (f"QP {self.qp_rate_hz:6g} Hz: {self.realtime_factor:6.2f}x real time "
                 f"(bare MuJoCo stepping {self.bare_mujoco_realtime_factor:6.1f}x; ratio "
                 f"{self.realtime_factor / self.bare_mujoco_realtime_factor:.3f}){'  FELL' if self.fell else ''}")
+
+    def budget(self) -> str:
+        parts = (("MuJoCo step", self.mujoco_us), ("sensor readings", self.readings_us),
+                 ("controller, every tick", self.controller_every_tick_us),
+                 ("QP tick, Python", self.qp_tick_python_us), ("QP tick, proxsuite", self.qp_solver_us))
+        total = sum(v for _, v in parts)
+        lines = [f"  µs per simulated ms, QP at {self.qp_rate_hz:g} Hz (sum {total:.0f}):"]
+        lines += [f"    {name:<24}{v:7.1f}  {100 * v / total:5.1f} %" for name, v in parts]
+        lines.append(f"    ceiling with only MuJoCo and proxsuite: {self.ceiling_realtime_factor:.1f}x real time")
+        return "\n".join(lines)
 
 
 def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4) -> RealtimeReport:
@@ -100,18 +121,33 @@ def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.
     feet = controller.walking.feet_from_terms(controller.terms)
     controller.walk(plan_from_command(speed_mps, 0.0, 0.0, steps, feet["l"].position, feet["r"].position))
     n = int(round((steps + 1) * 0.85 / sim.dt))
-    step_time = 0.0
-    wall0 = time.perf_counter()
+    step_s = readings_s = tick_s = qp_tick_s = solver_s = 0.0
+    clock = time.perf_counter
+    wall0 = clock()
     for _ in range(n):
-        torque = controller.tick(sim.readings()).torque
+        t0 = clock()
+        readings = sim.readings()
+        t1 = clock()
+        torque = controller.tick(readings).torque
+        t2 = clock()
         sim.data.ctrl[:] = torque
-        t0 = time.perf_counter()
         mujoco.mj_step(sim.model, sim.data)
-        step_time += time.perf_counter() - t0
-    wall = time.perf_counter() - wall0
+        t3 = clock()
+        readings_s += t1 - t0
+        tick_s += t2 - t1
+        step_s += t3 - t2
+        if controller.qp_ticked:
+            timings = controller.diagnostics.timings_s
+            qp_tick_s += timings["total"] - timings["estimator"]
+            solver_s += timings["qp_solve"]
+    wall = clock() - wall0
     fell = bool(sim.truth().com[2] < 0.6)
     simulated = n * sim.dt
-    return RealtimeReport(qp_rate_hz, simulated, simulated / wall, simulated / step_time, fell)
+    per_ms = 1e6 / n  # seconds summed over the run -> µs per physics step
+    return RealtimeReport(qp_rate_hz, simulated, simulated / wall, simulated / step_s, fell,
+                          mujoco_us=step_s * per_ms, readings_us=readings_s * per_ms,
+                          controller_every_tick_us=(tick_s - qp_tick_s) * per_ms,
+                          qp_tick_python_us=(qp_tick_s - solver_s) * per_ms, qp_solver_us=solver_s * per_ms)
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -108,7 +108,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         for rate in args.qp_rate_hz or [250.0, 1000.0]:
             report = b.realtime_benchmark(rate)
             print(report.line())
-            payload[f"{rate:g}"] = vars(report)
+            print(report.budget())
+            payload[f"{rate:g}"] = {**vars(report), "ceiling_realtime_factor": report.ceiling_realtime_factor}
     elif args.which == "push":
         directions = {"forward": (1, 0), "backward": (-1, 0), "left": (0, 1), "right": (0, -1)}
         for name, d in directions.items():

@@ -23,6 +23,13 @@ def test_realtime_benchmark_runs():
     assert not report.fell
     assert report.realtime_factor > 0 and report.bare_mujoco_realtime_factor > report.realtime_factor
     assert "real time" in report.line()
+    parts = (report.mujoco_us, report.readings_us, report.controller_every_tick_us, report.qp_tick_python_us,
+             report.qp_solver_us)
+    assert all(p > 0 for p in parts)
+    # The parts cover the run's wall time (the loop's own overhead is the rest).
+    assert sum(parts) <= 1e3 / report.realtime_factor
+    assert sum(parts) > 0.8e3 / report.realtime_factor
+    assert report.ceiling_realtime_factor > report.realtime_factor
 
 
 def test_largest_push_bisection():
