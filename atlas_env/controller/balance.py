@@ -19,8 +19,14 @@ import numpy as np
 from ..robot import CHEST_FRAME, HAND_FRAMES, HEAD_FRAME, PELVIS_FRAME, SIDES, RobotModel
 from .dynamics import WholeBodyTerms
 from .icp import IcpFeedback, IcpFeedbackGains, convex_hull_2d, icp_from_com, linear_momentum_rate_from_cmp
-from .tasks import AccelerationLimiter, MotionTask, PDGains, joint_task, momentum_rate_task, pd_acceleration, spatial_task
-from .trajectories import minimum_jerk, minimum_jerk_rotation, rot_z, rotation_error
+from .tasks import (AccelerationLimiter, MotionTask, PDGains, constant_weights, joint_task, momentum_rate_task,
+                    pd_acceleration, selection_matrix, spatial_task)
+from .trajectories import cross3, minimum_jerk, minimum_jerk_profile, minimum_jerk_rotation, rot_z, rotation_error
+
+# Rows of the [linear; angular] frame tasks that balance controls (slices: views, no copies).
+PELVIS_ROWS = slice(2, 6)  # height and orientation
+CHEST_ROWS = slice(3, 6)  # orientation
+POSITION_ROWS = slice(0, 3)
 
 # Frames the controller can control; balance needs only the first four, goals add the others.
 BALANCE_FRAMES = (PELVIS_FRAME, CHEST_FRAME, "l_foot", "r_foot")
@@ -138,6 +144,15 @@ class StandingBalance:
         self.hand_goals: dict[str, _ActiveHandGoal] = {}
         self.chest_goal: _ActiveChestGoal | None = None
         self.last: dict[str, np.ndarray | bool] = {}
+        # Constant per-task weights and the posture task's selection, built once (not every tick).
+        self._pelvis_weight = constant_weights([0.0, 0.0, c.weight_pelvis_height] + [c.weight_pelvis_orientation] * 3, 6)
+        self._chest_weight = constant_weights([0.0] * 3 + [c.weight_chest] * 3, 6)
+        self._foot_weight = constant_weights([c.weight_foot_linear] * 3 + [c.weight_foot_angular] * 3, 6)
+        self._momentum_weight = constant_weights(list(c.weight_linear_momentum) + [c.weight_angular_momentum] * 3, 6)
+        self._hand_weight = constant_weights(c.weight_hand, 6)
+        self._posture_jacobian = selection_matrix(self.nv, 6 + self._posture_idx)
+        self._posture_jacobian.setflags(write=False)
+        self._update_posture_weight()
 
     # ---- set points -------------------------------------------------------------------------------
     def reset(self, terms: WholeBodyTerms) -> None:
@@ -162,8 +177,7 @@ class StandingBalance:
         self.posture_ref = self.robot.q_nominal[7:][self._posture_idx].copy()
         self.back_hold = q[self._back_idx].copy()
         self._last_pelvis_z_acc = 0.0
-        self.hand_goals.clear()
-        self.chest_goal = None
+        self.clear_goals()
 
     def set_goal(self, goal: ChestRotationGoal | HandGoal, terms: WholeBodyTerms, time_s: float) -> None:
         """Start moving toward a whole-body goal; raises ValueError for a goal it cannot reach."""
@@ -214,6 +228,7 @@ class StandingBalance:
             ref = np.array([goal.arm_posture.get(n, start[k]) for k, n in enumerate(names)])
             active.posture_slots, active.posture_start, active.posture_ref = slots, start, ref
         self.hand_goals[goal.side] = active
+        self._update_posture_weight()
         self._limiters[f"{goal.side}_hand"].reset()
 
     def set_pelvis_height(self, height_m: float, duration_s: float, time_s: float) -> None:
@@ -225,9 +240,11 @@ class StandingBalance:
         self._height_move = (float(start), float(height_m), float(duration_s), float(time_s))
         self.pelvis_height = float(height_m)
 
-    def _pelvis_height_reference(self, time_s: float):
+    def _pelvis_height_reference(self, time_s: float) -> tuple[float, float, float]:
         start, goal, duration, t0 = self._height_move
-        return minimum_jerk(start, goal, duration, time_s - t0)
+        s, s_dot, s_ddot = minimum_jerk_profile(duration, time_s - t0)  # minimum_jerk in floats
+        delta = goal - start
+        return start + s * delta, s_dot * delta, s_ddot * delta
 
     def required_frames(self) -> tuple[str, ...]:
         """Frames the next QP tick needs (computing all of them every tick costs ~30 us)."""
@@ -243,6 +260,18 @@ class StandingBalance:
     def clear_goals(self) -> None:
         self.hand_goals.clear()
         self.chest_goal = None
+        self._update_posture_weight()
+
+    def _update_posture_weight(self) -> None:
+        """The posture task's weights; they change only with the hand goals."""
+        c = self.config
+        weight = np.full(len(self._posture_idx), c.weight_posture)
+        for side, active in self.hand_goals.items():
+            # An arm reaching keeps a light posture for its null space, or follows its posture hint.
+            if active.posture_ref is None:
+                weight[np.isin(self._posture_idx, self._arm_idx[side])] = 0.01 * c.weight_posture
+        weight.setflags(write=False)
+        self._posture_weight = weight
 
     def _goal_frame_pose(self, frame: str, terms: WholeBodyTerms) -> tuple[np.ndarray, np.ndarray]:
         if frame == "world":
@@ -284,7 +313,7 @@ class StandingBalance:
             if feet_in_contact[k]:
                 foot = terms.frames[f"{side}_foot"]
                 tasks.append(spatial_task(f"{side}_foot", foot.jacobian, foot.drift, -c.foot_hold_kd * foot.velocity,
-                                          [c.weight_foot_linear] * 3 + [c.weight_foot_angular] * 3))
+                                          self._foot_weight))
         q, v = terms.q[7:], terms.v[6:]
         posture_ref = self.posture_ref.copy()
         for active in self.hand_goals.values():
@@ -293,12 +322,7 @@ class StandingBalance:
                                          time_s - active.start_time)
                 posture_ref[active.posture_slots] = ref
         posture_acc = pd_acceleration(c.posture, posture_ref - q[self._posture_idx], -v[self._posture_idx])
-        posture_weight = np.full(len(self._posture_idx), c.weight_posture)
-        for side, active in self.hand_goals.items():
-            # An arm reaching keeps a light posture for its null space, or follows its posture hint.
-            if active.posture_ref is None:
-                posture_weight[np.isin(self._posture_idx, self._arm_idx[side])] = 0.01 * c.weight_posture
-        tasks.append(joint_task("posture", nv, 6 + self._posture_idx, posture_acc, posture_weight))
+        tasks.append(MotionTask("posture", self._posture_jacobian, posture_acc, self._posture_weight))
         for side, active in self.hand_goals.items():
             # With a posture hint the arm first travels in joint space, then the hand task takes over.
             if active.posture_ref is None or time_s - active.start_time >= active.goal.duration_s:
@@ -319,9 +343,8 @@ class StandingBalance:
         kdot = -c.angular_momentum_kd * terms.momentum[3:]
         self.last.update(icp=icp, icp_des=np.array(icp_des, dtype=float), cmp_des=result.cmp_des_xy,
                          cmp_projected=result.projected, support_hull=hull)
-        weights = list(c.weight_linear_momentum) + [c.weight_angular_momentum] * 3
         return momentum_rate_task("momentum", terms.centroidal_map, terms.centroidal_drift,
-                                  np.concatenate([ldot, kdot]), weights)
+                                  np.concatenate([ldot, kdot]), self._momentum_weight)
 
     def _pelvis_tasks(self, terms: WholeBodyTerms, time_s: float, dt_s: float) -> list[MotionTask]:
         c = self.config
@@ -330,13 +353,12 @@ class StandingBalance:
                               -pelvis.velocity[3:])
         ang = self._limiters["pelvis_orientation"](ang, dt_s)
         z_ref, zd_ref, zdd_ref = self._pelvis_height_reference(time_s)
-        z = pd_acceleration(c.pelvis_height, float(z_ref) - pelvis.position[2], float(zd_ref) - pelvis.velocity[2],
-                            float(zdd_ref))
-        z = self._limiters["pelvis_height"](np.atleast_1d(z), dt_s)
-        self._last_pelvis_z_acc = float(z[0])
-        acc = np.concatenate([[0.0, 0.0, z[0]], ang])
-        weight = [0.0, 0.0, c.weight_pelvis_height] + [c.weight_pelvis_orientation] * 3
-        return [spatial_task("pelvis", pelvis.jacobian, pelvis.drift, acc, weight, rows=np.array([2, 3, 4, 5]))]
+        gains = c.pelvis_height  # the PD of pd_acceleration, in floats
+        z = zdd_ref + gains.kp * (z_ref - float(pelvis.position[2])) + gains.kd * (zd_ref - float(pelvis.velocity[2]))
+        z = float(self._limiters["pelvis_height"](np.array([z]), dt_s)[0])
+        self._last_pelvis_z_acc = z
+        acc = np.array([0.0, 0.0, z, ang[0], ang[1], ang[2]])
+        return [spatial_task("pelvis", pelvis.jacobian, pelvis.drift, acc, self._pelvis_weight, rows=PELVIS_ROWS)]
 
     def _chest_tasks(self, terms: WholeBodyTerms, time_s: float, dt_s: float) -> list[MotionTask]:
         c = self.config
@@ -350,8 +372,8 @@ class StandingBalance:
         ang = pd_acceleration(c.chest_orientation, rotation_error(self.chest_rotation_ref, chest.rotation),
                               -chest.velocity[3:])
         ang = self._limiters["chest"](ang, dt_s)
-        return [spatial_task("chest", chest.jacobian, chest.drift, np.concatenate([np.zeros(3), ang]),
-                             [0.0] * 3 + [c.weight_chest] * 3, rows=np.array([3, 4, 5]))]
+        acc = np.array([0.0, 0.0, 0.0, ang[0], ang[1], ang[2]])
+        return [spatial_task("chest", chest.jacobian, chest.drift, acc, self._chest_weight, rows=CHEST_ROWS)]
 
     def _hand_task(self, side: str, terms: WholeBodyTerms, time_s: float, dt_s: float) -> MotionTask:
         c = self.config
@@ -368,7 +390,7 @@ class StandingBalance:
             frame_vel, frame_omega = terms.frames[goal.frame].velocity[:3], terms.frames[goal.frame].velocity[3:]
         offset = frame_rot @ pos_l
         ref_pos = frame_pos + offset
-        ref_vel = frame_vel + np.cross(frame_omega, offset) + frame_rot @ vel_l
+        ref_vel = frame_vel + cross3(frame_omega, offset) + frame_rot @ vel_l
         ref_acc = frame_rot @ acc_l
         hand = terms.frames[HAND_FRAMES[side]]
         lin = pd_acceleration(c.hand, ref_pos - hand.position, ref_vel - hand.velocity[:3], ref_acc)
@@ -384,12 +406,11 @@ class StandingBalance:
             ref_omega = frame_omega + frame_rot @ omega_l
             ang = pd_acceleration(c.hand, rotation_error(ref_rot, hand.rotation), ref_omega - hand.velocity[3:],
                                   frame_rot @ alpha_l)
-            weight = [c.weight_hand] * 6
         else:
-            ang, weight = np.zeros(3), [c.weight_hand] * 3 + [0.0] * 3
+            ang = np.zeros(3)
         acc = self._limiters[f"{side}_hand"](np.concatenate([lin, ang]), dt_s)
-        rows = None if orienting else np.arange(3)
-        return spatial_task(f"{side}_hand", hand.jacobian, hand.drift, acc, weight, rows=rows)
+        rows = None if orienting else POSITION_ROWS
+        return spatial_task(f"{side}_hand", hand.jacobian, hand.drift, acc, self._hand_weight, rows=rows)
 
 
 def _check_duration(duration_s: float) -> None:

@@ -46,12 +46,19 @@ def contact_wrench_matrix(points: np.ndarray, com: np.ndarray, basis: np.ndarray
     Column order: point-major (point 0's four vectors, then point 1's, ...).
     """
     r = points - com  # (P, 3)
-    # torque (r x beta) for each point and basis vector, vectorized: (P, 4, 3)
-    rx, ry, rz = r[:, 0, None], r[:, 1, None], r[:, 2, None]
-    bx, by, bz = basis[None, :, 0], basis[None, :, 1], basis[None, :, 2]
-    torque = np.stack([ry * bz - rz * by, rz * bx - rx * bz, rx * by - ry * bx], axis=-1)
-    force = np.broadcast_to(basis, torque.shape)
-    return np.concatenate([force, torque], axis=-1).reshape(-1, 6).T
+    q = np.empty((6, len(r), BASIS_PER_POINT))
+    q[:3] = basis.T[:, None, :]
+    # torque r x beta for each point (rows) and basis vector (columns), written in place: a few
+    # (P, 4) operations instead of stacking and concatenating (P, 4, 3) temporaries every tick
+    rx, ry, rz = r.T[:, :, None]
+    bx, by, bz = basis.T
+    np.multiply(ry, bz, out=q[3])
+    q[3] -= rz * by
+    np.multiply(rz, bx, out=q[4])
+    q[4] -= rx * bz
+    np.multiply(rx, by, out=q[5])
+    q[5] -= ry * bx
+    return q.reshape(6, -1)
 
 
 def point_forces(rho: np.ndarray, basis: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ The controller reads only :class:`SensorReadings`; it never sees simulator state
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -85,6 +86,9 @@ class AtlasController:
         self.sensor_processor = SensorProcessor(config.sensor_processing)
         self._basis = friction_pyramid_basis(config.balance.friction_coefficient)
         self._gravity = gravity_wrench(robot.total_mass)
+        # QP mask of the basis vectors that may push, for each (left, right) contact combination
+        self._active_masks = {c: _read_only(np.repeat(np.repeat(np.array(c), 4), BASIS_PER_POINT))
+                              for c in ((True, True), (True, False), (False, True), (False, False))}
         self.diagnostics = TickDiagnostics()
         self.state: EstimatedState | None = None
         self.terms = None
@@ -170,13 +174,14 @@ class AtlasController:
             gains = walking.knobs.icp_gains
             heading = walking.heading_rotation()
             self.balance.pelvis_rotation_ref = self.balance.chest_rotation_ref = heading
-        tasks = self.balance.tasks(terms, t, dt_qp, self.feet_in_contact, icp_target, gains)
+        in_contact = walking.feet_in_contact
+        tasks = self.balance.tasks(terms, t, dt_qp, in_contact, icp_target, gains)
         swing_task = walking.swing_task(terms, t, dt_qp)
         if swing_task is not None:
             tasks.append(swing_task)
         points = np.concatenate([terms.contact_points[s] for s in SIDES])
         wrench = contact_wrench_matrix(points, terms.com, self._basis)
-        active = np.repeat(np.repeat(np.array(self.feet_in_contact), 4), BASIS_PER_POINT)
+        active = self._active_masks[in_contact]
         t_tasks = time.perf_counter()
         bounds = joint_limit_acceleration_bounds(terms.q[7:], terms.v[6:], self.robot.position_lower,
                                                  self.robot.position_upper, self.config.qp)
@@ -184,23 +189,32 @@ class AtlasController:
                             bounds)
         t_qp = time.perf_counter()
         forces = point_forces(sol.rho, self._basis)
-        jac = np.concatenate([terms.contact_point_jacobians(s) for s in SIDES])
-        tau, base = inverse_dynamics(self.robot, self._data, terms.q, terms.v, sol.vdot, jac, forces)
+        # J^T f through each foot's (6, nv) Jacobian and the wrench of its four point forces
+        foot_jacobians = np.stack([terms.frames[f"{s}_foot"].jacobian for s in SIDES])
+        foot_wrenches = np.stack([terms.foot_wrench(s, forces[4 * k:4 * k + 4]) for k, s in enumerate(SIDES)])
+        tau, base = inverse_dynamics(self.robot, self._data, terms.q, terms.v, sol.vdot, foot_jacobians,
+                                     foot_wrenches)
         t_id = time.perf_counter()
-        self.servo.set_support_ankles(self.feet_in_contact)
+        self.servo.set_support_ankles(in_contact)
         self.servo.set_reference(readings.joint_position, readings.joint_velocity, sol.vdot[6:], tau)
         d = self.diagnostics
         d.time_s = readings.time_s
         d.qp_solved, d.qp_iterations = sol.solved, sol.iterations
         d.rho_min = float(sol.rho[active].min()) if active.any() else 0.0
         d.newton_euler_residual = sol.newton_euler_residual
-        d.base_residual = float(np.linalg.norm(base))
-        d.torque_ratio_max = float(np.max(np.abs(tau) / self.robot.effort_limit))
+        d.base_residual = math.sqrt(base @ base)
+        d.torque_ratio_max = float((np.abs(tau) / self.robot.effort_limit).max())
         d.com = terms.com.copy()
         last = self.balance.last
         d.icp, d.icp_des, d.cmp_des = last["icp"], last["icp_des"], last["cmp_des"]
         fz = forces[:, 2]
-        d.cop = (points[:, :2] * fz[:, None]).sum(0) / fz.sum() if fz.sum() > 1e-6 else terms.com[:2].copy()
+        fz_total = fz.sum()
+        d.cop = fz @ points[:, :2] / fz_total if fz_total > 1e-6 else terms.com[:2].copy()
         d.timings_s = {"estimator": t_est - t0, "kinematics": t_kin - t_est, "tasks": t_tasks - t_kin,
                        "qp_assembly": self.qp.last_assembly_s, "qp_solve": self.qp.last_solve_s,
                        "inverse_dynamics": t_id - t_qp, "total": t_id - t0}
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a

@@ -165,7 +165,7 @@ def linear_momentum_rate_from_cmp(
 # ----------------------------------------------------------------------------------------------
 
 
-def _cross2(o: list[float], a: list[float], b: list[float]) -> float:
+def _cross2(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
     return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
 
@@ -177,23 +177,22 @@ def convex_hull_2d(points_xy: np.ndarray) -> np.ndarray:
     The first vertex is the lexicographically smallest (min x, then min y).
     """
     pts = _points(points_xy, "points_xy")
-    pts = pts[np.lexsort((pts[:, 1], pts[:, 0]))]  # sorted by x, then y (np.unique is slower)
-    pts = pts[np.concatenate(([True], np.any(pts[1:] != pts[:-1], axis=1)))]
-    if len(pts) <= 2:
-        return pts
+    # Plain Python floats throughout: this runs every tick on a handful of points, where numpy's
+    # per-call cost dominates. Sorting tuples orders by x, then y; the set drops exact duplicates.
+    listed = sorted(set(map(tuple, pts.tolist())))
+    if len(listed) <= 2:
+        return np.array(listed)
     # Scale-aware tolerance, so nearly collinear points from float noise are dropped as well.
-    tol = 1e-12 * max(1.0, float(np.max(np.abs(pts)))) ** 2
+    tol = 1e-12 * max(1.0, max(max(abs(x), abs(y)) for x, y in listed)) ** 2
 
-    def half(seq: list[list[float]]) -> list[list[float]]:
-        chain: list[list[float]] = []
+    def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        chain: list[tuple[float, float]] = []
         for p in seq:
             while len(chain) >= 2 and _cross2(chain[-2], chain[-1], p) <= tol:
                 chain.pop()
             chain.append(p)
         return chain
 
-    # plain Python floats: this runs every tick, and per-element numpy indexing is ~10x slower
-    listed = pts.tolist()
     lower = half(listed)
     upper = half(listed[::-1])
     return np.array(lower[:-1] + upper[:-1])
@@ -202,27 +201,28 @@ def convex_hull_2d(points_xy: np.ndarray) -> np.ndarray:
 def _polygon(hull_ccw: object) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Validate a counter-clockwise convex polygon (as from :func:`convex_hull_2d`) and return it
     with its half-planes: inward unit normals ``n_i`` and offsets ``b_i``, inside iff
-    ``n_i . p >= b_i`` for all edges (None for fewer than 3 vertices). One pass, because this
-    runs every controller tick."""
+    ``n_i . p >= b_i`` for all edges (None for fewer than 3 vertices). One pass in plain floats,
+    because this runs every controller tick on a few vertices."""
     hull = _points(hull_ccw, "hull_ccw")
-    if len(hull) < 2:
+    n = len(hull)
+    if n < 2:
         return hull, None, None
-    edges = np.concatenate((hull[1:], hull[:1])) - hull
-    lengths = np.sqrt(edges[:, 0] ** 2 + edges[:, 1] ** 2)
-    if lengths.min() <= _GEOM_TOL_M:
+    vertices = hull.tolist()
+    edges = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(vertices, vertices[1:] + vertices[:1])]
+    lengths = [math.sqrt(ex * ex + ey * ey) for ex, ey in edges]
+    if min(lengths) <= _GEOM_TOL_M:
         raise ValueError("hull_ccw has repeated consecutive vertices (use convex_hull_2d)")
-    if len(hull) < 3:
+    if n < 3:
         return hull, None, None
-    following = np.concatenate((edges[1:], edges[:1]))
-    turns = edges[:, 0] * following[:, 1] - edges[:, 1] * following[:, 0]
-    if turns.min() < -1e-9 * lengths.max() ** 2:
+    turns = [e[0] * f[1] - e[1] * f[0] for e, f in zip(edges, edges[1:] + edges[:1])]
+    if min(turns) < -1e-9 * max(lengths) ** 2:
         raise ValueError("hull_ccw must be convex and counter-clockwise (use convex_hull_2d)")
-    if turns.sum() <= 0.0:
+    if sum(turns) <= 0.0:
         raise ValueError("hull_ccw has no area or is clockwise (use convex_hull_2d)")
     # the left of a CCW edge is inside
-    normals = np.stack((-edges[:, 1], edges[:, 0]), axis=1) / lengths[:, None]
-    offsets = normals[:, 0] * hull[:, 0] + normals[:, 1] * hull[:, 1]
-    return hull, normals, offsets
+    normals = [(-ey / length, ex / length) for (ex, ey), length in zip(edges, lengths)]
+    offsets = [nx * x + ny * y for (nx, ny), (x, y) in zip(normals, vertices)]
+    return hull, np.array(normals), np.array(offsets)
 
 
 def polygon_inradius(hull_ccw: np.ndarray) -> tuple[float, np.ndarray]:

@@ -54,6 +54,7 @@ class AccelerationLimiter:
     def __init__(self, size: int, max_acceleration: float, max_jerk: float):
         self.max_acceleration = max_acceleration
         self.max_jerk = max_jerk
+        self._jerk_limited = math.isfinite(max_jerk)
         self._previous = np.zeros(size)
         self._started = False
 
@@ -64,7 +65,7 @@ class AccelerationLimiter:
 
     def __call__(self, acc: np.ndarray, dt_s: float) -> np.ndarray:
         acc = _clip_norm(np.asarray(acc, dtype=float), self.max_acceleration)
-        if self._started and np.isfinite(self.max_jerk):
+        if self._started and self._jerk_limited:
             acc = self._previous + _clip_norm(acc - self._previous, self.max_jerk * dt_s)
         self._previous = acc
         self._started = True
@@ -78,16 +79,31 @@ def _clip_norm(x: np.ndarray, limit: float) -> np.ndarray:
     return x if n <= limit else x * (limit / n)
 
 
-def joint_task(name: str, nv: int, v_indices: np.ndarray, vdot_des: np.ndarray, weight) -> MotionTask:
+def selection_matrix(nv: int, v_indices: np.ndarray) -> np.ndarray:
+    """(k, nv) rows of the identity: ``S vdot = vdot[v_indices]``."""
     v_indices = np.asarray(v_indices, dtype=int)
     jac = np.zeros((len(v_indices), nv))
     jac[np.arange(len(v_indices)), v_indices] = 1.0
-    return MotionTask(name, jac, np.asarray(vdot_des, dtype=float), np.broadcast_to(weight, (len(v_indices),)).astype(float))
+    return jac
+
+
+def joint_task(name: str, nv: int, v_indices: np.ndarray, vdot_des: np.ndarray, weight) -> MotionTask:
+    k = len(v_indices)
+    return MotionTask(name, selection_matrix(nv, v_indices), np.asarray(vdot_des, dtype=float),
+                      np.broadcast_to(weight, (k,)).astype(float))
+
+
+def constant_weights(weights, size: int) -> np.ndarray:
+    """A read-only weight vector, built once (a task's weights are shared by every tick's MotionTask)."""
+    out = np.array(np.broadcast_to(np.asarray(weights, dtype=float), (size,)))
+    out.setflags(write=False)
+    return out
 
 
 def spatial_task(name: str, jacobian6: np.ndarray, drift6: np.ndarray, acc_des6: np.ndarray, weight6,
-                 rows: np.ndarray | None = None) -> MotionTask:
-    """A frame's [linear; angular] world-aligned acceleration task; ``rows`` is the selection S."""
+                 rows: np.ndarray | slice | None = None) -> MotionTask:
+    """A frame's [linear; angular] world-aligned acceleration task; ``rows`` is the selection S (a slice
+    selects without copying)."""
     weight6 = np.asarray(weight6, dtype=float)
     if weight6.shape != (6,):
         weight6 = np.full(6, float(weight6))
@@ -100,5 +116,7 @@ def spatial_task(name: str, jacobian6: np.ndarray, drift6: np.ndarray, acc_des6:
 def momentum_rate_task(name: str, centroidal_map: np.ndarray, centroidal_drift: np.ndarray,
                        hdot_des: np.ndarray, weight6) -> MotionTask:
     """``A vdot = hdot_des - Adot v``, [linear; angular] about the CoM."""
-    return MotionTask(name, centroidal_map, np.asarray(hdot_des, dtype=float) - centroidal_drift,
-                      np.broadcast_to(np.asarray(weight6, dtype=float), (6,)))
+    weight6 = np.asarray(weight6, dtype=float)
+    if weight6.shape != (6,):
+        weight6 = np.broadcast_to(weight6, (6,))
+    return MotionTask(name, centroidal_map, np.asarray(hdot_des, dtype=float) - centroidal_drift, weight6)

@@ -15,6 +15,7 @@ task's PD can use them as feed-forward (``a_d = a_ref + Kp e + Kd edot``).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -29,6 +30,7 @@ __all__ = [
     "so3_exp",
     "so3_log",
     "rotation_error",
+    "cross3",
     "minimum_jerk",
     "minimum_jerk_profile",
     "minimum_jerk_rotation",
@@ -94,11 +96,6 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
     out = np.array(arr, dtype=float, copy=True)
     out.setflags(write=False)
     return out
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """3-vector cross product; np.cross costs ~10 us per call, this ~1 us (it runs every tick)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 # ----------------------------------------------------------------------------------------------
@@ -212,22 +209,30 @@ def _right_jacobian_terms(theta: np.ndarray, theta_dot: np.ndarray, theta_ddot: 
         sin_a, cos_a = math.sin(a), math.cos(a)
         da_over_a = (a * sin_a - 2.0 * (1.0 - cos_a)) / a**4
         db_over_a = (a * (1.0 - cos_a) - 3.0 * (a - sin_a)) / a**5
-    cross_t_td = _cross(theta, theta_dot)
-    omega_body = theta_dot - coef_a * cross_t_td + coef_b * _cross(theta, cross_t_td)
-    radial_rate = float(theta @ theta_dot)
+    # plain floats for the 3-vectors: seven cross products per call, every QP tick of a swing
+    t, td, tdd = theta.tolist(), theta_dot.tolist(), theta_ddot.tolist()
+    cross_t_td = _cross_floats(t, td)
+    t_x_cross = _cross_floats(t, cross_t_td)
+    t_x_tdd = _cross_floats(t, tdd)
+    t_x_t_x_tdd = _cross_floats(t, t_x_tdd)
+    td_x_cross = _cross_floats(td, cross_t_td)
+    radial_rate = t[0] * td[0] + t[1] * td[1] + t[2] * td[2]
     coef_a_dot = da_over_a * radial_rate
     coef_b_dot = db_over_a * radial_rate
-    jr_theta_ddot = (
-        theta_ddot
-        - coef_a * _cross(theta, theta_ddot)
-        + coef_b * _cross(theta, _cross(theta, theta_ddot))
-    )
-    jr_dot_theta_dot = (
-        -coef_a_dot * cross_t_td
-        + coef_b_dot * _cross(theta, cross_t_td)
-        + coef_b * _cross(theta_dot, cross_t_td)
-    )
-    return omega_body, jr_theta_ddot + jr_dot_theta_dot
+    omega_body = [td[i] - coef_a * cross_t_td[i] + coef_b * t_x_cross[i] for i in range(3)]
+    jr_theta_ddot = [tdd[i] - coef_a * t_x_tdd[i] + coef_b * t_x_t_x_tdd[i] for i in range(3)]
+    jr_dot_theta_dot = [-coef_a_dot * cross_t_td[i] + coef_b_dot * t_x_cross[i] + coef_b * td_x_cross[i]
+                        for i in range(3)]
+    return np.array(omega_body), np.array([a + b for a, b in zip(jr_theta_ddot, jr_dot_theta_dot)])
+
+
+def _cross_floats(a: list[float], b: list[float]) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """3-vector cross product; np.cross costs ~10 us per call, this ~1 us (it runs every tick)."""
+    return np.array(_cross_floats(a.tolist(), b.tolist()))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -396,7 +401,7 @@ class SwingTrajectory:
             z = self.goal_pos[2] + self.touchdown_velocity_mps * overshoot
             vz, az = self.touchdown_velocity_mps, 0.0
         else:
-            piece = int(np.searchsorted(self.z_knots_s, tc, side="right") - 1)
+            piece = bisect.bisect_right(self.z_knots_s.tolist(), tc) - 1  # np.searchsorted(side="right")
             piece = min(max(piece, 0), len(self.z_coeffs) - 1)
             t0 = self.z_knots_s[piece]
             z, vz, az = evaluate_quintic(

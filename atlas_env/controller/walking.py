@@ -24,6 +24,7 @@ the remaining swing is shortened and the footstep moved toward the predicted ICP
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -33,7 +34,7 @@ from .balance import StandingBalance
 from .dynamics import WholeBodyTerms
 from .footsteps import Footstep, FootstepLimits, FootstepPlan
 from .icp import IcpFeedbackGains, cubic_hermite
-from .tasks import AccelerationLimiter, MotionTask, PDGains, pd_acceleration, spatial_task
+from .tasks import AccelerationLimiter, MotionTask, PDGains, constant_weights, pd_acceleration, spatial_task
 from .trajectories import SwingTrajectory, plan_swing, replan_swing, rot_z, rotation_error, yaw_of
 
 
@@ -113,6 +114,7 @@ class WalkingController:
         self.plan = FootstepPlan()
         self._swing_limiter = AccelerationLimiter(6, config.swing_foot.max_acceleration, config.swing_foot.max_jerk)
         self._weight = robot.total_mass * GRAVITY
+        self._swing_weight = constant_weights([config.weight_swing_linear] * 3 + [config.weight_swing_angular] * 3, 6)
         self.reset_state()
 
     def reset_state(self) -> None:
@@ -248,11 +250,11 @@ class WalkingController:
                    omega0: float) -> tuple[np.ndarray, np.ndarray]:
         """Desired ICP and rate at the start of the first segment (backward recursion)."""
         t_ss, t_ds = self.knobs.swing_duration_s, self.knobs.transfer_duration_s
-        cmps = [np.asarray(s.position[:2], dtype=float) for s in time_offset_stances]
+        cmps = [s.position[:2] for s in time_offset_stances]  # (footstep positions are float arrays)
         durations = [first_segment_s] + [t_ds + t_ss] * (len(cmps) - 1)
         xi = final_icp
         for cmp, duration in zip(reversed(cmps), reversed(durations)):
-            xi = cmp + np.exp(-omega0 * duration) * (xi - cmp)
+            xi = cmp + math.exp(-omega0 * duration) * (xi - cmp)
         return xi, omega0 * (xi - cmps[0])
 
     def desired_icp(self, time_s: float, omega0: float) -> tuple[np.ndarray, np.ndarray]:
@@ -290,11 +292,11 @@ class WalkingController:
         remaining = max(swing.planned_end_time - time_s, 0.0)
         stance = self.stance_feet[[s for s in SIDES if s != swing.side][0]]
         cmp = np.asarray(stance.position[:2])
-        growth = np.exp(omega0 * remaining)
+        growth = math.exp(omega0 * remaining)
         predicted = cmp + growth * (icp - cmp)
         planned = cmp + growth * (self.icp_des - cmp)
         offset = predicted - planned
-        if np.linalg.norm(offset) < c.step_adjust_threshold_m:
+        if math.hypot(offset[0], offset[1]) < c.step_adjust_threshold_m:
             return
         # Land sooner, and put the foot where the ICP will be (bounded by reach and a safe width).
         new_remaining = max(c.min_swing_remaining_s, 0.6 * remaining)
@@ -348,8 +350,7 @@ class WalkingController:
         ang = pd_acceleration(c.swing_foot, rotation_error(ref.rot, foot.rotation), ref.omega - foot.velocity[3:],
                               ref.omegadot)
         acc = self._swing_limiter(np.concatenate([lin, ang]), dt_s)
-        return spatial_task(f"{swing.side}_swing_foot", foot.jacobian, foot.drift, acc,
-                            [c.weight_swing_linear] * 3 + [c.weight_swing_angular] * 3)
+        return spatial_task(f"{swing.side}_swing_foot", foot.jacobian, foot.drift, acc, self._swing_weight)
 
     def heading_rotation(self) -> np.ndarray:
         """Pelvis and chest heading: the mean yaw of the stance foot and where the swing foot goes."""
@@ -359,5 +360,7 @@ class WalkingController:
         elif self.state is WalkingState.TRANSFER and self.plan.peek() is not None:
             nxt = self.plan.peek()
             feet[nxt.side] = nxt
-        x = sum(np.array([np.cos(f.yaw_rad), np.sin(f.yaw_rad)]) for f in feet.values())
-        return rot_z(float(np.arctan2(x[1], x[0])))
+        # the mean direction of the feet's headings (plain floats: two angles)
+        x = sum(math.cos(f.yaw_rad) for f in feet.values())
+        y = sum(math.sin(f.yaw_rad) for f in feet.values())
+        return rot_z(math.atan2(y, x))
