@@ -12,6 +12,7 @@ The controller reads only :class:`SensorReadings`; it never sees simulator state
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -86,18 +87,19 @@ class AtlasController:
         self._basis = friction_pyramid_basis(config.balance.friction_coefficient)
         self._gravity = gravity_wrench(robot.total_mass)
         self.diagnostics = TickDiagnostics()
-        self.state: EstimatedState | None = None
+        self._state: EstimatedState | None = None
         self.terms = None
         self._tick = 0
         self.qp_ticked = False
         self._last_torque = np.zeros(robot.model.nv - 6)
+        self._lower_effort = -robot.effort_limit
 
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> None:
         readings.validate()
         self.sensor_processor.reset()
         self.servo.reset()
         readings = self.sensor_processor.process(readings, self.config.physics_dt_s)
-        self.state = self.estimator.reset(readings, base_xy)
+        self._state = self.estimator.reset(readings, base_xy)
         self.terms = self._compute_terms(self.state)
         self.balance.reset(self.terms)
         self.walking.reset_state()
@@ -127,6 +129,14 @@ class AtlasController:
         return self._time
 
     @property
+    def state(self) -> EstimatedState | None:
+        """The estimate from the last readings (None before reset). Packaged when asked for: between QP
+        ticks the controller itself does not need it."""
+        if self._state is None and self.terms is not None:
+            self._state = self.estimator.state()
+        return self._state
+
+    @property
     def feet_in_contact(self) -> tuple[bool, bool]:
         return self.walking.feet_in_contact
 
@@ -134,13 +144,14 @@ class AtlasController:
         return compute_terms(self.robot, self._data, state.q, state.v, self.balance.required_frames(), POINT_FRAMES)
 
     def tick(self, readings: SensorReadings) -> ActuatorCommand:
-        if self.state is None:
+        if self.terms is None:
             raise RuntimeError("AtlasController.tick before reset")
         readings.validate()
         self._time = readings.time_s
         t0 = time.perf_counter()
         readings = self.sensor_processor.process(readings, self.config.physics_dt_s)
-        self.state = self.estimator.update(readings)
+        self.estimator.advance(readings)
+        self._state = None
         t_est = time.perf_counter()
         self.qp_ticked = self._tick % self._period == 0
         if self.qp_ticked:
@@ -148,10 +159,11 @@ class AtlasController:
         self._tick += 1
         torque = self.servo(readings.joint_position, readings.joint_velocity, readings.joint_torque,
                             self.config.physics_dt_s)
-        limit = self.robot.effort_limit
-        if not np.isfinite(torque).all():  # never send NaN: hold the last good command
-            torque = self._last_torque
-        torque = np.clip(torque, -limit, limit)
+        # Never send NaN: hold the last good command (one sum tests every element; the servo's array is new).
+        if not math.isfinite(np.add.reduce(torque)):
+            torque = self._last_torque.copy()
+        np.maximum(torque, self._lower_effort, out=torque)  # clip in place: np.clip costs twice as much
+        np.minimum(torque, self.robot.effort_limit, out=torque)
         self._last_torque = torque
         return ActuatorCommand(torque=torque)
 

@@ -52,8 +52,44 @@ class EstimatorConfig:
     accelerometer_bias_gain_per_s2: float = 0.5
 
 
+Vec3 = tuple[float, float, float]
+Mat3 = tuple[Vec3, Vec3, Vec3]  # rows
+
+# The estimator runs at 1 kHz on 3-vectors: plain float math costs ~50 ns an operation where a numpy call
+# on a 3-array costs ~1 us, so its state and intermediates are tuples of floats.
+
+
+def _add(a: Vec3, b: Vec3) -> Vec3:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _mat_vec(r: Mat3, x: Vec3) -> Vec3:
+    return tuple(row[0] * x[0] + row[1] * x[1] + row[2] * x[2] for row in r)
+
+
+def _mat_t_vec(r: Mat3, x: Vec3) -> Vec3:
+    """``r.T @ x``."""
+    r0, r1, r2 = r
+    return tuple(r0[i] * x[0] + r1[i] * x[1] + r2[i] * x[2] for i in range(3))
+
+
+def _rotation_of_quat_xyzw(x: float, y: float, z: float, w: float) -> Mat3:
+    """The rotation matrix of a unit quaternion, in Eigen's operation order (so it equals Pinocchio's)."""
+    tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
+    twx, twy, twz = tx * w, ty * w, tz * w
+    txx, txy, txz = tx * x, ty * x, tz * x
+    tyy, tyz, tzz = ty * y, tz * y, tz * z
+    return ((1.0 - (tyy + tzz), txy - twz, txz + twy),
+            (txy + twz, 1.0 - (txx + tzz), tyz - twx),
+            (txz - twy, tyz + twx, 1.0 - (txx + tyy)))
+
+
 class StateEstimator:
-    """Per-tick state of the estimator; the model is static and shared."""
+    """Per-tick state of the estimator; the model is static and shared.
+
+    :meth:`advance` runs the filter once per tick; :meth:`state` packages its result as an
+    :class:`EstimatedState` (the controller asks for it only when something uses it); :meth:`update` is both.
+    """
 
     def __init__(self, robot: RobotModel, dt_s: float, config: EstimatorConfig = EstimatorConfig()):
         self.robot, self.dt, self.config = robot, dt_s, config
@@ -61,6 +97,12 @@ class StateEstimator:
         self._alpha_v = low_pass_alpha(config.velocity_break_frequency_hz, dt_s)
         self._alpha_x = low_pass_alpha(config.position_break_frequency_hz, dt_s)
         self._alpha_bias = low_pass_alpha(config.bias_break_frequency_hz, dt_s)
+        # With both break frequencies 0 (make_run's configuration for a perfect IMU) the filter weights the
+        # kinematics by 0: it is IMU dead reckoning. Unless the yaw compensation or the accelerometer bias
+        # learning need them, the feet's kinematics are then computed only to anchor a newly trusted foot.
+        self._kinematics_every_tick = (
+            self._alpha_v != 1.0 or self._alpha_x != 1.0 or config.yaw_drift_compensation
+            or (config.bias_learning and config.accelerometer_bias_gain_per_s2 > 0.0))
         self._sole_ids = [robot.frame_ids[SOLE_FRAMES[s]] for s in SIDES]
         self._weight = robot.total_mass * GRAVITY
         self._q = np.zeros(robot.nq)  # scratch: the base at the origin, corrected orientation, joints
@@ -70,50 +112,66 @@ class StateEstimator:
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> EstimatedState:
         """Start at rest with both soles on the ground (z = 0) and the pelvis above ``base_xy``."""
         self.yaw_correction_rad = 0.0
-        self.gyro_bias = np.zeros(3)
-        self.accelerometer_bias = np.zeros(3)
-        rel, _, rot, foot_yaw = self._feet_relative(readings)
+        self.gyro_bias: Vec3 = (0.0, 0.0, 0.0)
+        self.accelerometer_bias: Vec3 = (0.0, 0.0, 0.0)
+        rot = self._set_configuration(readings)
+        rel, _, foot_yaw = self._feet_relative()
         lowest = min(rel[0][2], rel[1][2])
-        self._position = np.array([base_xy[0], base_xy[1], -lowest])
-        self._velocity = np.zeros(3)
-        self._anchor = [self._position + rel[i] for i in range(2)]
+        self._position: Vec3 = (float(base_xy[0]), float(base_xy[1]), -lowest)
+        self._velocity: Vec3 = (0.0, 0.0, 0.0)
+        self._anchor = [_add(self._position, rel[i]) for i in range(2)]
         self._anchor_yaw = list(foot_yaw)
         self._trusted = [True, True]
-        self._previous_rotation = rot
+        self._rotation = self._previous_rotation = rot
+        self._load = (self._weight / 2, self._weight / 2)
         self._last_time = readings.time_s
         self._loaded_since = [readings.time_s - self.config.trust_delay_s] * 2
         self.reset_called = True
-        return self._state(rot, np.array([self._weight / 2] * 2))
+        return self.state()
 
-    def _feet_relative(self, readings: SensorReadings):
-        """Sole positions, velocities and yaws relative to the pelvis origin (world-aligned, with the yaw
-        correction), and the pelvis rotation, from one kinematics pass with the base at the origin."""
-        model, data, q, v = self.robot.model, self._data, self._q, self._v
-        quat = readings.imu_orientation_wxyz
+    def _set_configuration(self, readings: SensorReadings) -> Mat3:
+        """Fill the scratch configuration and velocity (the base at the origin, the IMU orientation with the
+        yaw correction, the joints) and return the pelvis rotation."""
+        q, v = self._q, self._v
+        w, x, y, z = readings.imu_orientation_wxyz.tolist()
         half = 0.5 * self.yaw_correction_rad
         cz, sz = math.cos(half), math.sin(half)
-        w, x, y, z = quat
         # Rz(dpsi) * q_imu, stored (x, y, z, w) as Pinocchio wants it
-        q[3:7] = (cz * x - sz * y, cz * y + sz * x, cz * z + sz * w, cz * w - sz * z)
-        q[3:7] /= np.linalg.norm(q[3:7])
+        x, y, z, w = (cz * x - sz * y, cz * y + sz * x, cz * z + sz * w, cz * w - sz * z)
+        norm = math.sqrt(x * x + y * y + z * z + w * w)
+        x, y, z, w = x / norm, y / norm, z / norm, w / norm
+        q[3:7] = (x, y, z, w)
         q[7:] = readings.joint_position
-        v[3:6] = readings.imu_angular_velocity - self.gyro_bias
+        gyro, bias = readings.imu_angular_velocity.tolist(), self.gyro_bias
+        v[3:6] = (gyro[0] - bias[0], gyro[1] - bias[1], gyro[2] - bias[2])
         v[6:] = readings.joint_velocity
-        pin.forwardKinematics(model, data, q, v)
+        return _rotation_of_quat_xyzw(x, y, z, w)
+
+    def _feet_relative(self) -> tuple[list[Vec3], list[Vec3], list[float]]:
+        """Sole positions, velocities and yaws relative to the pelvis origin (world-aligned, with the yaw
+        correction), from one kinematics pass on the scratch configuration."""
+        model, data = self.robot.model, self._data
+        pin.forwardKinematics(model, data, self._q, self._v)
         rel, vel, yaw = [], [], []
         for fid in self._sole_ids:
-            placement = pin.updateFramePlacement(model, data, fid)
-            rel.append(placement.translation.copy())
-            yaw.append(yaw_of(placement.rotation))
-            vel.append(pin.getFrameVelocity(model, data, fid, LWA).linear)
-        return rel, vel, data.oMi[1].rotation.copy(), yaw
+            m = pin.updateFramePlacement(model, data, fid).homogeneous.tolist()  # one conversion for all
+            rel.append((m[0][3], m[1][3], m[2][3]))
+            yaw.append(yaw_of(m))
+            vel.append(tuple(pin.getFrameVelocity(model, data, fid, LWA).linear.tolist()))
+        return rel, vel, yaw
 
     def update(self, readings: SensorReadings) -> EstimatedState:
+        self.advance(readings)
+        return self.state()
+
+    def advance(self, readings: SensorReadings) -> None:
         if not self.reset_called:
             raise RuntimeError("StateEstimator.update before reset")
         cfg = self.config
-        rel, vel, rot, foot_yaw = self._feet_relative(readings)
-        load = np.maximum(readings.foot_force[:, 2], 0.0)
+        rot = self._set_configuration(readings)
+        feet = self._feet_relative() if self._kinematics_every_tick else None
+        force_z = readings.foot_force[:, 2].tolist()
+        load = (max(force_z[0], 0.0), max(force_z[1], 0.0))
         t = readings.time_s
         threshold = cfg.trust_load_fraction * self._weight
         for i in range(2):
@@ -124,54 +182,71 @@ class StateEstimator:
             if self._loaded_since[i] is None:
                 self._loaded_since[i] = t
             if not self._trusted[i] and t - self._loaded_since[i] >= cfg.trust_delay_s - 1e-9:
+                feet = feet or self._feet_relative()
+                rel, _, foot_yaw = feet
                 self._trusted[i] = True
-                self._anchor[i] = self._position + rel[i]  # anchor the foot where we believe it is
+                self._anchor[i] = _add(self._position, rel[i])  # anchor the foot where we believe it is
                 self._anchor_yaw[i] = foot_yaw[i]
         if cfg.yaw_drift_compensation:
+            foot_yaw = feet[2]
             errors = [wrap_angle(self._anchor_yaw[i] - foot_yaw[i]) for i in range(2) if self._trusted[i]]
             if errors:
                 self.yaw_correction_rad += cfg.yaw_correction_rate_per_s * self.dt * sum(errors) / len(errors)
+        acc = readings.imu_linear_acceleration.tolist()
         if cfg.bias_learning and self._trusted[0] and self._trusted[1] and self._is_still(readings):
             a = self._alpha_bias
-            self.gyro_bias = a * self.gyro_bias + (1 - a) * readings.imu_angular_velocity
-            still_specific_force = rot.T @ np.array([0.0, 0.0, GRAVITY])
-            self.accelerometer_bias = a * self.accelerometer_bias + (1 - a) * (
-                readings.imu_linear_acceleration - still_specific_force)
+            gyro = readings.imu_angular_velocity.tolist()
+            self.gyro_bias = tuple(a * b + (1 - a) * g for b, g in zip(self.gyro_bias, gyro))
+            # the specific force a still IMU reads: rot.T @ (0, 0, g)
+            self.accelerometer_bias = tuple(a * b + (1 - a) * (f - r * GRAVITY)
+                                            for b, f, r in zip(self.accelerometer_bias, acc, rot[2]))
         # The accelerometer reports the step just taken (see AtlasSimulation.ideal_readings): rotate it with
         # the orientation of that step.
-        acc_world = self._previous_rotation @ (readings.imu_linear_acceleration - self.accelerometer_bias)
-        self._previous_rotation = rot
-        acc_world[2] -= GRAVITY
+        bias = self.accelerometer_bias
+        ax, ay, az = _mat_vec(self._previous_rotation, (acc[0] - bias[0], acc[1] - bias[1], acc[2] - bias[2]))
+        self._rotation = self._previous_rotation = rot
+        self._load = load
+        acc_world = (ax, ay, az - GRAVITY)
         # Integrate over the time since the last readings: none at the first tick after reset, where no
         # step has been taken yet and the accelerometer's value is not of this run.
         dt = readings.time_s - self._last_time
         self._last_time = readings.time_s
-        predicted_v = self._velocity + acc_world * dt
+        predicted_v = tuple(u + da * dt for u, da in zip(self._velocity, acc_world))
         w0 = load[0] if self._trusted[0] else 0.0
         w1 = load[1] if self._trusted[1] else 0.0
-        if w0 + w1 > 0.0:
+        if w0 + w1 > 0.0 and self._kinematics_every_tick:
+            rel, vel, _ = feet
             a0 = w0 / (w0 + w1)
-            x_kin = a0 * (self._anchor[0] - rel[0]) + (1.0 - a0) * (self._anchor[1] - rel[1])
-            v_kin = -(a0 * vel[0] + (1.0 - a0) * vel[1])
-            self._velocity = self._alpha_v * predicted_v + (1 - self._alpha_v) * v_kin
+            a1 = 1.0 - a0
+            x_kin = tuple(a0 * (p0 - r0) + a1 * (p1 - r1)
+                          for p0, r0, p1, r1 in zip(self._anchor[0], rel[0], self._anchor[1], rel[1]))
+            v_kin = tuple(-(a0 * u0 + a1 * u1) for u0, u1 in zip(vel[0], vel[1]))
+            av = self._alpha_v
+            self._velocity = tuple(av * u + (1 - av) * k for u, k in zip(predicted_v, v_kin))
             if cfg.bias_learning and cfg.accelerometer_bias_gain_per_s2 > 0.0:
                 # world-frame velocity error -> body-frame accelerometer bias (the bias adds to a_world)
-                self.accelerometer_bias -= cfg.accelerometer_bias_gain_per_s2 * dt * (
-                    self._previous_rotation.T @ (v_kin - self._velocity))
-            self._position = self._alpha_x * (self._position + self._velocity * dt) + (1 - self._alpha_x) * x_kin
-        else:  # no trusted foot (flight, or both feet slipping): IMU dead reckoning
+                gain = cfg.accelerometer_bias_gain_per_s2 * dt
+                error = _mat_t_vec(rot, tuple(k - u for k, u in zip(v_kin, self._velocity)))
+                self.accelerometer_bias = tuple(b - gain * e for b, e in zip(self.accelerometer_bias, error))
+            ax_ = self._alpha_x
+            self._position = tuple(ax_ * (p + u * dt) + (1 - ax_) * k
+                                   for p, u, k in zip(self._position, self._velocity, x_kin))
+        else:  # no trusted foot (flight, or both feet slipping), or no kinematics in the filter: dead reckoning
             self._velocity = predicted_v
-            self._position = self._position + self._velocity * dt
-        return self._state(rot, load)
+            self._position = tuple(p + u * dt for p, u in zip(self._position, self._velocity))
 
     def _is_still(self, readings: SensorReadings) -> bool:
         cfg = self.config
-        return (np.abs(readings.joint_velocity).max() < cfg.still_joint_velocity_radps
-                and np.abs(readings.imu_angular_velocity - self.gyro_bias).max() < cfg.still_angular_velocity_radps)
+        if float(np.abs(readings.joint_velocity).max()) >= cfg.still_joint_velocity_radps:
+            return False
+        gyro, bias = readings.imu_angular_velocity.tolist(), self.gyro_bias
+        return max(abs(g - b) for g, b in zip(gyro, bias)) < cfg.still_angular_velocity_radps
 
-    def _state(self, rot: np.ndarray, load: np.ndarray) -> EstimatedState:
-        q = self._q.copy()  # corrected orientation and joints as set in _feet_relative
+    def state(self) -> EstimatedState:
+        """The estimate after the last :meth:`reset` or :meth:`advance`."""
+        q = self._q.copy()  # corrected orientation and joints as set in _set_configuration
         q[0:3] = self._position
         v = self._v.copy()
-        v[0:3] = rot.T @ self._velocity
-        return EstimatedState(q=q, v=v, foot_trusted=(self._trusted[0], self._trusted[1]), foot_load_n=load)
+        v[0:3] = _mat_t_vec(self._rotation, self._velocity)
+        return EstimatedState(q=q, v=v, foot_trusted=(self._trusted[0], self._trusted[1]),
+                              foot_load_n=np.array(self._load))

@@ -84,6 +84,10 @@ ANKLE_INDICES = {side: np.array([JOINT_NAMES.index(f"{side}_leg_aky"), JOINT_NAM
 
 
 class JointServo:
+    """The servo of all 30 joints. It runs at 1 kHz on 30-vectors, where each numpy call costs about a
+    microsecond whatever it computes, so the tick works in place in preallocated arrays, and the masks of
+    the loops that are off are folded into the gains (zero there) whenever the modes change."""
+
     def __init__(self, gains: JointServoGains = JointServoGains()):
         self.gains = gains
         g = gains.per_joint()
@@ -91,13 +95,19 @@ class JointServo:
         self._base_modes = default_modes()
         self._velocity_mask = np.array([m is ServoMode.TORQUE_VELOCITY for m in self._base_modes])
         self._position_mask = np.array([m is ServoMode.TORQUE_POSITION for m in self._base_modes])
+        # Terms whose gains are all zero (the defaults' viscous feed-forward and torque integral) are skipped.
+        self._viscous_feed_forward = bool(np.any(g["k_ff_qd"]))
+        self._torque_integral = bool(np.any(g["k_tau_i"]))
+        n = len(JOINT_NAMES)
+        self._vel_err, self._pos_err, self._tmp, self._tmp2 = (np.empty(n) for _ in range(4))
+        self._leak_dt = None
         self.reset()
 
     def reset(self) -> None:
         n = len(JOINT_NAMES)
         self.q_des = self.qd_des = self.qdd_des = self.tau_ff = None
         self._tau_int, self._q_int = np.zeros(n), np.zeros(n)
-        self._torque_only = np.zeros(n, dtype=bool)
+        self._set_torque_only(np.zeros(n, dtype=bool))
 
     def set_support_ankles(self, feet_in_contact: tuple[bool, bool]) -> None:
         """Ankles of legs in contact are torque-only; a swing leg's ankle servos like the rest."""
@@ -105,7 +115,20 @@ class JointServo:
         for side, contact in zip(("l", "r"), feet_in_contact):
             if contact:
                 mask[ANKLE_INDICES[side]] = True
+        self._set_torque_only(mask)
+
+    def _set_torque_only(self, mask: np.ndarray) -> None:
+        """The gains of the velocity and position loops where they are on, zero where they are off."""
         self._torque_only = mask
+        k = self._k
+        velocity_on = self._velocity_mask & ~mask
+        position_on = self._position_mask & ~mask
+        self._k_q_p = np.where(position_on, k["k_q_p"], 0.0)
+        self._k_q_i = np.where(position_on, k["k_q_i"], 0.0)
+        # A joint has the velocity loop or the position loop, never both, so one gain on the velocity
+        # error serves both loops (the sum has one nonzero term: exact).
+        self._k_vel_err = np.where(velocity_on, k["k_qd"], 0.0) + np.where(position_on, k["k_q_v"], 0.0)
+        self._q_int[~position_on] = 0.0  # the position integral restarts when its loop comes back on
 
     def set_reference(self, q: np.ndarray, qd: np.ndarray, qdd_des: np.ndarray, tau_ff: np.ndarray) -> None:
         """A new QP solution. The desired state starts from the measured one the first time only."""
@@ -119,22 +142,60 @@ class JointServo:
         modes[self._torque_only] = ServoMode.TORQUE
         return modes
 
+    def _leaks(self, dt_s: float) -> tuple[float, float]:
+        """Per-tick leak factors of the desired velocity and position (cached: dt is the same every tick)."""
+        if self._leak_dt != dt_s:
+            g = self.gains
+            self._leak_dt = dt_s
+            self._leak = (float(np.exp(-dt_s / g.velocity_leak_s)), float(np.exp(-dt_s / g.position_leak_s)))
+        return self._leak
+
+    def _leaky_integrate(self, desired: np.ndarray, rate: np.ndarray, measured: np.ndarray, leak: float,
+                         dt_s: float) -> None:
+        """``desired <- measured + leak (desired + rate dt - measured)``, in place."""
+        t = self._tmp
+        np.multiply(rate, dt_s, out=t)
+        t += desired
+        t -= measured
+        t *= leak
+        np.add(measured, t, out=desired)
+
+    def _clip_integral(self, x: np.ndarray) -> None:
+        limit = self.gains.integral_limit_nm
+        np.maximum(x, -limit, out=x)
+        np.minimum(x, limit, out=x)
+
     def __call__(self, q: np.ndarray, qd: np.ndarray, tau_measured: np.ndarray, dt_s: float) -> np.ndarray:
         if self.tau_ff is None:
             raise RuntimeError("JointServo called before set_reference")
-        k, g = self._k, self.gains
+        k, t, t2 = self._k, self._tmp, self._tmp2
+        velocity_leak, position_leak = self._leaks(dt_s)
         # Integrate the QP's acceleration, leaking toward the measured state.
-        self.qd_des = qd + np.exp(-dt_s / g.velocity_leak_s) * (self.qd_des + self.qdd_des * dt_s - qd)
-        self.q_des = q + np.exp(-dt_s / g.position_leak_s) * (self.q_des + self.qd_des * dt_s - q)
-        torque = self.tau_ff + k["k_ff_qd"] * qd
-        if g.hybrid:
-            vel_err, pos_err = self.qd_des - qd, self.q_des - q
-            velocity_on = self._velocity_mask & ~self._torque_only
-            position_on = self._position_mask & ~self._torque_only
-            self._q_int = np.where(position_on, np.clip(self._q_int + k["k_q_i"] * pos_err * dt_s,
-                                                        -g.integral_limit_nm, g.integral_limit_nm), 0.0)
-            torque = torque + np.where(velocity_on, k["k_qd"] * vel_err, 0.0)
-            torque = torque + np.where(position_on, k["k_q_p"] * pos_err + k["k_q_v"] * vel_err + self._q_int, 0.0)
-        tau_err = torque - tau_measured
-        self._tau_int = np.clip(self._tau_int + k["k_tau_i"] * tau_err * dt_s, -g.integral_limit_nm, g.integral_limit_nm)
-        return torque + k["k_tau_p"] * tau_err + self._tau_int
+        self._leaky_integrate(self.qd_des, self.qdd_des, qd, velocity_leak, dt_s)
+        self._leaky_integrate(self.q_des, self.qd_des, q, position_leak, dt_s)
+        torque = self.tau_ff + k["k_ff_qd"] * qd if self._viscous_feed_forward else self.tau_ff.copy()
+        if self.gains.hybrid:
+            vel_err = np.subtract(self.qd_des, qd, out=self._vel_err)
+            pos_err = np.subtract(self.q_des, q, out=self._pos_err)
+            q_int = self._q_int  # += k_q_i pos_err dt, zero where the position loop is off (k_q_i = 0)
+            np.multiply(self._k_q_i, pos_err, out=t)
+            t *= dt_s
+            q_int += t
+            self._clip_integral(q_int)
+            # velocity loop k_qd vel_err, or position loop k_q_p pos_err + k_q_v vel_err + q_int
+            np.multiply(self._k_q_p, pos_err, out=t)
+            np.multiply(self._k_vel_err, vel_err, out=t2)
+            t += t2
+            t += q_int
+            torque += t
+        tau_err = np.subtract(torque, tau_measured, out=t)
+        if self._torque_integral:
+            np.multiply(k["k_tau_i"], tau_err, out=t2)
+            t2 *= dt_s
+            self._tau_int += t2
+            self._clip_integral(self._tau_int)
+        tau_err *= k["k_tau_p"]
+        torque += tau_err
+        if self._torque_integral:
+            torque += self._tau_int
+        return torque

@@ -175,9 +175,10 @@ def rot_z(yaw_rad: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def yaw_of(rot: np.ndarray) -> float:
-    """Heading of a rotation: the angle of its x axis projected on the ground."""
-    return math.atan2(rot[1, 0], rot[0, 0])
+def yaw_of(rot: np.ndarray | list[list[float]]) -> float:
+    """Heading of a rotation (a matrix, or its rows as lists, as the 1 kHz estimator has it): the angle of
+    its x axis projected on the ground."""
+    return math.atan2(rot[1][0], rot[0][0])
 
 
 def rotation_error(rot_ref: np.ndarray, rot: np.ndarray) -> np.ndarray:

@@ -61,11 +61,15 @@ class AtlasSimulation:
             adr, dim = self._sensor[name]
             return np.arange(adr, adr + dim)
 
-        self._acc_index = index("imu_accelerometer")
-        self._ft_index = np.concatenate([index(n) for n in ("l_ankle_force", "l_ankle_torque",
-                                                            "r_ankle_force", "r_ankle_torque")])
         self._jnt_qpos = np.array([m.joint(i).qposadr[0] for i in range(1, m.njnt)])
         self._jnt_dof = np.array([m.joint(i).dofadr[0] for i in range(1, m.njnt)])
+        # ideal_readings gathers each MjData array once (numpy calls dominate at 1 kHz) and splits the result:
+        # encoders then the pelvis quaternion; encoder rates then the pelvis rate; accelerometer then the
+        # ankle force-torque sensors (l force, l torque, r force, r torque).
+        self._qpos_gather = np.concatenate([self._jnt_qpos, np.arange(3, 7)])
+        self._qvel_gather = np.concatenate([self._jnt_dof, np.arange(3, 6)])
+        self._sensor_gather = np.concatenate([index(n) for n in ("imu_accelerometer", "l_ankle_force", "l_ankle_torque",
+                                                                 "r_ankle_force", "r_ankle_torque")])
         self._act_joint = np.array([m.actuator(i).trnid[0] for i in range(m.nu)])
         if not np.array_equal(self._act_joint, np.arange(1, m.njnt)):
             raise RuntimeError("actuators must drive the hinge joints in joint order")
@@ -123,18 +127,21 @@ class AtlasSimulation:
         force-torque sensors keep MuJoCo's values: the acceleration and contact forces of the step just
         taken, which is what a 1 kHz robot reads too.
         """
-        d, sd = self.data, self.data.sensordata
+        d = self.data
+        position, velocity = d.qpos[self._qpos_gather], d.qvel[self._qvel_gather]
+        sensors = d.sensordata[self._sensor_gather]
         # MuJoCo's force/torque sensor gives what the foot exerts on the ankle; the robot's sensor
         # reads the load the foot carries, so the sign is flipped (+z when standing).
-        ft = -sd[self._ft_index].reshape(4, 3)
+        ft = sensors[3:].reshape(4, 3)
+        np.negative(ft, out=ft)
         return SensorReadings(
             time_s=float(d.time),
-            joint_position=d.qpos[self._jnt_qpos],
-            joint_velocity=d.qvel[self._jnt_dof],
+            joint_position=position[:NUM_JOINTS],
+            joint_velocity=velocity[:NUM_JOINTS],
             joint_torque=d.actuator_force.copy(),
-            imu_orientation_wxyz=d.qpos[3:7].copy(),
-            imu_angular_velocity=d.qvel[3:6].copy(),
-            imu_linear_acceleration=sd[self._acc_index],
+            imu_orientation_wxyz=position[NUM_JOINTS:],
+            imu_angular_velocity=velocity[NUM_JOINTS:],
+            imu_linear_acceleration=sensors[:3],
             foot_force=ft[0::2],
             foot_torque=ft[1::2],
         )
