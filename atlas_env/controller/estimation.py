@@ -63,14 +63,36 @@ def _add(a: Vec3, b: Vec3) -> Vec3:
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
+def _sub(a: Vec3, b: Vec3) -> Vec3:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _scale(s: float, a: Vec3) -> Vec3:
+    return (s * a[0], s * a[1], s * a[2])
+
+
+def _add_scaled(a: Vec3, b: Vec3, s: float) -> Vec3:
+    """``a + b s``"""
+    return (a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s)
+
+
+def _blend(w: float, a: Vec3, b: Vec3) -> Vec3:
+    """``w a + (1 - w) b``: the low-pass and complementary filters' weighting."""
+    u = 1.0 - w
+    return (w * a[0] + u * b[0], w * a[1] + u * b[1], w * a[2] + u * b[2])
+
+
 def _mat_vec(r: Mat3, x: Vec3) -> Vec3:
-    return tuple(row[0] * x[0] + row[1] * x[1] + row[2] * x[2] for row in r)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r
+    x0, x1, x2 = x
+    return (r00 * x0 + r01 * x1 + r02 * x2, r10 * x0 + r11 * x1 + r12 * x2, r20 * x0 + r21 * x1 + r22 * x2)
 
 
 def _mat_t_vec(r: Mat3, x: Vec3) -> Vec3:
-    """``r.T @ x``."""
-    r0, r1, r2 = r
-    return tuple(r0[i] * x[0] + r1[i] * x[1] + r2[i] * x[2] for i in range(3))
+    """``r.T @ x``"""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r
+    x0, x1, x2 = x
+    return (r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2, r02 * x0 + r12 * x1 + r22 * x2)
 
 
 def _rotation_of_quat_xyzw(x: float, y: float, z: float, w: float) -> Mat3:
@@ -192,18 +214,15 @@ class StateEstimator:
             errors = [wrap_angle(self._anchor_yaw[i] - foot_yaw[i]) for i in range(2) if self._trusted[i]]
             if errors:
                 self.yaw_correction_rad += cfg.yaw_correction_rate_per_s * self.dt * sum(errors) / len(errors)
-        acc = readings.imu_linear_acceleration.tolist()
+        acc = tuple(readings.imu_linear_acceleration.tolist())
         if cfg.bias_learning and self._trusted[0] and self._trusted[1] and self._is_still(readings):
             a = self._alpha_bias
-            gyro = readings.imu_angular_velocity.tolist()
-            self.gyro_bias = tuple(a * b + (1 - a) * g for b, g in zip(self.gyro_bias, gyro))
-            # the specific force a still IMU reads: rot.T @ (0, 0, g)
-            self.accelerometer_bias = tuple(a * b + (1 - a) * (f - r * GRAVITY)
-                                            for b, f, r in zip(self.accelerometer_bias, acc, rot[2]))
+            self.gyro_bias = _blend(a, self.gyro_bias, tuple(readings.imu_angular_velocity.tolist()))
+            still_specific_force = _scale(GRAVITY, rot[2])  # rot.T @ (0, 0, g)
+            self.accelerometer_bias = _blend(a, self.accelerometer_bias, _sub(acc, still_specific_force))
         # The accelerometer reports the step just taken (see AtlasSimulation.ideal_readings): rotate it with
         # the orientation of that step.
-        bias = self.accelerometer_bias
-        ax, ay, az = _mat_vec(self._previous_rotation, (acc[0] - bias[0], acc[1] - bias[1], acc[2] - bias[2]))
+        ax, ay, az = _mat_vec(self._previous_rotation, _sub(acc, self.accelerometer_bias))
         self._rotation = self._previous_rotation = rot
         self._load = load
         acc_world = (ax, ay, az - GRAVITY)
@@ -211,29 +230,24 @@ class StateEstimator:
         # step has been taken yet and the accelerometer's value is not of this run.
         dt = readings.time_s - self._last_time
         self._last_time = readings.time_s
-        predicted_v = tuple(u + da * dt for u, da in zip(self._velocity, acc_world))
+        predicted_v = _add_scaled(self._velocity, acc_world, dt)
         w0 = load[0] if self._trusted[0] else 0.0
         w1 = load[1] if self._trusted[1] else 0.0
         if w0 + w1 > 0.0 and self._kinematics_every_tick:
             rel, vel, _ = feet
-            a0 = w0 / (w0 + w1)
-            a1 = 1.0 - a0
-            x_kin = tuple(a0 * (p0 - r0) + a1 * (p1 - r1)
-                          for p0, r0, p1, r1 in zip(self._anchor[0], rel[0], self._anchor[1], rel[1]))
-            v_kin = tuple(-(a0 * u0 + a1 * u1) for u0, u1 in zip(vel[0], vel[1]))
-            av = self._alpha_v
-            self._velocity = tuple(av * u + (1 - av) * k for u, k in zip(predicted_v, v_kin))
+            a0 = w0 / (w0 + w1)  # the feet weighted by their loads
+            x_kin = _blend(a0, _sub(self._anchor[0], rel[0]), _sub(self._anchor[1], rel[1]))
+            v_kin = _scale(-1.0, _blend(a0, vel[0], vel[1]))
+            self._velocity = _blend(self._alpha_v, predicted_v, v_kin)
             if cfg.bias_learning and cfg.accelerometer_bias_gain_per_s2 > 0.0:
                 # world-frame velocity error -> body-frame accelerometer bias (the bias adds to a_world)
-                gain = cfg.accelerometer_bias_gain_per_s2 * dt
-                error = _mat_t_vec(rot, tuple(k - u for k, u in zip(v_kin, self._velocity)))
-                self.accelerometer_bias = tuple(b - gain * e for b, e in zip(self.accelerometer_bias, error))
-            ax_ = self._alpha_x
-            self._position = tuple(ax_ * (p + u * dt) + (1 - ax_) * k
-                                   for p, u, k in zip(self._position, self._velocity, x_kin))
+                error = _mat_t_vec(rot, _sub(v_kin, self._velocity))
+                self.accelerometer_bias = _sub(self.accelerometer_bias,
+                                               _scale(cfg.accelerometer_bias_gain_per_s2 * dt, error))
+            self._position = _blend(self._alpha_x, _add_scaled(self._position, self._velocity, dt), x_kin)
         else:  # no trusted foot (flight, or both feet slipping), or no kinematics in the filter: dead reckoning
             self._velocity = predicted_v
-            self._position = tuple(p + u * dt for p, u in zip(self._position, self._velocity))
+            self._position = _add_scaled(self._position, self._velocity, dt)
 
     def _is_still(self, readings: SensorReadings) -> bool:
         cfg = self.config

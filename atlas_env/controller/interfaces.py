@@ -29,14 +29,15 @@ class SensorReadings:
 
     def validate(self) -> None:
         # A sum is NaN or inf when any element is. This runs at 1 kHz: one concatenation and one sum of
-        # all fields (~3 us; a sum per field costs twice that), and the field by field search only on failure.
-        values = [getattr(self, name) for name in self._FIELDS]
+        # all fields (~2.5 us; a sum per field costs twice that), and the field by field search only on failure.
+        values = (  # in _FIELDS order
+            self.joint_position, self.joint_velocity, self.joint_torque, self.imu_orientation_wxyz,
+            self.imu_angular_velocity, self.imu_linear_acceleration, self.foot_force, self.foot_torque)
         if math.isfinite(np.add.reduce(np.concatenate(values, axis=None))):
             return
-        for name, value in zip(self._FIELDS, values):
+        for name, value in zip(self._FIELDS, values):  # (all finite: only the sum overflowed)
             if not np.isfinite(value).all():
                 raise ValueError(f"sensor reading {name} is not finite")
-        raise ValueError("sensor readings are too large to sum")  # finite, but their sum overflows
 
 
 @dataclass(frozen=True)

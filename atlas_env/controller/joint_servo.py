@@ -173,7 +173,7 @@ class JointServo:
         # Integrate the QP's acceleration, leaking toward the measured state.
         self._leaky_integrate(self.qd_des, self.qdd_des, qd, velocity_leak, dt_s)
         self._leaky_integrate(self.q_des, self.qd_des, q, position_leak, dt_s)
-        torque = self.tau_ff + k["k_ff_qd"] * qd if self._viscous_feed_forward else self.tau_ff.copy()
+        torque = self.tau_ff + k["k_ff_qd"] * qd if self._viscous_feed_forward else self.tau_ff
         if self.gains.hybrid:
             vel_err = np.subtract(self.qd_des, qd, out=self._vel_err)
             pos_err = np.subtract(self.q_des, q, out=self._pos_err)
@@ -187,7 +187,7 @@ class JointServo:
             np.multiply(self._k_vel_err, vel_err, out=t2)
             t += t2
             t += q_int
-            torque += t
+            torque = torque + t
         tau_err = np.subtract(torque, tau_measured, out=t)
         if self._torque_integral:
             np.multiply(k["k_tau_i"], tau_err, out=t2)
@@ -195,7 +195,7 @@ class JointServo:
             self._tau_int += t2
             self._clip_integral(self._tau_int)
         tau_err *= k["k_tau_p"]
-        torque += tau_err
+        torque = torque + tau_err  # a new array (torque may still be tau_ff here): the caller owns it
         if self._torque_integral:
             torque += self._tau_int
         return torque
