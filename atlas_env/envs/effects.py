@@ -15,6 +15,7 @@ The controller's own model is built from the same MJCF and knows none of this.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, fields, replace
 from typing import TYPE_CHECKING
@@ -297,8 +298,8 @@ def matching_sensor_processing(config: EffectsConfig,
 # ---------------------------------------------------------------------------------------------------
 
 def quat_mul_wxyz(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
+    aw, ax, ay, az = a.tolist()  # float math: numpy scalars cost ~10x more (this runs at 1 kHz)
+    bw, bx, by, bz = b.tolist()
     return np.array([aw * bw - ax * bx - ay * by - az * bz,
                      aw * bx + ax * bw + ay * bz - az * by,
                      aw * by - ax * bz + ay * bw + az * bx,
@@ -351,7 +352,8 @@ class SensorEffects:
             return readings
         if self._imu_rng is None:
             raise RuntimeError("SensorEffects.apply before reset")
-        _require(np.isfinite(dt_s) and dt_s >= 0.0, f"dt_s must be finite and >= 0, got {dt_s}")
+        if not (math.isfinite(dt_s) and dt_s >= 0.0):  # (no message formatted every tick)
+            raise ValueError(f"dt_s must be finite and >= 0, got {dt_s}")
         changes = {}
         if self.config.imu is not None:
             changes.update(self._imu(readings, dt_s))
@@ -363,7 +365,7 @@ class SensorEffects:
         imu, rng = self.config.imu, self._imu_rng
         # Draw every stream every tick, so the sequence does not depend on which magnitudes are zero.
         walk, gyro_noise, acc_noise = rng.normal(size=(3, 3))
-        self.gyro_bias_rad_s = self.gyro_bias_rad_s + imu.gyro_bias_random_walk_rad_s_per_sqrt_s * np.sqrt(dt_s) * walk
+        self.gyro_bias_rad_s = self.gyro_bias_rad_s + imu.gyro_bias_random_walk_rad_s_per_sqrt_s * math.sqrt(dt_s) * walk
         self.yaw_drift_rad += float(self.gyro_bias_rad_s[2]) * dt_s
         out = {
             "imu_angular_velocity": r.imu_angular_velocity + self.gyro_bias_rad_s + imu.gyro_noise_std_rad_s * gyro_noise,
