@@ -365,7 +365,8 @@ class SensorEffects:
         imu, rng = self.config.imu, self._imu_rng
         # Draw every stream every tick, so the sequence does not depend on which magnitudes are zero.
         walk, gyro_noise, acc_noise = rng.normal(size=(3, 3))
-        self.gyro_bias_rad_s = self.gyro_bias_rad_s + imu.gyro_bias_random_walk_rad_s_per_sqrt_s * math.sqrt(dt_s) * walk
+        step = imu.gyro_bias_random_walk_rad_s_per_sqrt_s * math.sqrt(dt_s)
+        self.gyro_bias_rad_s = self.gyro_bias_rad_s + step * walk
         self.yaw_drift_rad += float(self.gyro_bias_rad_s[2]) * dt_s
         out = {
             "imu_angular_velocity": r.imu_angular_velocity + self.gyro_bias_rad_s + imu.gyro_noise_std_rad_s * gyro_noise,
