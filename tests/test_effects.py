@@ -16,7 +16,7 @@ from atlas_env.envs.effects import (
     SensorEffects, apply_model_effects, hinge_dof_indices, matching_sensor_processing, parse_effects, quat_mul_wxyz,
     yaw_quat_wxyz,
 )
-from atlas_env.envs.simulation import Push
+from atlas_env.envs.simulation import AtlasSimulation, Push
 from atlas_env.robot import JOINT_NAMES, NUM_JOINTS, load_mujoco
 
 DT = 0.001
@@ -428,3 +428,35 @@ def test_matching_sensor_processing():
     imu_only = matching_sensor_processing(parse_effects("imu"),
                                           SensorProcessingConfig(gyro_break_frequency_hz=50.0))
     assert imu_only.stiffness_nm_per_rad is None and imu_only.gyro_break_frequency_hz == 50.0
+
+
+def test_a_push_acts_only_over_its_window_on_its_body(robot):
+    sim = AtlasSimulation()
+    sim.reset(robot.q_nominal)
+    sim.pushes = [Push((30.0, -20.0, 0.0), start_s=0.002, duration_s=0.003, body="utorso")]
+    utorso, pelvis = sim.model.body("utorso").id, sim.model.body("pelvis").id
+    applied = []
+    for _ in range(8):
+        sim.step(np.zeros(NUM_JOINTS))
+        applied.append(sim.data.xfrc_applied[[utorso, pelvis], :3].copy())
+    # xfrc_applied holds the force of the step just taken, which started at t = (k) ms.
+    on = [bool(np.any(a)) for a in applied]
+    assert on == [False, False, True, True, True, False, False, False]
+    assert np.array_equal(applied[3][0], [30.0, -20.0, 0.0]) and not applied[3][1].any()
+    sim.pushes = [Push((0.0, 10.0, 0.0), start_s=0.0, duration_s=1.0)]
+    sim.step(np.zeros(NUM_JOINTS))
+    sim.pushes = []  # a push taken away mid-way leaves no force behind
+    sim.step(np.zeros(NUM_JOINTS))
+    assert not sim.data.xfrc_applied.any()
+
+
+def test_fall_detection_sees_any_geom_but_the_soles_on_the_floor(robot):
+    sim = AtlasSimulation()
+    sim.reset(robot.q_nominal)
+    for _ in range(20):
+        sim.step(np.zeros(NUM_JOINTS))
+    assert sim.data.ncon > 0 and not sim.robot_touches_floor_with_other_than_feet()  # standing on the soles
+    sunk = robot.q_nominal.copy()
+    sunk[2] -= 0.5  # knees and hands through the floor
+    sim.reset(sunk)
+    assert sim.robot_touches_floor_with_other_than_feet()

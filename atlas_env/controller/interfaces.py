@@ -27,6 +27,15 @@ class SensorReadings:
     _FIELDS = ("joint_position", "joint_velocity", "joint_torque", "imu_orientation_wxyz",
                "imu_angular_velocity", "imu_linear_acceleration", "foot_force", "foot_torque")
 
+    def replaced(self, **changes: np.ndarray) -> "SensorReadings":
+        """A copy with some fields changed: ``dataclasses.replace`` without its per-call introspection
+        (effects and sensor processing do this at 1 kHz; there is no ``__post_init__`` to skip)."""
+        if not changes.keys() <= _FIELD_SET:
+            raise TypeError(f"SensorReadings has no field(s) {sorted(changes.keys() - _FIELD_SET)}")
+        new = object.__new__(SensorReadings)
+        new.__dict__.update(self.__dict__, **changes)
+        return new
+
     def validate(self) -> None:
         # A sum is NaN or inf when any element is. This runs at 1 kHz: one concatenation and one sum of
         # all fields (~2.5 us; a sum per field costs twice that), and the field by field search only on failure.
@@ -38,6 +47,9 @@ class SensorReadings:
         for name, value in zip(self._FIELDS, values):  # (all finite: only the sum overflowed)
             if not np.isfinite(value).all():
                 raise ValueError(f"sensor reading {name} is not finite")
+
+
+_FIELD_SET = frozenset(("time_s",) + SensorReadings._FIELDS)
 
 
 @dataclass(frozen=True)

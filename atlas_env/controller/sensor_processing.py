@@ -13,7 +13,7 @@ Controller code: this module never imports MuJoCo and sees only ``SensorReadings
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -212,8 +212,8 @@ class SensorProcessor:
             gyro = self._gyro_lp(gyro, dt_s)
         if self._acc_lp is not None:
             acc = self._acc_lp(acc, dt_s)
-        return replace(readings, joint_position=q, joint_velocity=qd, imu_angular_velocity=gyro,
-                       imu_linear_acceleration=acc)
+        return readings.replaced(joint_position=q, joint_velocity=qd, imu_angular_velocity=gyro,
+                                 imu_linear_acceleration=acc)
 
 
 def _optional_low_pass(break_frequency_hz: float | None) -> LowPassFilter | None:

@@ -153,11 +153,11 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         for _ in range(self.policy_ticks):
             sim.step(ctrl.tick(sim.readings()).torque)
             if ctrl.qp_ticked:
-                truth = sim.truth()
-                icp = truth.com[:2] + truth.com_velocity[:2] / ctrl.balance.omega0
+                com, com_velocity = sim.com_state()
+                icp = com[:2] + com_velocity[:2] / ctrl.balance.omega0
                 icp_errors.append(float(np.linalg.norm(icp - ctrl.diagnostics.icp_des)))
-                speeds.append(self._forward_speed(truth))
-                if truth.com[2] < 0.6 or sim.robot_touches_floor_with_other_than_feet():
+                speeds.append(self._forward_speed(com_velocity))
+                if com[2] < 0.6 or sim.robot_touches_floor_with_other_than_feet():
                     self._fell = True
                     break
         s = self.reward_scales
@@ -213,8 +213,8 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         rot = w.heading_rotation() if w.walking else self.controller.balance.pelvis_rotation_ref
         return rot[:2, :2]
 
-    def _forward_speed(self, truth) -> float:
-        return float(self._heading()[:, 0] @ truth.com_velocity[:2])
+    def _forward_speed(self, com_velocity: np.ndarray) -> float:
+        return float(self._heading()[:, 0] @ com_velocity[:2])
 
     def _observation(self) -> np.ndarray:
         ctrl, w = self.controller, self.controller.walking

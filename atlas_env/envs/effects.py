@@ -307,7 +307,14 @@ def quat_mul_wxyz(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def yaw_quat_wxyz(yaw_rad: float) -> np.ndarray:
-    return np.array([np.cos(yaw_rad / 2), 0.0, 0.0, np.sin(yaw_rad / 2)])
+    return np.array([math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2)])
+
+
+def yawed_wxyz(yaw_rad: float, q: np.ndarray) -> np.ndarray:
+    """``quat_mul_wxyz(yaw_quat_wxyz(yaw_rad), q)`` with the zero terms left out (1 kHz)."""
+    c, s = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
+    w, x, y, z = q.tolist()
+    return np.array([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w])
 
 
 class SensorEffects:
@@ -359,7 +366,7 @@ class SensorEffects:
             changes.update(self._imu(readings, dt_s))
         if self.config.encoders is not None:
             changes.update(self._encoders(readings))
-        return replace(readings, **changes)
+        return readings.replaced(**changes)
 
     def _imu(self, r: SensorReadings, dt_s: float) -> dict:
         imu, rng = self.config.imu, self._imu_rng
@@ -374,7 +381,7 @@ class SensorEffects:
                                         + imu.accelerometer_noise_std_m_s2 * acc_noise),
         }
         if imu.orientation_yaw_drift:
-            out["imu_orientation_wxyz"] = quat_mul_wxyz(yaw_quat_wxyz(self.yaw_drift_rad), r.imu_orientation_wxyz)
+            out["imu_orientation_wxyz"] = yawed_wxyz(self.yaw_drift_rad, r.imu_orientation_wxyz)
         return out
 
     def _encoders(self, r: SensorReadings) -> dict:
@@ -387,13 +394,13 @@ class SensorEffects:
             if self._play is None:  # start centred in the play
                 self._play = x.copy()
             else:
-                engaged = (x - self._play >= half) | (self._play - x >= half)
+                engaged = np.abs(x - self._play) >= half
                 self._play = np.minimum(np.maximum(self._play, x - half), x + half)  # clip, cheaper on 30
                 qd = np.where(engaged, qd, 0.0)
             x = self._play
         q = x + enc.position_noise_std_rad * position_noise
         if enc.quantization_rad > 0.0:
-            q = np.round(q / enc.quantization_rad) * enc.quantization_rad
+            q = np.rint(q / enc.quantization_rad) * enc.quantization_rad  # (np.round's wrapper costs ~10 us)
         return {"joint_position": q, "joint_velocity": qd + enc.velocity_noise_std_rad_s * velocity_noise}
 
 
@@ -485,7 +492,7 @@ class ActuatorModel:
         if self._state is None:
             self._state = u.copy()
         else:
-            beta = 1.0 - np.exp(-2.0 * np.pi * self.config.bandwidth_hz * dt_s)
+            beta = 1.0 - math.exp(-2.0 * math.pi * self.config.bandwidth_hz * dt_s)
             self._state = self._state + beta * (u - self._state)
         return self._state.copy()
 

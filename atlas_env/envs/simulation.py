@@ -6,6 +6,7 @@ available through :meth:`AtlasSimulation.truth` for analysis and rewards, never 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -47,6 +48,7 @@ class AtlasSimulation:
             raise TypeError("effects must be an EffectsConfig (see atlas_env.envs.effects.parse_effects)")
         self.model = load_mujoco()
         self.model.opt.timestep = physics_dt_s
+        self._dt = float(physics_dt_s)  # fixed for the simulation's life (read at 1 kHz)
         self.effects = effects
         self._nominal_model = ModelSnapshot.capture(self.model)
         self.sensor_effects = SensorEffects(effects)
@@ -78,10 +80,12 @@ class AtlasSimulation:
         self._sole_geoms = np.array([m.geom("l_sole").id, m.geom("r_sole").id])
         self._floor = m.geom("floor").id
         self.pushes: list[Push] = []
+        self._body_ids: dict[str, int] = {}  # push bodies, by name
+        self._pushing = False  # some force is in xfrc_applied
 
     @property
     def dt(self) -> float:
-        return float(self.model.opt.timestep)
+        return self._dt
 
     @property
     def time(self) -> float:
@@ -148,24 +152,36 @@ class AtlasSimulation:
 
     def step(self, torque: np.ndarray) -> None:
         torque = np.asarray(torque, dtype=float)
-        if torque.shape != (NUM_JOINTS,) or not np.isfinite(torque).all():
+        if torque.shape != (NUM_JOINTS,) or not math.isfinite(float(torque.sum())):  # NaN or inf anywhere
             raise ValueError("torque command must be 30 finite numbers")
-        self.data.ctrl[:] = self.actuator(torque, self.dt)
-        self.data.xfrc_applied[:] = 0.0
+        self.data.ctrl[:] = self.actuator(torque, self._dt)
+        if self.pushes or self._pushing:
+            self._apply_pushes()
+        mujoco.mj_step(self.model, self.data)
+
+    def _apply_pushes(self) -> None:
+        xfrc = self.data.xfrc_applied
+        xfrc[:] = 0.0
+        self._pushing = False
         t = self.data.time
         for push in self.pushes:
             if push.active(t):
-                self.data.xfrc_applied[self.model.body(push.body).id, :3] += push.force_n
-        mujoco.mj_step(self.model, self.data)
+                body = self._body_ids.get(push.body)
+                if body is None:
+                    body = self._body_ids[push.body] = self.model.body(push.body).id
+                xfrc[body, :3] += push.force_n
+                self._pushing = True
 
     def truth(self) -> Truth:
-        d, m = self.data, self.model
-        q = mj_qpos_to_pin_q(d.qpos)
-        v = mj_qvel_to_pin_v(d.qpos, d.qvel)
-        com = d.subtree_com[self._root_id].copy()
-        mujoco.mj_subtreeVel(m, d)
-        com_vel = d.subtree_linvel[self._root_id].copy()
-        return Truth(q=q, v=v, com=com, com_velocity=com_vel)
+        d = self.data
+        com, com_vel = self.com_state()
+        return Truth(q=mj_qpos_to_pin_q(d.qpos), v=mj_qvel_to_pin_v(d.qpos, d.qvel), com=com, com_velocity=com_vel)
+
+    def com_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The true centre of mass and its velocity (world), the part of :meth:`truth` rewards need."""
+        d = self.data
+        mujoco.mj_subtreeVel(self.model, d)
+        return d.subtree_com[self._root_id].copy(), d.subtree_linvel[self._root_id].copy()
 
     def sole_normal_forces(self) -> np.ndarray:
         """(2,) total normal force of the floor on each sole (truth, for analysis)."""
@@ -181,9 +197,6 @@ class AtlasSimulation:
 
     def robot_touches_floor_with_other_than_feet(self) -> bool:
         """A fall: some geom other than the soles touches the floor."""
-        for i in range(self.data.ncon):
-            con = self.data.contact[i]
-            other = con.geom2 if con.geom1 == self._floor else con.geom1 if con.geom2 == self._floor else None
-            if other is not None and other not in self._sole_geoms:
-                return True
-        return False
+        pairs = self.data.contact.geom  # (ncon, 2)
+        with_floor = pairs[(pairs == self._floor).any(axis=1)]
+        return bool(np.isin(with_floor[with_floor != self._floor], self._sole_geoms, invert=True).any())
