@@ -13,6 +13,7 @@ Controller code: this module never imports MuJoCo and sees only ``SensorReadings
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,11 +59,11 @@ def low_pass_alpha(break_frequency_hz: float, dt_s: float) -> float:
     ``f = 0`` freezes the output (alpha 1). Frequencies above ``1 / (pi dt)`` would make alpha negative (an
     oscillating filter), so they are refused.
     """
-    if not (np.isfinite(break_frequency_hz) and break_frequency_hz >= 0.0):
+    if not (math.isfinite(break_frequency_hz) and break_frequency_hz >= 0.0):
         raise ValueError(f"break frequency must be finite and >= 0 Hz, got {break_frequency_hz}")
-    if not (np.isfinite(dt_s) and dt_s > 0.0):
+    if not (math.isfinite(dt_s) and dt_s > 0.0):
         raise ValueError(f"dt must be finite and > 0 s, got {dt_s}")
-    k = np.pi * break_frequency_hz * dt_s
+    k = math.pi * break_frequency_hz * dt_s
     if k > 1.0:
         raise ValueError(f"break frequency {break_frequency_hz} Hz is above 1/(pi dt) = {1 / (np.pi * dt_s):.1f} Hz")
     return float((1.0 - k) / (1.0 + k))
@@ -125,8 +126,7 @@ class BacklashFilter:
 
     def __call__(self, qd_raw: np.ndarray, t: float) -> np.ndarray:
         qd = self.alpha * self._qd + (1.0 - self.alpha) * np.asarray(qd_raw, dtype=float) * self.eta(t)
-        crossed = np.sign(qd) != np.sign(self._qd)
-        self._t0 = np.where(crossed, t, self._t0)
+        np.copyto(self._t0, t, where=np.sign(qd) != np.sign(self._qd))  # a zero crossing restarts the fade-in
         self._qd = qd
         return qd.copy()
 
