@@ -150,6 +150,38 @@ def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.
                           qp_tick_python_us=(qp_tick_s - solver_s) * per_ms, qp_solver_us=solver_s * per_ms)
 
 
+@dataclass(frozen=True)
+class EnvThroughputReport:
+    env_steps: int
+    env_steps_per_s: float  # policy steps of AtlasWalk-v0 per wall second (randomized training effects)
+    realtime_factor: float  # simulated seconds per wall second
+    policy_dt_s: float
+
+    def line(self) -> str:
+        return (f"AtlasWalk-v0, training effects, zero residual: {self.env_steps_per_s:6.1f} env steps/s "
+                f"({self.realtime_factor:.2f}x real time, {self.policy_dt_s * 1e3:g} ms per env step)")
+
+
+def env_throughput_benchmark(env_steps: int = 250, seed: int = 0) -> EnvThroughputReport:
+    """What PPO pays per sample: one process, one env, episodes reset as they end."""
+    import time
+
+    from .envs.atlas_walk import AtlasWalkEnv
+
+    env = AtlasWalkEnv()
+    env.reset(seed=seed)
+    action = np.zeros(env.action_space.shape, dtype=np.float32)
+    t0 = time.perf_counter()
+    for _ in range(env_steps):
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    wall = time.perf_counter() - t0
+    env.close()
+    policy_dt_s = env.policy_ticks * 1e-3  # the env's physics runs at 1 kHz
+    return EnvThroughputReport(env_steps, env_steps / wall, env_steps * policy_dt_s / wall, policy_dt_s)
+
+
 # ---------------------------------------------------------------------------------------------------
 # Largest push survived (bisection on the force of a 0.1 s push on the pelvis)
 # ---------------------------------------------------------------------------------------------------

@@ -110,6 +110,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
             print(report.line())
             print(report.budget())
             payload[f"{rate:g}"] = {**vars(report), "ceiling_realtime_factor": report.ceiling_realtime_factor}
+    elif args.which == "env":
+        report = b.env_throughput_benchmark()
+        print(report.line())
+        payload = vars(report)
     elif args.which == "push":
         directions = {"forward": (1, 0), "backward": (-1, 0), "left": (0, 1), "right": (0, -1)}
         for name, d in directions.items():
@@ -232,9 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=cmd_evaluate)
 
-    bench = sub.add_parser("bench", help="benchmarks: tick timing (default), realtime, push, drift, yaw, stiction")
+    bench = sub.add_parser("bench", help="benchmarks: tick timing (default), realtime, env, push, drift, yaw, stiction")
     bench.add_argument("which", nargs="?", default="tick",
-                       choices=("tick", "realtime", "push", "drift", "yaw", "stiction"))
+                       choices=("tick", "realtime", "env", "push", "drift", "yaw", "stiction"))
     bench.add_argument("--seconds", type=float, default=None,
                        help="tick: simulated standing time to sample (3); yaw: standing time (60)")
     bench.add_argument("--qp-rate-hz", type=float, action="append", help="tick, realtime: repeatable")

@@ -32,6 +32,14 @@ def test_realtime_benchmark_runs():
     assert report.ceiling_realtime_factor > report.realtime_factor
 
 
+def test_env_throughput_benchmark_runs():
+    report = b.env_throughput_benchmark(env_steps=3)
+    assert report.env_steps == 3 and report.policy_dt_s == 0.04
+    assert report.env_steps_per_s > 0
+    assert report.realtime_factor == pytest_approx(report.env_steps_per_s * 0.04, 1e-9)
+    assert "env steps/s" in report.line()
+
+
 def test_largest_push_bisection():
     assert b.largest_push(lambda f: f <= 300.0, high_n=1000.0, tolerance_n=10.0) == pytest_approx(300.0, 10.0)
     assert b.largest_push(lambda f: False) != b.largest_push(lambda f: False)  # nan: never survives
