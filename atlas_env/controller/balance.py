@@ -18,10 +18,10 @@ import numpy as np
 
 from ..robot import CHEST_FRAME, HAND_FRAMES, HEAD_FRAME, PELVIS_FRAME, SIDES, RobotModel
 from .dynamics import WholeBodyTerms
-from .icp import IcpFeedback, IcpFeedbackGains, convex_hull_2d, icp_from_com, linear_momentum_rate_from_cmp
+from .icp import IcpFeedback, IcpFeedbackGains, SupportPolygon, icp_from_com, linear_momentum_rate_from_cmp
 from .tasks import (AccelerationLimiter, MotionTask, PDGains, constant_weights, joint_task, momentum_rate_task,
                     pd_acceleration, selection_matrix, spatial_task)
-from .trajectories import cross3, minimum_jerk, minimum_jerk_profile, minimum_jerk_rotation, rot_z, rotation_error
+from .trajectories import MinimumJerk, MinimumJerkRotation, cross3, minimum_jerk_profile, rot_z, rotation_error
 
 # Rows of the [linear; angular] frame tasks that balance controls (slices: views, no copies).
 PELVIS_ROWS = slice(2, 6)  # height and orientation
@@ -98,14 +98,26 @@ class HandGoal:
 
 @dataclass
 class _ActiveHandGoal:
+    """A hand goal being reached; its references are built (and checked) once, evaluated every tick."""
+
     goal: HandGoal
     start_time: float
     start_position: np.ndarray  # in the goal frame
     start_rotation: np.ndarray
-    rotation_t0: float | None  # when the orientation reference started (None: not yet)
+    position_path: MinimumJerk  # start_position -> goal.position, in the goal frame
+    rotation_t0: float | None = None  # when the orientation reference started (None: not yet)
+    rotation_path: MinimumJerkRotation | None = None  # start_rotation -> goal.rotation, from rotation_t0
     posture_slots: np.ndarray | None = None  # where the arm's joints sit in the posture task
     posture_start: np.ndarray | None = None
     posture_ref: np.ndarray | None = None
+    posture_path: MinimumJerk | None = None  # posture_start -> posture_ref
+
+    def start_orienting(self, time_s: float, start_rotation: np.ndarray) -> None:
+        """Begin the orientation reference: from ``start_rotation`` (goal frame) at ``time_s``."""
+        goal = self.goal
+        duration = goal.orientation_duration_s if goal.orient_after_reaching else goal.duration_s
+        self.rotation_t0, self.start_rotation = time_s, start_rotation
+        self.rotation_path = MinimumJerkRotation(start_rotation, goal.rotation, duration)
 
 
 @dataclass
@@ -114,9 +126,12 @@ class _ActiveChestGoal:
     start_time: float
     start: np.ndarray  # back joint angles at the start
     target: np.ndarray
+    path: MinimumJerk  # start -> target over goal.duration_s
 
 
 BACK_JOINTS = ("back_bkz", "back_bky", "back_bkx")
+_ZERO2 = np.zeros(2)
+_ZERO2.setflags(write=False)  # a shared constant: the standing ICP rate
 
 
 class StandingBalance:
@@ -192,7 +207,8 @@ class StandingBalance:
                     raise ValueError(f"{name} goal {value} rad is outside its range [{lo:.3f}, {hi:.3f}]")
                 target[BACK_JOINTS.index(name)] = value
             _check_duration(goal.duration_s)
-            self.chest_goal = _ActiveChestGoal(goal, time_s, terms.q[7:][self._back_idx].copy(), target)
+            start = terms.q[7:][self._back_idx].copy()
+            self.chest_goal = _ActiveChestGoal(goal, time_s, start, target, MinimumJerk(start, target, goal.duration_s))
             return
         if not isinstance(goal, HandGoal):
             raise TypeError(f"unknown goal type {type(goal).__name__}")
@@ -216,8 +232,11 @@ class StandingBalance:
             raise ValueError(f"hand goal is {distance:.2f} m from the {goal.side} shoulder, out of reach "
                              f"(reach {ARM_REACH_M} m)")
         hand = terms.frames[HAND_FRAMES[goal.side]]
-        active = _ActiveHandGoal(goal, time_s, frame_rot.T @ (hand.position - frame_pos), frame_rot.T @ hand.rotation,
-                                 None if goal.orient_after_reaching else time_s)
+        start_position, start_rotation = frame_rot.T @ (hand.position - frame_pos), frame_rot.T @ hand.rotation
+        active = _ActiveHandGoal(goal, time_s, start_position, start_rotation,
+                                 MinimumJerk(start_position, position, goal.duration_s))
+        if goal.rotation is not None and not goal.orient_after_reaching:
+            active.start_orienting(time_s, start_rotation)
         if goal.arm_posture is not None:
             slots = np.nonzero(np.isin(self._posture_idx, self._arm_idx[goal.side]))[0]
             names = [self._posture_names[k] for k in slots]
@@ -227,6 +246,7 @@ class StandingBalance:
             start = terms.q[7:][self._posture_idx[slots]].copy()
             ref = np.array([goal.arm_posture.get(n, start[k]) for k, n in enumerate(names)])
             active.posture_slots, active.posture_start, active.posture_ref = slots, start, ref
+            active.posture_path = MinimumJerk(start, ref, goal.duration_s)
         self.hand_goals[goal.side] = active
         self._update_posture_weight()
         self._limiters[f"{goal.side}_hand"].reset()
@@ -317,9 +337,8 @@ class StandingBalance:
         q, v = terms.q[7:], terms.v[6:]
         posture_ref = self.posture_ref.copy()
         for active in self.hand_goals.values():
-            if active.posture_ref is not None:
-                ref, _, _ = minimum_jerk(active.posture_start, active.posture_ref, active.goal.duration_s,
-                                         time_s - active.start_time)
+            if active.posture_path is not None:
+                ref, _, _ = active.posture_path.evaluate(time_s - active.start_time)
                 posture_ref[active.posture_slots] = ref
         posture_acc = pd_acceleration(c.posture, posture_ref - q[self._posture_idx], -v[self._posture_idx])
         tasks.append(MotionTask("posture", self._posture_jacobian, posture_acc, self._posture_weight))
@@ -332,12 +351,15 @@ class StandingBalance:
     def _momentum_task(self, terms: WholeBodyTerms, dt_s: float, feet_in_contact, icp_target, icp_gains) -> MotionTask:
         c = self.config
         points = np.concatenate([terms.contact_points[s] for k, s in enumerate(SIDES) if feet_in_contact[k]])
-        hull = convex_hull_2d(points[:, :2])
+        # (the contact points move by ~1e-8 m per tick even standing still, so the hull is not cached)
+        polygon = SupportPolygon.from_points(points[:, :2])
+        hull = polygon.hull
         icp = icp_from_com(terms.com[:2], terms.com_velocity[:2], self.omega0)
-        icp_des, icp_rate_des = icp_target if icp_target is not None else (self.com_setpoint_xy, np.zeros(2))
+        icp_des, icp_rate_des = icp_target if icp_target is not None else (self.com_setpoint_xy, _ZERO2)
         gains = icp_gains if icp_gains is not None else self.icp_gains
-        result = self.icp_feedback.compute(icp, icp_des, icp_rate_des, self.omega0, hull, dt_s, gains,
-                                           support_margin_m=c.support_margin_m)
+        # The targets come from the walking plan (float arrays, finite while the state is) or the set point.
+        result = self.icp_feedback.compute_in(polygon, icp, icp_des, icp_rate_des, self.omega0, dt_s, gains,
+                                              c.support_margin_m)
         z_acc = self._last_pelvis_z_acc
         ldot = linear_momentum_rate_from_cmp(terms.mass, self.omega0, terms.com[:2], result.cmp_des_xy, z_acc)
         kdot = -c.angular_momentum_kd * terms.momentum[3:]
@@ -364,7 +386,7 @@ class StandingBalance:
         c = self.config
         if self.chest_goal is not None:
             g = self.chest_goal
-            ref, ref_vel, ref_acc = minimum_jerk(g.start, g.target, g.goal.duration_s, time_s - g.start_time)
+            ref, ref_vel, ref_acc = g.path.evaluate(time_s - g.start_time)
             q, v = terms.q[7:][self._back_idx], terms.v[6:][self._back_idx]
             acc = pd_acceleration(c.posture, ref - q, ref_vel - v, ref_acc)
             return [joint_task("chest_joints", self.nv, 6 + self._back_idx, acc, c.weight_chest_joints)]
@@ -381,7 +403,7 @@ class StandingBalance:
         goal = active.goal
         frame_pos, frame_rot = self._goal_frame_pose(goal.frame, terms)
         t = time_s - active.start_time
-        pos_l, vel_l, acc_l = minimum_jerk(active.start_position, np.asarray(goal.position), goal.duration_s, t)
+        pos_l, vel_l, acc_l = active.position_path.evaluate(t)
         # The goal moves with its frame: reference velocity of the goal point is the frame's, plus the
         # reference's own motion, expressed in the world.
         if goal.frame == "world":
@@ -394,14 +416,12 @@ class StandingBalance:
         ref_acc = frame_rot @ acc_l
         hand = terms.frames[HAND_FRAMES[side]]
         lin = pd_acceleration(c.hand, ref_pos - hand.position, ref_vel - hand.velocity[:3], ref_acc)
-        if goal.rotation is not None and active.rotation_t0 is None and t >= goal.duration_s:
-            active.rotation_t0 = time_s  # the palm has arrived: turn from the orientation it arrived with
-            active.start_rotation = frame_rot.T @ hand.rotation
-        orienting = goal.rotation is not None and active.rotation_t0 is not None
+        if goal.rotation is not None and active.rotation_path is None and t >= goal.duration_s:
+            # the palm has arrived: turn from the orientation it arrived with
+            active.start_orienting(time_s, frame_rot.T @ hand.rotation)
+        orienting = active.rotation_path is not None
         if orienting:
-            duration = goal.orientation_duration_s if goal.orient_after_reaching else goal.duration_s
-            rot_l, omega_l, alpha_l = minimum_jerk_rotation(active.start_rotation, np.asarray(goal.rotation),
-                                                            duration, time_s - active.rotation_t0)
+            rot_l, omega_l, alpha_l = active.rotation_path.evaluate(time_s - active.rotation_t0)
             ref_rot = frame_rot @ rot_l
             ref_omega = frame_omega + frame_rot @ omega_l
             ang = pd_acceleration(c.hand, rotation_error(ref_rot, hand.rotation), ref_omega - hand.velocity[3:],

@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from itertools import combinations
+from typing import NamedTuple
 
 import numpy as np
 from .validation import finite_float
@@ -47,6 +48,7 @@ __all__ = [
     "polygon_inradius",
     "shrink_polygon",
     "project_into_polygon",
+    "SupportPolygon",
     "IcpFeedbackGains",
     "IcpFeedbackResult",
     "IcpFeedback",
@@ -165,10 +167,6 @@ def linear_momentum_rate_from_cmp(
 # ----------------------------------------------------------------------------------------------
 
 
-def _cross2(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
-    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-
 def convex_hull_2d(points_xy: np.ndarray) -> np.ndarray:
     """Convex hull, counter-clockwise, by Andrew's monotone chain.
 
@@ -188,7 +186,11 @@ def convex_hull_2d(points_xy: np.ndarray) -> np.ndarray:
     def half(seq: list[tuple[float, float]]) -> list[tuple[float, float]]:
         chain: list[tuple[float, float]] = []
         for p in seq:
-            while len(chain) >= 2 and _cross2(chain[-2], chain[-1], p) <= tol:
+            px, py = p
+            while len(chain) >= 2:
+                (ox, oy), (ax, ay) = chain[-2], chain[-1]
+                if (ax - ox) * (py - oy) - (ay - oy) * (px - ox) > tol:  # (a - o) x (p - o): a left turn
+                    break
                 chain.pop()
             chain.append(p)
         return chain
@@ -196,6 +198,24 @@ def convex_hull_2d(points_xy: np.ndarray) -> np.ndarray:
     lower = half(listed)
     upper = half(listed[::-1])
     return np.array(lower[:-1] + upper[:-1])
+
+
+class SupportPolygon(NamedTuple):
+    """A checked convex polygon (CCW) with its half-planes, as :func:`_polygon` returns them: build it once
+    per tick (or per contact change) and hand it to :meth:`IcpFeedback.compute_in` without re-checking."""
+
+    hull: np.ndarray
+    normals: np.ndarray | None  # inward unit normals (None for fewer than 3 vertices)
+    offsets: np.ndarray | None
+
+    @classmethod
+    def from_hull(cls, hull_ccw: np.ndarray) -> SupportPolygon:
+        return cls(*_polygon(hull_ccw))
+
+    @classmethod
+    def from_points(cls, points_xy: np.ndarray) -> SupportPolygon:
+        """The convex hull of contact points (:func:`convex_hull_2d`)."""
+        return cls(*_polygon(convex_hull_2d(points_xy)))
 
 
 def _polygon(hull_ccw: object) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
@@ -340,8 +360,13 @@ def project_into_polygon(
     projected onto it unless it already lies on it, and the margin is ignored.
     """
     point = _xy(point_xy, "point_xy")
-    hull, normals, offsets = _polygon(hull_ccw)
-    margin = _non_negative(margin_m, "margin_m")
+    polygon = SupportPolygon.from_hull(hull_ccw)
+    return _project(point, polygon, _non_negative(margin_m, "margin_m"))
+
+
+def _project(point: np.ndarray, polygon: SupportPolygon, margin: float) -> tuple[np.ndarray, bool]:
+    """:func:`project_into_polygon` of a checked point (2,), polygon and margin (>= 0)."""
+    hull, normals, offsets = polygon
     if normals is None:
         closest = _closest_on_boundary(point, hull)
         if np.linalg.norm(closest - point) <= _GEOM_TOL_M:
@@ -418,7 +443,8 @@ class IcpFeedbackGains:
 
     def gain_matrix(self, icp_rate_des_xy: np.ndarray) -> np.ndarray:
         """2x2 symmetric positive-definite proportional gain (1/s) for a desired ICP rate."""
-        rx, ry = (float(v) for v in np.asarray(icp_rate_des_xy, dtype=float))
+        rate = np.asarray(icp_rate_des_xy, dtype=float)
+        rx, ry = float(rate[0]), float(rate[1])
         speed = math.hypot(rx, ry)
         mean = 0.5 * (self.kp_parallel + self.kp_perpendicular)
         if speed == 0.0:
@@ -492,11 +518,28 @@ class IcpFeedback:
         dt = _positive(dt_s, "dt_s")
         if not isinstance(gains, IcpFeedbackGains):
             raise ValueError(f"gains must be IcpFeedbackGains, got {type(gains).__name__}")
+        polygon = SupportPolygon.from_hull(support_hull_ccw)
+        margin = _non_negative(support_margin_m, "support_margin_m")
+        return self.compute_in(polygon, icp, icp_des, rate_des, omega0, dt, gains, margin)
 
+    def compute_in(
+        self,
+        polygon: SupportPolygon,
+        icp_xy: np.ndarray,
+        icp_des_xy: np.ndarray,
+        icp_rate_des_xy: np.ndarray,
+        omega0: float,
+        dt_s: float,
+        gains: IcpFeedbackGains,
+        support_margin_m: float,
+    ) -> IcpFeedbackResult:
+        """:meth:`compute` without its checks, for the controller's every tick: the points must be
+        finite float arrays (2,), ``omega0`` and ``dt_s`` > 0 and the margin >= 0."""
+        icp, icp_des, rate_des, omega0, dt = icp_xy, icp_des_xy, icp_rate_des_xy, omega0, dt_s
         error = icp - icp_des
         integral = self._integral_m.copy()
         cmp_raw = icp - rate_des / omega0 + gains.gain_matrix(rate_des) @ error / omega0 + integral
-        cmp_des, projected = project_into_polygon(cmp_raw, support_hull_ccw, support_margin_m)
+        cmp_des, projected = _project(cmp_raw, polygon, support_margin_m)
 
         if projected:
             self._integral_m = integral * np.exp(-gains.integral_leak_rate_per_s * dt)

@@ -34,6 +34,8 @@ __all__ = [
     "minimum_jerk",
     "minimum_jerk_profile",
     "minimum_jerk_rotation",
+    "MinimumJerk",
+    "MinimumJerkRotation",
     "quintic_coefficients",
     "evaluate_quintic",
     "SwingState",
@@ -132,6 +134,11 @@ def so3_exp(w: np.ndarray) -> np.ndarray:
     w = finite_array(w, "rotation vector")
     if w.shape != (3,):
         raise ValueError(f"rotation vector must have shape (3,), got {w.shape}")
+    return _so3_exp(w)
+
+
+def _so3_exp(w: np.ndarray) -> np.ndarray:
+    """:func:`so3_exp` of a rotation vector known to be a finite (3,) float array (no checks)."""
     sinc, cosc, _ = _sinc_terms(math.sqrt(float(w @ w)))
     wx = hat(w)
     return _EYE3 + sinc * wx + cosc * (wx @ wx)
@@ -247,8 +254,11 @@ def minimum_jerk_profile(duration_s: float, t: float) -> tuple[float, float, flo
     ``s = 10 x^3 - 15 x^4 + 6 x^5`` with ``x = t / duration`` clipped to [0, 1]; a zero duration
     gives ``(1, 0, 0)`` (the goal, at rest).
     """
-    duration = _duration(duration_s, "duration_s", allow_zero=True)
-    t = finite_float(t, "t")
+    return _profile(_duration(duration_s, "duration_s", allow_zero=True), finite_float(t, "t"))
+
+
+def _profile(duration: float, t: float) -> tuple[float, float, float]:
+    """:func:`minimum_jerk_profile` for a duration (>= 0) and time already checked."""
     if duration == 0.0:
         return 1.0, 0.0, 0.0
     x = min(max(t / duration, 0.0), 1.0)
@@ -256,6 +266,24 @@ def minimum_jerk_profile(duration_s: float, t: float) -> tuple[float, float, flo
     s_dot = 30.0 * x**2 * (1.0 - x) ** 2 / duration
     s_ddot = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / duration**2
     return float(s), float(s_dot), float(s_ddot)
+
+
+class MinimumJerk:
+    """The curve of :func:`minimum_jerk` with its inputs checked once, for evaluation every tick."""
+
+    def __init__(self, start: np.ndarray | float, goal: np.ndarray | float, duration_s: float):
+        p0 = finite_array(start, "start")
+        p1 = finite_array(goal, "goal")
+        if p0.shape != p1.shape:
+            raise ValueError(f"start and goal must have the same shape, got {p0.shape} and {p1.shape}")
+        self.start, self.delta = p0, p1 - p0
+        self.duration_s = _duration(duration_s, "duration_s", allow_zero=True)
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s, s_dot, s_ddot = _profile(self.duration_s, finite_float(t, "t"))
+        delta = self.delta
+        # np.asarray: 0-d inputs would otherwise come back as numpy scalars, not arrays
+        return np.asarray(self.start + s * delta), np.asarray(s_dot * delta), np.asarray(s_ddot * delta)
 
 
 def minimum_jerk(
@@ -266,14 +294,24 @@ def minimum_jerk(
     ``start`` and ``goal`` are arrays of the same (any) shape or floats; the results are arrays of
     that shape. ``t`` is clipped to ``[0, duration_s]``; ``duration_s == 0`` gives the goal at rest.
     """
-    p0 = finite_array(start, "start")
-    p1 = finite_array(goal, "goal")
-    if p0.shape != p1.shape:
-        raise ValueError(f"start and goal must have the same shape, got {p0.shape} and {p1.shape}")
-    s, s_dot, s_ddot = minimum_jerk_profile(duration_s, t)
-    delta = p1 - p0
-    # np.asarray: 0-d inputs would otherwise come back as numpy scalars, not arrays
-    return np.asarray(p0 + s * delta), np.asarray(s_dot * delta), np.asarray(s_ddot * delta)
+    return MinimumJerk(start, goal, duration_s).evaluate(t)
+
+
+class MinimumJerkRotation:
+    """The rotation of :func:`minimum_jerk_rotation`, checked and its ``log(R0^T R_goal)`` computed once."""
+
+    def __init__(self, rot_start: np.ndarray, rot_goal: np.ndarray, duration_s: float):
+        r0 = _rotation(rot_start, "rot_start")
+        r1 = _rotation(rot_goal, "rot_goal")
+        self.duration_s = _duration(duration_s, "duration_s", allow_zero=True)
+        self.start = r0
+        self._w_body = so3_log(r0.T @ r1)
+        self._w_world = r0 @ self._w_body
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s, s_dot, s_ddot = _profile(self.duration_s, finite_float(t, "t"))
+        w_world = self._w_world
+        return self.start @ _so3_exp(s * self._w_body), s_dot * w_world, s_ddot * w_world
 
 
 def minimum_jerk_rotation(
@@ -285,12 +323,7 @@ def minimum_jerk_rotation(
     Returns ``(R(t), omega_world, omegadot_world)``; since ``exp(s [w])`` commutes with ``[w]``,
     ``omega_world = R0 u theta s_dot`` and ``omegadot_world = R0 u theta s_ddot`` exactly.
     """
-    r0 = _rotation(rot_start, "rot_start")
-    r1 = _rotation(rot_goal, "rot_goal")
-    s, s_dot, s_ddot = minimum_jerk_profile(duration_s, t)
-    w_body = so3_log(r0.T @ r1)
-    w_world = r0 @ w_body
-    return r0 @ so3_exp(s * w_body), s_dot * w_world, s_ddot * w_world
+    return MinimumJerkRotation(rot_start, rot_goal, duration_s).evaluate(t)
 
 
 def quintic_coefficients(
@@ -388,6 +421,14 @@ class SwingTrajectory:
     z_coeffs: np.ndarray = field(repr=False)
     rot_base: np.ndarray = field(repr=False)
     rot_coeffs: np.ndarray = field(repr=False)
+    # Derived once for evaluate (every QP tick of a swing): the knots as floats, and the horizontal and
+    # rotation quintics (same duration) side by side, so one basis and one product evaluate both.
+    _z_knots: tuple[float, ...] = field(init=False, repr=False, compare=False)
+    _xy_rot_coeffs: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_z_knots", tuple(self.z_knots_s.tolist()))
+        object.__setattr__(self, "_xy_rot_coeffs", _frozen(np.concatenate([self.xy_coeffs, self.rot_coeffs], axis=1)))
 
     def evaluate(self, t: float) -> SwingState:
         """Reference at time ``t`` since the start of this (re)plan; see the class docstring."""
@@ -395,21 +436,22 @@ class SwingTrajectory:
         duration = self.duration_s
         tc = min(max(t, 0.0), duration)
 
-        xy, vxy, axy = evaluate_quintic(self.xy_coeffs, duration, tc)
+        p, v, a = evaluate_quintic(self._xy_rot_coeffs, duration, tc)
+        xy, vxy, axy = p[:2], v[:2], a[:2]
+        theta, theta_dot, theta_ddot = p[2:], v[2:], a[2:]
 
         if t > duration:
             overshoot = t - duration
             z = self.goal_pos[2] + self.touchdown_velocity_mps * overshoot
             vz, az = self.touchdown_velocity_mps, 0.0
         else:
-            piece = bisect.bisect_right(self.z_knots_s.tolist(), tc) - 1  # np.searchsorted(side="right")
+            knots = self._z_knots
+            piece = bisect.bisect_right(knots, tc) - 1  # np.searchsorted(side="right")
             piece = min(max(piece, 0), len(self.z_coeffs) - 1)
-            t0 = self.z_knots_s[piece]
-            z, vz, az = evaluate_quintic(
-                self.z_coeffs[piece], self.z_knots_s[piece + 1] - t0, tc - t0)
+            t0 = knots[piece]
+            z, vz, az = evaluate_quintic(self.z_coeffs[piece], knots[piece + 1] - t0, tc - t0)
 
-        theta, theta_dot, theta_ddot = evaluate_quintic(self.rot_coeffs, duration, tc)
-        rot = self.rot_base @ so3_exp(theta)
+        rot = self.rot_base @ _so3_exp(theta)
         omega_body, omegadot_body = _right_jacobian_terms(theta, theta_dot, theta_ddot)
         return SwingState(
             pos=np.array([xy[0], xy[1], float(z)]),

@@ -38,6 +38,9 @@ from .tasks import AccelerationLimiter, MotionTask, PDGains, constant_weights, p
 from .trajectories import SwingTrajectory, plan_swing, replan_swing, rot_z, rotation_error, yaw_of
 
 
+_OTHER_SIDE = {"l": "r", "r": "l"}
+
+
 class WalkingState(enum.Enum):
     STANDING = "standing"
     TRANSFER = "transfer"
@@ -97,6 +100,12 @@ class _Swing:
     start_time: float  # of the current (re)plan
     planned_end_time: float
     adjusted: bool = False
+
+
+def _xy_of(step: Footstep) -> tuple[float, float]:
+    """A footstep's ground position as two floats."""
+    x, y, _ = step.position.tolist()
+    return x, y
 
 
 def _sole_to_foot(robot: RobotModel, step: Footstep) -> tuple[np.ndarray, np.ndarray]:
@@ -234,47 +243,52 @@ class WalkingController:
         return self.knobs.transfer_duration_s
 
     # ---- ICP plan ----------------------------------------------------------------------------------
-    def _upcoming_stances(self) -> list[Footstep]:
-        """Stance feet of the current and next steps: the CMP sequence."""
+    def _upcoming_stances(self) -> tuple[list[Footstep], dict[str, Footstep], bool]:
+        """Stance feet of the current and next steps (the CMP sequence), the feet after them, and whether
+        those are the plan's last steps."""
         stances, feet = [], dict(self.stance_feet)
         if self.state is WalkingState.SWING:
-            stances.append(feet[[s for s in SIDES if s != self.swing.side][0]])
+            stances.append(feet[_OTHER_SIDE[self.swing.side]])
             feet[self.swing.side] = self.swing.step
         upcoming = self.plan.remaining()[: self.config.icp_plan_horizon_steps]
         for step in upcoming:
-            stances.append(feet[[s for s in SIDES if s != step.side][0]])
+            stances.append(feet[_OTHER_SIDE[step.side]])
             feet[step.side] = step
         return stances, feet, len(upcoming) == len(self.plan)
 
-    def _recursion(self, first_segment_s: float, time_offset_stances: list[Footstep], final_icp: np.ndarray,
-                   omega0: float) -> tuple[np.ndarray, np.ndarray]:
-        """Desired ICP and rate at the start of the first segment (backward recursion)."""
+    def _recursion(self, first_segment_s: float, time_offset_stances: list[Footstep],
+                   final_icp: tuple[float, float], omega0: float) -> tuple[np.ndarray, np.ndarray]:
+        """Desired ICP and rate at the start of the first segment (backward recursion, in floats: 2-vectors
+        over a few steps, every QP tick)."""
         t_ss, t_ds = self.knobs.swing_duration_s, self.knobs.transfer_duration_s
-        cmps = [s.position[:2] for s in time_offset_stances]  # (footstep positions are float arrays)
+        cmps = [_xy_of(s) for s in time_offset_stances]
         durations = [first_segment_s] + [t_ds + t_ss] * (len(cmps) - 1)
-        xi = final_icp
-        for cmp, duration in zip(reversed(cmps), reversed(durations)):
-            xi = cmp + math.exp(-omega0 * duration) * (xi - cmp)
-        return xi, omega0 * (xi - cmps[0])
+        x, y = final_icp
+        for (cx, cy), duration in zip(reversed(cmps), reversed(durations)):
+            decay = math.exp(-omega0 * duration)
+            x, y = cx + decay * (x - cx), cy + decay * (y - cy)
+        cx, cy = cmps[0]
+        return np.array([x, y]), np.array([omega0 * (x - cx), omega0 * (y - cy)])
 
     def desired_icp(self, time_s: float, omega0: float) -> tuple[np.ndarray, np.ndarray]:
         if self.state is WalkingState.STANDING:
             return self.balance.com_setpoint_xy.copy(), np.zeros(2)
         stances, feet, plan_ends = self._upcoming_stances()
-        final_mid = 0.5 * (feet["l"].position[:2] + feet["r"].position[:2])
+        (lx, ly), (rx, ry) = _xy_of(feet["l"]), _xy_of(feet["r"])
+        final_mid = (0.5 * (lx + rx), 0.5 * (ly + ry))
         t_ds = self.knobs.transfer_duration_s
         if self.state is WalkingState.SWING:
             remaining = max(self.swing.planned_end_time - time_s, 0.0)
-            final = final_mid if plan_ends else np.asarray(stances[-1].position[:2], dtype=float)
+            final = final_mid if plan_ends else _xy_of(stances[-1])
             return self._recursion(remaining + 0.5 * t_ds, stances, final, omega0)
         # TRANSFER: Hermite from the transfer's start to the recursion at the transfer's end.
         elapsed = time_s - self.state_start_time
         duration = self._transfer_duration()
         if stances:
-            final = final_mid if plan_ends else np.asarray(stances[-1].position[:2], dtype=float)
+            final = final_mid if plan_ends else _xy_of(stances[-1])
             end_icp, end_rate = self._recursion(self.knobs.swing_duration_s + 0.5 * t_ds, stances, final, omega0)
         else:  # the final transfer: come to rest between the feet
-            end_icp, end_rate = final_mid, np.zeros(2)
+            end_icp, end_rate = np.array(final_mid), np.zeros(2)
         p0, v0 = self._transfer_start
         return cubic_hermite(p0, v0, end_icp, end_rate, duration, elapsed)
 
@@ -290,7 +304,7 @@ class WalkingController:
         omega0 = self.balance.omega0
         icp = terms.com[:2] + terms.com_velocity[:2] / omega0
         remaining = max(swing.planned_end_time - time_s, 0.0)
-        stance = self.stance_feet[[s for s in SIDES if s != swing.side][0]]
+        stance = self.stance_feet[_OTHER_SIDE[swing.side]]
         cmp = np.asarray(stance.position[:2])
         growth = math.exp(omega0 * remaining)
         predicted = cmp + growth * (icp - cmp)
