@@ -201,21 +201,21 @@ class AtlasController:
         t_qp = time.perf_counter()
         forces = point_forces(sol.rho, self._basis)
         # J^T f through each foot's (6, nv) Jacobian and the wrench of its four point forces
-        foot_jacobians = np.stack([terms.frames[f"{s}_foot"].jacobian for s in SIDES])
-        foot_wrenches = np.stack([terms.foot_wrench(s, forces[4 * k:4 * k + 4]) for k, s in enumerate(SIDES)])
+        foot_jacobians = [terms.frames[f"{s}_foot"].jacobian for s in SIDES]
         tau, base = inverse_dynamics(self.robot, self._data, terms.q, terms.v, sol.vdot, foot_jacobians,
-                                     foot_wrenches)
+                                     terms.foot_wrenches(forces))
         t_id = time.perf_counter()
         self.servo.set_support_ankles(in_contact)
         self.servo.set_reference(readings.joint_position, readings.joint_velocity, sol.vdot[6:], tau)
         d = self.diagnostics
         d.time_s = readings.time_s
         d.qp_solved, d.qp_iterations = sol.solved, sol.iterations
-        d.rho_min = float(sol.rho[active].min()) if active.any() else 0.0
+        # (a masked reduction: no boolean-indexed copy)
+        d.rho_min = float(np.min(sol.rho, initial=math.inf, where=active)) if any(in_contact) else 0.0
         d.newton_euler_residual = sol.newton_euler_residual
         d.base_residual = math.sqrt(base @ base)
         d.torque_ratio_max = float((np.abs(tau) / self.robot.effort_limit).max())
-        d.com = terms.com.copy()
+        d.com = terms.com  # terms' arrays are new every QP tick and never written to
         last = self.balance.last
         d.icp, d.icp_des, d.cmp_des = last["icp"], last["icp_des"], last["cmp_des"]
         fz = forces[:, 2]

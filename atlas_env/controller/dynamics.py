@@ -6,6 +6,7 @@ Pinocchio. Spatial quantities are world-aligned (``LOCAL_WORLD_ALIGNED``) and or
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -54,57 +55,78 @@ class WholeBodyTerms:
         cross[:, 2, 0], cross[:, 2, 1] = -r[:, 1], r[:, 0]
         return j_lin[None] - cross @ j_ang
 
-    def foot_wrench(self, side: str, forces: np.ndarray) -> np.ndarray:
-        """(6,) [force; torque about the foot origin] of point forces (4, 3) at a foot's contact points.
+    def foot_wrenches(self, forces: np.ndarray) -> list[list[float]]:
+        """Per side (SIDES order), [force; torque about the foot origin] of the point forces (4 per foot,
+        (8, 3), SIDES order) at the feet's contact points.
 
-        ``J_foot^T wrench`` equals ``sum_p J_p^T f_p`` over the points: the same joint torques as the
+        ``J_foot^T wrench`` equals ``sum_p J_p^T f_p`` over the foot's points: the same joint torques as the
         point Jacobians give, from one (6, nv) Jacobian instead of four (3, nv) ones.
         """
-        origin = self.frames[f"{side}_foot"].position.tolist()
-        fx = fy = fz = tx = ty = tz = 0.0
-        # plain floats: four 3-vectors, where numpy's per-call cost would dominate
-        for (px, py, pz), (gx, gy, gz) in zip(self.contact_points[side].tolist(), forces.tolist()):
-            rx, ry, rz = px - origin[0], py - origin[1], pz - origin[2]
-            fx, fy, fz = fx + gx, fy + gy, fz + gz
-            tx, ty, tz = tx + (ry * gz - rz * gy), ty + (rz * gx - rx * gz), tz + (rx * gy - ry * gx)
-        return np.array([fx, fy, fz, tx, ty, tz])
+        per_point = forces.tolist()  # plain floats: 3-vectors, where numpy's per-call cost would dominate
+        return [_wrench_about(self.frames[f"{side}_foot"].position.tolist(), self.contact_points[side].tolist(),
+                              per_point[4 * k:4 * k + 4]) for k, side in enumerate(SIDES)]
+
+
+def _wrench_about(origin: list[float], points: list[list[float]], forces: list[list[float]]) -> list[float]:
+    """[force; torque about ``origin``] of point forces at ``points``."""
+    ox, oy, oz = origin
+    fx = fy = fz = tx = ty = tz = 0.0
+    for (px, py, pz), (gx, gy, gz) in zip(points, forces):
+        rx, ry, rz = px - ox, py - oy, pz - oz
+        fx, fy, fz = fx + gx, fy + gy, fz + gz
+        tx, ty, tz = tx + (ry * gz - rz * gy), ty + (rz * gx - rx * gz), tz + (rx * gy - ry * gx)
+    return [fx, fy, fz, tx, ty, tz]
 
 
 def compute_terms(robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarray,
                   frame_names: tuple[str, ...], point_names: tuple[str, ...] = ()) -> WholeBodyTerms:
-    """All the controller needs for one QP tick: one kinematics pass, Jacobians, centroidal terms."""
+    """All the controller needs for one QP tick: kinematics, Jacobians, centroidal terms.
+
+    Results are copied out of ``data`` (or new arrays from Pinocchio): the caller reuses ``data``.
+    """
     model = robot.model
     frame_ids = robot.frame_ids
-    pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
-    pin.computeJointJacobians(model, data)
+    # Four passes that together cost about half of dccrba's (which recomputes all the kinematics):
+    pin.computeCentroidalMap(model, data, q)  # placements, the joint Jacobians data.J and Ag
+    pin.forwardKinematics(model, data, q, v, _zeros(model.nv))  # velocities; accelerations at vdot = 0
     pin.updateFramePlacements(model, data)
+    # hg, com[0], and dhg: the momentum rate at vdot = 0 is Adot v
+    pin.computeCentroidalMomentumTimeVariation(model, data)
     oMf = data.oMf  # (one attribute look-up: each costs a Python wrapper)
     frames = {}
     for name in frame_names:
         fid = frame_ids[name]
-        placement = oMf[fid]
+        # Nothing here is a view into data, which the caller reuses: .homogeneous is a new (4, 4) array
+        # (one conversion for the position and rotation), the Motions are new objects that their .vector
+        # keeps alive, and the Jacobian is a new array.
+        pose = oMf[fid].homogeneous
         frames[name] = FrameState(
-            placement.translation.copy(),
-            placement.rotation.copy(),
-            pin.getFrameVelocity(model, data, fid, LWA).vector.copy(),
+            pose[:3, 3],
+            pose[:3, :3],
+            pin.getFrameVelocity(model, data, fid, LWA).vector,
             pin.getFrameJacobian(model, data, fid, LWA),
-            pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector.copy(),
+            pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector,
         )
     points = {name: oMf[frame_ids[name]].translation.copy() for name in point_names}
-    pin.dccrba(model, data, q, v)  # after the frames: Ag, dAg, hg and com[0]
-    com = data.com[0].copy()
-    centroidal_map = data.Ag.copy()
-    momentum = data.hg.vector.copy()
     contact_points = {}
     for side in SIDES:
         foot = frames[f"{side}_foot"]
         contact_points[side] = robot.contact_points_foot[side] @ foot.rotation.T + foot.position
+    momentum = data.hg.vector.copy()
     mass = robot.total_mass
     return WholeBodyTerms(
-        q=q, v=v, com=com, com_velocity=momentum[:3] / mass, centroidal_map=centroidal_map,
-        centroidal_drift=data.dAg @ v, momentum=momentum, frames=frames,
+        q=q, v=v, com=data.com[0].copy(), com_velocity=momentum[:3] / mass, centroidal_map=data.Ag.copy(),
+        centroidal_drift=data.dhg.vector.copy(), momentum=momentum, frames=frames,
         contact_points=contact_points, points=points, mass=mass,
     )
+
+
+@functools.cache
+def _zeros(n: int) -> np.ndarray:
+    """A shared read-only zero vector (Pinocchio takes it by const reference)."""
+    z = np.zeros(n)
+    z.setflags(write=False)
+    return z
 
 
 def gravity_wrench(mass: float) -> np.ndarray:
@@ -113,17 +135,18 @@ def gravity_wrench(mass: float) -> np.ndarray:
 
 
 def inverse_dynamics(robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarray, vdot: np.ndarray,
-                     contact_jacobians: np.ndarray, contact_forces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                     contact_jacobians, contact_forces) -> tuple[np.ndarray, np.ndarray]:
     """``tau = RNEA(q, v, vdot) - sum_c J_c^T f_c`` plus the joints' viscous damping.
 
     Returns (joint torques (30,), floating-base residual (6,)). The residual must be ~0 when the QP's
     accelerations and contact forces are consistent with the full dynamics.
-    contact_jacobians (C, k, nv) and contact_forces (C, k), world-aligned: point Jacobians (k = 3) with
-    point forces, or frame Jacobians (k = 6) with [force; torque] wrenches about the frames' origins.
+    contact_jacobians (C of (k, nv)) and contact_forces (C of (k,)), arrays or sequences, world-aligned:
+    point Jacobians (k = 3) with point forces, or frame Jacobians (k = 6) with [force; torque] wrenches
+    about the frames' origins.
     """
-    tau = pin.rnea(robot.model, data, q, v, vdot).copy()
-    if len(contact_forces):
-        nv = robot.model.nv
-        tau -= contact_forces.reshape(-1) @ contact_jacobians.reshape(-1, nv)  # one matmul: J^T f
-    tau[6:] += robot.model.damping[6:] * v[6:]  # RNEA leaves out the joints' viscous damping
+    model = robot.model
+    tau = pin.rnea(model, data, q, v, vdot).copy()  # (a view of data.tau)
+    for jac, force in zip(contact_jacobians, contact_forces):  # no stacking: one small matmul per contact
+        tau -= np.dot(force, jac)
+    tau[6:] += model.damping[6:] * v[6:]  # RNEA leaves out the joints' viscous damping
     return tau[6:], tau[:6]

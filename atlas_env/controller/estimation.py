@@ -251,10 +251,12 @@ class StateEstimator:
 
     def _is_still(self, readings: SensorReadings) -> bool:
         cfg = self.config
-        if float(np.abs(readings.joint_velocity).max()) >= cfg.still_joint_velocity_radps:
+        qd = readings.joint_velocity
+        limit = cfg.still_joint_velocity_radps
+        if qd.max() >= limit or qd.min() <= -limit:  # max |qd| >= limit, without an |qd| temporary
             return False
-        gyro, bias = readings.imu_angular_velocity.tolist(), self.gyro_bias
-        return max(abs(g - b) for g, b in zip(gyro, bias)) < cfg.still_angular_velocity_radps
+        (gx, gy, gz), (bx, by, bz) = readings.imu_angular_velocity.tolist(), self.gyro_bias
+        return max(abs(gx - bx), abs(gy - by), abs(gz - bz)) < cfg.still_angular_velocity_radps
 
     def state(self) -> EstimatedState:
         """The estimate after the last :meth:`reset` or :meth:`advance`."""
@@ -262,5 +264,4 @@ class StateEstimator:
         q[0:3] = self._position
         v = self._v.copy()
         v[0:3] = _mat_t_vec(self._rotation, self._velocity)
-        return EstimatedState(q=q, v=v, foot_trusted=(self._trusted[0], self._trusted[1]),
-                              foot_load_n=np.array(self._load))
+        return EstimatedState(q, v, (self._trusted[0], self._trusted[1]), np.array(self._load))

@@ -108,9 +108,14 @@ class JointServo:
         self.q_des = self.qd_des = self.qdd_des = self.tau_ff = None
         self._tau_int, self._q_int = np.zeros(n), np.zeros(n)
         self._set_torque_only(np.zeros(n, dtype=bool))
+        self._support: tuple[bool, bool] | None = None  # the feet of the last set_support_ankles
 
     def set_support_ankles(self, feet_in_contact: tuple[bool, bool]) -> None:
         """Ankles of legs in contact are torque-only; a swing leg's ankle servos like the rest."""
+        support = (bool(feet_in_contact[0]), bool(feet_in_contact[1]))
+        if support == self._support:
+            return  # called every QP tick: the gains change only when the support does
+        self._support = support
         mask = np.zeros(len(JOINT_NAMES), dtype=bool)
         for side, contact in zip(("l", "r"), feet_in_contact):
             if contact:

@@ -75,6 +75,8 @@ class MomentumQP:
         self._upper[6:nv] = settings.max_joint_acceleration
         # The rho block of the cost is constant: written once.
         self._h[nv:, nv:] = np.diag(np.full(n_rho, settings.rho_weight + settings.rho_rate_weight))
+        self._h_vdot_diagonal = self._h.reshape(-1)[:nv * (n + 1):n + 1]  # a view of the vdot block's diagonal
+        self._rho_bounds_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -97,18 +99,17 @@ class MomentumQP:
         weight = np.concatenate([t.weight for t in tasks])
         weighted = jac * weight[:, None]
         h, g = self._h, self._g
-        h_v = weighted.T @ jac
-        h_v.flat[::nv + 1] += s.vdot_weight
-        h[:nv, :nv] = h_v
-        g[:nv] = -(weighted.T @ target)
-        g[nv:] = -s.rho_rate_weight * self._previous.rho
+        h_v = h[:nv, :nv]  # written in place (a view): no temporary (nv, nv) to copy in
+        np.matmul(weighted.T, jac, out=h_v)
+        self._h_vdot_diagonal += s.vdot_weight
+        np.negative(weighted.T @ target, out=g[:nv])
+        np.multiply(self._previous.rho, -s.rho_rate_weight, out=g[nv:])
         self._a_eq[:, :nv] = centroidal_map
-        self._a_eq[:, nv:] = -wrench_matrix
+        np.negative(wrench_matrix, out=self._a_eq[:, nv:])
         b_eq = gravity_wrench - centroidal_drift
         if joint_acc_bounds is not None:
             self._lower[6:nv], self._upper[6:nv] = joint_acc_bounds
-        self._lower[nv:] = np.where(rho_active, s.rho_min_n, 0.0)
-        self._upper[nv:] = np.where(rho_active, s.rho_max_n, 0.0)
+        self._lower[nv:], self._upper[nv:] = self._rho_bounds(rho_active)
 
         t1 = time.perf_counter()
         self.last_assembly_s = t1 - t0
@@ -133,6 +134,17 @@ class MomentumQP:
         self._previous = QPSolution(vdot, rho, True, int(info.iter), residual)
         return self._previous
 
+    def _rho_bounds(self, rho_active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) of rho for a mask of the active basis vectors; there are only a few masks (one
+        per combination of feet in contact), so each is computed once."""
+        key = np.asarray(rho_active, dtype=bool).tobytes()
+        bounds = self._rho_bounds_cache.get(key)
+        if bounds is None:
+            s = self.settings
+            bounds = (np.where(rho_active, s.rho_min_n, 0.0), np.where(rho_active, s.rho_max_n, 0.0))
+            self._rho_bounds_cache[key] = bounds
+        return bounds
+
     def _fallback(self) -> QPSolution:
         prev = self._previous
         # A solver failure invalidates the warm start; start cold next time.
@@ -150,9 +162,16 @@ def joint_limit_acceleration_bounds(q: np.ndarray, v: np.ndarray, lower: np.ndar
     """
     horizon = settings.joint_limit_horizon_s
     a_max = settings.max_joint_acceleration
-    lo = np.clip(2.0 * (lower - q - v * horizon) / horizon**2, -a_max, a_max)
-    hi = np.clip(2.0 * (upper - q - v * horizon) / horizon**2, -a_max, a_max)
-    return np.minimum(lo, hi), np.maximum(lo, hi)
+    # Both ends in one (2, n) array, in place: a few calls on it instead of the same ones per end.
+    b = np.empty((2, len(q)))
+    np.subtract(lower, q, out=b[0])
+    np.subtract(upper, q, out=b[1])
+    b -= v * horizon
+    b *= 2.0
+    b /= horizon**2
+    np.maximum(b, -a_max, out=b)  # clip in place: np.clip costs twice as much
+    np.minimum(b, a_max, out=b)
+    return np.minimum(b[0], b[1]), np.maximum(b[0], b[1])
 
 
 def _make_solver(n: int, settings: QPSettings):
