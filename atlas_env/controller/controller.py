@@ -96,6 +96,7 @@ class AtlasController:
         self.qp_ticked = False
         self._last_torque = np.zeros(robot.model.nv - 6)
         self._lower_effort = -robot.effort_limit
+        self._torque_ratio = np.empty(robot.model.nv - 6)  # scratch of the diagnostics
 
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> None:
         readings.validate()
@@ -210,11 +211,11 @@ class AtlasController:
         d = self.diagnostics
         d.time_s = readings.time_s
         d.qp_solved, d.qp_iterations = sol.solved, sol.iterations
-        # (a masked reduction: no boolean-indexed copy)
-        d.rho_min = float(np.min(sol.rho, initial=math.inf, where=active)) if any(in_contact) else 0.0
+        d.rho_min = float(sol.rho[active].min()) if any(in_contact) else 0.0
         d.newton_euler_residual = sol.newton_euler_residual
         d.base_residual = math.sqrt(base @ base)
-        d.torque_ratio_max = float((np.abs(tau) / self.robot.effort_limit).max())
+        ratio = np.divide(np.abs(tau, out=self._torque_ratio), self.robot.effort_limit, out=self._torque_ratio)
+        d.torque_ratio_max = float(ratio.max())
         d.com = terms.com  # terms' arrays are new every QP tick and never written to
         last = self.balance.last
         d.icp, d.icp_des, d.cmp_des = last["icp"], last["icp_des"], last["cmp_des"]
