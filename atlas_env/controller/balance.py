@@ -325,7 +325,7 @@ class StandingBalance:
               icp_gains: IcpFeedbackGains | None = None) -> list[MotionTask]:
         """All tasks of one QP tick. ``icp_target`` (desired ICP, its rate) and ``icp_gains`` default to
         standing at the CoM set point with this config's gains (walking passes its own)."""
-        c, nv = self.config, self.nv
+        c = self.config
         tasks = self._pelvis_tasks(terms, time_s, dt_s)  # first: the momentum task uses its height acceleration
         tasks.append(self._momentum_task(terms, dt_s, feet_in_contact, icp_target, icp_gains))
         tasks += self._chest_tasks(terms, time_s, dt_s)
