@@ -160,7 +160,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         from training.train import train
     except ImportError as err:
         raise SystemExit(f"training needs the 'train' extra (pip install -e '.[train]'): {err}")
-    out = train(args.config, out_dir=args.out, total_timesteps=args.timesteps, progress=not args.quiet)
+    out = train(args.config, out_dir=args.out, total_timesteps=args.timesteps, progress=not args.quiet,
+                resume=args.resume)
     print(f"trained policy: {out / 'model.zip'}")
     return 0
 
@@ -223,6 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--config", default="training/configs/ppo_residual.yaml")
     train.add_argument("--out", metavar="DIR", help="run folder (default runs/<name>)")
     train.add_argument("--timesteps", type=int, help="override total_timesteps")
+    train.add_argument("--resume", metavar="PATH",
+                       help="continue a run or policies/ folder (model.zip, vecnormalize.pkl) or a checkpoint zip "
+                            "for --timesteps more steps")
     train.add_argument("--quiet", action="store_true")
     train.set_defaults(func=cmd_train)
 

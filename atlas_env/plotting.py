@@ -120,3 +120,19 @@ def plot_yaw_drift(runs: list[dict], path: Path | str) -> Path:
     ax.legend(unique.values(), unique.keys(), fontsize=8)
     ax.set_title("Estimated pelvis yaw error, standing, IMU gyro bias drifting (limit 0.02 rad dotted)")
     return _save(plt, fig, path)
+
+
+def plot_training_curve(curve: dict, path: Path | str, title: str = "PPO residual: training") -> Path:
+    """Mean episode return and length (over SB3's last 100 episodes) against environment steps."""
+    plt = _pyplot()
+    path = Path(path)
+    fig, (ax_r, ax_l) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for ax, key, label in ((ax_r, "rollout/ep_rew_mean", "mean episode return"),
+                           (ax_l, "rollout/ep_len_mean", "mean episode length (env steps)")):
+        points = np.asarray(curve.get(key, []), dtype=float).reshape(-1, 2)
+        ax.plot(points[:, 0], points[:, 1], lw=1.2)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    ax_l.set_xlabel("environment steps")
+    fig.suptitle(title)
+    return _save(plt, fig, path)

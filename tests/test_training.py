@@ -24,6 +24,8 @@ def test_train_save_load_and_evaluate(tmp_path):
     assert main(["train", "--config", str(path), "--out", str(run), "--quiet"]) == 0
     assert (run / "model.zip").is_file() and (run / "vecnormalize.pkl").is_file()
     assert any((run / "checkpoints").iterdir())
+    curve = json.loads((run / "training_curve.json").read_text())
+    assert curve["rollout/ep_rew_mean"] and (run / "training_curve.png").is_file()
     out = tmp_path / "eval.json"
     assert main(["evaluate", "--policy", str(run), "--episodes", "1", "--episode-s", "0.4", "--quiet",
                  "--json", str(out)]) == 0
@@ -41,3 +43,34 @@ def test_missing_policy_and_bad_config_give_clear_errors(tmp_path, capsys):
     bad.write_text("name: x\nseed: 0\n")
     with pytest.raises(ValueError, match="lacks"):
         TrainConfig.load(bad)
+
+
+def _tiny_config(tmp_path):
+    config = yaml.safe_load(open("training/configs/ppo_residual.yaml"))
+    config.update(total_timesteps=32, n_envs=1, checkpoint_every_steps=32)
+    config["env"]["episode_s"] = 0.4
+    config["ppo"].update(n_steps=32, batch_size=32, n_epochs=1)
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+def test_resume_continues_the_step_count_and_the_curve(tmp_path):
+    from stable_baselines3 import PPO
+
+    config = _tiny_config(tmp_path)
+    first, second, third = tmp_path / "first", tmp_path / "second", tmp_path / "third"
+    assert main(["train", "--config", str(config), "--out", str(first), "--quiet"]) == 0
+    assert main(["train", "--config", str(config), "--out", str(second), "--resume", str(first), "--quiet"]) == 0
+    assert PPO.load(first / "model.zip").num_timesteps == 32
+    assert PPO.load(second / "model.zip").num_timesteps == 64
+    steps = [s for s, _ in json.loads((second / "training_curve.json").read_text())["rollout/ep_rew_mean"]]
+    assert steps == [32, 64]  # the first run's point, then the resumed one
+    checkpoint = next((second / "checkpoints").glob("model_*_steps.zip"))
+    assert main(["train", "--config", str(config), "--out", str(third), "--resume", str(checkpoint), "--quiet"]) == 0
+    assert PPO.load(third / "model.zip").num_timesteps > 64
+
+
+def test_resume_from_nothing_is_a_clear_error(tmp_path, capsys):
+    assert main(["train", "--config", str(_tiny_config(tmp_path)), "--resume", str(tmp_path / "nope"), "--quiet"]) == 2
+    assert "nothing to resume" in capsys.readouterr().err

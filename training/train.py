@@ -2,17 +2,23 @@
 
 Saves, in the output folder (default ``runs/<name>``): ``model.zip`` (SB3), ``vecnormalize.pkl`` (the
 observation statistics, if normalized), ``config.yaml`` (what was run), ``checkpoints/`` every
-``checkpoint_every_steps``, and TensorBoard logs in ``tb/``. Copy a finished run into ``policies/`` with
-its evaluation to publish it.
+``checkpoint_every_steps``, ``training_curve.json`` and ``.png`` (mean episode return and length against
+steps, rewritten at every checkpoint), and TensorBoard logs in ``tb/``. ``resume`` continues a run or a
+published policy (its ``model.zip`` and ``vecnormalize.pkl``, and its curve if it has one). Copy a
+finished run into ``policies/`` with its evaluation to publish it.
 """
 
 from __future__ import annotations
 
+import json
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
+from stable_baselines3.common.callbacks import BaseCallback  # training needs the 'train' extra
+
+CURVE_KEYS = ("rollout/ep_rew_mean", "rollout/ep_len_mean")
 
 REQUIRED_KEYS = {"name", "seed", "total_timesteps", "n_envs", "env", "ppo"}
 
@@ -60,26 +66,82 @@ def make_vec_env(config: TrainConfig, seed: int):
 
 
 def train(config_path: str | Path, out_dir: str | Path | None = None, total_timesteps: int | None = None,
-          progress: bool = True) -> Path:
+          progress: bool = True, resume: str | Path | None = None) -> Path:
+    """Train (or, with ``resume``, continue training for ``total_timesteps`` more steps) and save the run."""
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CheckpointCallback
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
     config = TrainConfig.load(config_path)
+    start = _resume_files(resume) if resume is not None else None
     out = Path(out_dir or Path("runs") / config.name)
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copy(config_path, out / "config.yaml")
+    if Path(config_path).resolve() != (out / "config.yaml").resolve():
+        shutil.copy(config_path, out / "config.yaml")
     env = make_vec_env(config, config.seed)
-    if config.normalize_observations:
+    if start is not None and start["vecnormalize"] is not None:
+        env = VecNormalize.load(str(start["vecnormalize"]), env)
+        env.training = True
+    elif config.normalize_observations:
         env = VecNormalize(env, norm_obs=True, norm_reward=False)
-    model = PPO("MlpPolicy", env, seed=config.seed, verbose=0, tensorboard_log=str(out / "tb"), **config.ppo)
+    if start is not None:
+        model = PPO.load(start["model"], env=env, device="cpu", tensorboard_log=str(out / "tb"))
+    else:
+        model = PPO("MlpPolicy", env, seed=config.seed, verbose=0, tensorboard_log=str(out / "tb"), **config.ppo)
+    curve = TrainingCurve(out, start["curve"] if start is not None else None)
     checkpoints = CheckpointCallback(save_freq=max(config.checkpoint_every_steps // config.n_envs, 1),
                                      save_path=str(out / "checkpoints"), name_prefix="model",
-                                     save_vecnormalize=config.normalize_observations)
+                                     save_vecnormalize=isinstance(env, VecNormalize))
     steps = total_timesteps or config.total_timesteps
-    model.learn(total_timesteps=steps, callback=checkpoints, progress_bar=progress)
+    model.learn(total_timesteps=steps, callback=CallbackList([checkpoints, curve]), progress_bar=progress,
+                reset_num_timesteps=start is None)
     model.save(out / "model.zip")
-    if config.normalize_observations:
+    if isinstance(env, VecNormalize):
         env.save(str(out / "vecnormalize.pkl"))
+    curve.save()
     env.close()
     return out
+
+
+def _resume_files(resume: str | Path) -> dict:
+    """The model, observation statistics and curve to continue from: a run or policies/ folder (its
+    model.zip), or a checkpoint zip (its vecnormalize beside it, as CheckpointCallback names them)."""
+    path = Path(resume)
+    model = path / "model.zip" if path.is_dir() else path
+    if not model.is_file():
+        raise FileNotFoundError(f"nothing to resume at {str(path)!r} (expected model.zip or a checkpoint zip)")
+    if model.name == "model.zip":
+        stats, curve_file = model.parent / "vecnormalize.pkl", model.parent / "training_curve.json"
+    else:  # checkpoints/model_<n>_steps.zip and model_vecnormalize_<n>_steps.pkl
+        stats = model.parent / model.name.replace("model_", "model_vecnormalize_").replace(".zip", ".pkl")
+        curve_file = model.parent.parent / "training_curve.json"
+    curve = json.loads(curve_file.read_text()) if curve_file.is_file() else None
+    return {"model": model, "vecnormalize": stats if stats.is_file() else None, "curve": curve}
+
+
+class TrainingCurve(BaseCallback):
+    """Mean episode return and length over SB3's last 100 episodes after each rollout, written to the run
+    folder as training_curve.json and .png (rewritten after every rollout, so a stopped run keeps its curve)."""
+
+    def __init__(self, out: Path, history: dict | None = None):
+        super().__init__()
+        self.out = out
+        self.curve = {k: list((history or {}).get(k, [])) for k in CURVE_KEYS}
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        episodes = self.model.ep_info_buffer
+        if not episodes:
+            return
+        step = int(self.num_timesteps)
+        self.curve["rollout/ep_rew_mean"].append([step, float(sum(e["r"] for e in episodes) / len(episodes))])
+        self.curve["rollout/ep_len_mean"].append([step, float(sum(e["l"] for e in episodes) / len(episodes))])
+        self.save()
+
+    def save(self) -> None:
+        from atlas_env.plotting import plot_training_curve
+
+        (self.out / "training_curve.json").write_text(json.dumps(self.curve))
+        plot_training_curve(self.curve, self.out / "training_curve.png")
