@@ -71,6 +71,14 @@ def test_resume_continues_the_step_count_and_the_curve(tmp_path):
     assert PPO.load(third / "model.zip").num_timesteps > 64
 
 
+def test_a_resumed_curve_is_cut_at_the_models_step():
+    from training.train import curve_up_to
+
+    curve = {"rollout/ep_rew_mean": [[10, 1.0], [20, 2.0], [30, 3.0]], "rollout/ep_len_mean": [[10, 5.0], [30, 6.0]]}
+    assert curve_up_to(curve, 20) == {"rollout/ep_rew_mean": [[10, 1.0], [20, 2.0]], "rollout/ep_len_mean": [[10, 5.0]]}
+    assert curve_up_to(None, 20) is None
+
+
 def test_resume_from_nothing_is_a_clear_error(tmp_path, capsys):
     assert main(["train", "--config", str(_tiny_config(tmp_path)), "--resume", str(tmp_path / "nope"), "--quiet"]) == 2
     assert "nothing to resume" in capsys.readouterr().err

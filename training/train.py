@@ -88,7 +88,8 @@ def train(config_path: str | Path, out_dir: str | Path | None = None, total_time
         model = PPO.load(start["model"], env=env, device="cpu", tensorboard_log=str(out / "tb"))
     else:
         model = PPO("MlpPolicy", env, seed=config.seed, verbose=0, tensorboard_log=str(out / "tb"), **config.ppo)
-    curve = TrainingCurve(out, start["curve"] if start is not None else None)
+    # A published policy may be a checkpoint of a run that went on: its curve is cut at the model's step.
+    curve = TrainingCurve(out, curve_up_to(start["curve"], model.num_timesteps) if start is not None else None)
     checkpoints = CheckpointCallback(save_freq=max(config.checkpoint_every_steps // config.n_envs, 1),
                                      save_path=str(out / "checkpoints"), name_prefix="model",
                                      save_vecnormalize=isinstance(env, VecNormalize))
@@ -117,6 +118,13 @@ def _resume_files(resume: str | Path) -> dict:
         curve_file = model.parent.parent / "training_curve.json"
     curve = json.loads(curve_file.read_text()) if curve_file.is_file() else None
     return {"model": model, "vecnormalize": stats if stats.is_file() else None, "curve": curve}
+
+
+def curve_up_to(curve: dict | None, step: int) -> dict | None:
+    """The points of a training curve at or before ``step``."""
+    if curve is None:
+        return None
+    return {k: [p for p in curve.get(k, []) if p[0] <= step] for k in CURVE_KEYS}
 
 
 class TrainingCurve(BaseCallback):
