@@ -145,7 +145,8 @@ class AtlasController:
         return self.walking.feet_in_contact
 
     def _compute_terms(self, state: EstimatedState):
-        return compute_terms(self.robot, self._data, state.q, state.v, self.balance.required_frames(), POINT_FRAMES)
+        # Without the position-only frames: they serve set_goal's reach check, which computes its own terms.
+        return compute_terms(self.robot, self._data, state.q, state.v, self.balance.required_frames())
 
     def tick(self, readings: SensorReadings) -> ActuatorCommand:
         if self.terms is None:
@@ -211,16 +212,17 @@ class AtlasController:
         d = self.diagnostics
         d.time_s = readings.time_s
         d.qp_solved, d.qp_iterations = sol.solved, sol.iterations
-        d.rho_min = float(sol.rho[active].min()) if any(in_contact) else 0.0
+        # (ufunc reductions here: the array methods .min/.max/.sum add a Python layer around the same ones)
+        d.rho_min = float(np.minimum.reduce(sol.rho[active])) if any(in_contact) else 0.0
         d.newton_euler_residual = sol.newton_euler_residual
         d.base_residual = math.sqrt(base @ base)
         ratio = np.divide(np.abs(tau, out=self._torque_ratio), self.robot.effort_limit, out=self._torque_ratio)
-        d.torque_ratio_max = float(ratio.max())
+        d.torque_ratio_max = float(np.maximum.reduce(ratio))
         d.com = terms.com  # terms' arrays are new every QP tick and never written to
         last = self.balance.last
         d.icp, d.icp_des, d.cmp_des = last["icp"], last["icp_des"], last["cmp_des"]
         fz = forces[:, 2]
-        fz_total = fz.sum()
+        fz_total = np.add.reduce(fz)
         d.cop = fz @ points[:, :2] / fz_total if fz_total > 1e-6 else terms.com[:2].copy()
         d.timings_s = {"estimator": t_est - t0, "kinematics": t_kin - t_est, "tasks": t_tasks - t_kin,
                        "qp_assembly": self.qp.last_assembly_s, "qp_solve": self.qp.last_solve_s,

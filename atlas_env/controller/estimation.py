@@ -253,7 +253,8 @@ class StateEstimator:
         cfg = self.config
         qd = readings.joint_velocity
         limit = cfg.still_joint_velocity_radps
-        if qd.max() >= limit or qd.min() <= -limit:  # max |qd| >= limit, without an |qd| temporary
+        # max |qd| >= limit, without an |qd| temporary (and the ufuncs' reduce: the methods add a Python layer)
+        if np.maximum.reduce(qd) >= limit or np.minimum.reduce(qd) <= -limit:
             return False
         (gx, gy, gz), (bx, by, bz) = readings.imu_angular_velocity.tolist(), self.gyro_bias
         return max(abs(gx - bx), abs(gy - by), abs(gz - bz)) < cfg.still_angular_velocity_radps

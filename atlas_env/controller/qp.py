@@ -113,8 +113,9 @@ class MomentumQP:
 
         t1 = time.perf_counter()
         self.last_assembly_s = t1 - t0
-        # One sum per array: a NaN or inf anywhere makes it non-finite.
-        if not all(math.isfinite(float(a.sum())) for a in (h_v, g, self._a_eq, b_eq)):
+        # One sum of the arrays' sums: a NaN or inf anywhere makes it non-finite.
+        if not math.isfinite(np.add.reduce(h_v, None) + np.add.reduce(g) + np.add.reduce(self._a_eq, None)
+                             + np.add.reduce(b_eq)):
             return self._fallback()
         if not self._initialized:
             self._qp.init(h, g, self._a_eq, b_eq, None, None, None, self._lower, self._upper)
@@ -124,9 +125,9 @@ class MomentumQP:
                             update_preconditioner=False)
         self._qp.solve()
         self.last_solve_s = time.perf_counter() - t1
-        info = self._qp.results.info
-        x = self._qp.results.x
-        if info.status != _SOLVED or not math.isfinite(float(x.sum())):
+        results = self._qp.results  # (each attribute of the solver is a binding call)
+        info, x = results.info, results.x
+        if info.status != _SOLVED or not math.isfinite(np.add.reduce(x)):
             return self._fallback()
         vdot, rho = x[:nv].copy(), np.maximum(x[nv:], 0.0)
         r = centroidal_map @ vdot - wrench_matrix @ rho - b_eq
