@@ -18,10 +18,10 @@ import numpy as np
 
 from ..robot import CHEST_FRAME, HAND_FRAMES, HEAD_FRAME, PELVIS_FRAME, SIDES, RobotModel
 from .dynamics import WholeBodyTerms
-from .icp import IcpFeedback, IcpFeedbackGains, SupportPolygon, icp_from_com, linear_momentum_rate_from_cmp
-from .tasks import (AccelerationLimiter, MotionTask, PDGains, constant_weights, joint_task, momentum_rate_task,
-                    pd_acceleration, selection_matrix, spatial_task)
-from .trajectories import MinimumJerk, MinimumJerkRotation, cross3, minimum_jerk_profile, rot_z, rotation_error
+from .icp import IcpFeedback, IcpFeedbackGains, SupportPolygon, _icp, _momentum_rate
+from .tasks import (AccelerationLimiter, MotionTask, PDGains, ScalarAccelerationLimiter, constant_weights, joint_task,
+                    momentum_rate_task, pd_acceleration, selection_matrix, spatial_task)
+from .trajectories import MinimumJerk, MinimumJerkRotation, _profile, cross3, rot_z, rotation_error
 
 # Rows of the [linear; angular] frame tasks that balance controls (slices: views, no copies).
 PELVIS_ROWS = slice(2, 6)  # height and orientation
@@ -151,7 +151,7 @@ class StandingBalance:
                          for s in SIDES}
         self._limiters = {
             "pelvis_orientation": AccelerationLimiter(3, c.pelvis_orientation.max_acceleration, c.pelvis_orientation.max_jerk),
-            "pelvis_height": AccelerationLimiter(1, c.pelvis_height.max_acceleration, c.pelvis_height.max_jerk),
+            "pelvis_height": ScalarAccelerationLimiter(c.pelvis_height.max_acceleration, c.pelvis_height.max_jerk),
             "chest": AccelerationLimiter(3, c.chest_orientation.max_acceleration, c.chest_orientation.max_jerk),
             "l_hand": AccelerationLimiter(6, c.hand.max_acceleration, c.hand.max_jerk),
             "r_hand": AccelerationLimiter(6, c.hand.max_acceleration, c.hand.max_jerk),
@@ -262,7 +262,7 @@ class StandingBalance:
 
     def _pelvis_height_reference(self, time_s: float) -> tuple[float, float, float]:
         start, goal, duration, t0 = self._height_move
-        s, s_dot, s_ddot = minimum_jerk_profile(duration, time_s - t0)  # minimum_jerk in floats
+        s, s_dot, s_ddot = _profile(duration, time_s - t0)  # minimum_jerk in floats; the move was checked when set
         delta = goal - start
         return start + s * delta, s_dot * delta, s_ddot * delta
 
@@ -352,21 +352,23 @@ class StandingBalance:
         c = self.config
         points = np.concatenate([terms.contact_points[s] for k, s in enumerate(SIDES) if feet_in_contact[k]])
         # (the contact points move by ~1e-8 m per tick even standing still, so the hull is not cached)
-        polygon = SupportPolygon.from_points(points[:, :2])
-        hull = polygon.hull
-        icp = icp_from_com(terms.com[:2], terms.com_velocity[:2], self.omega0)
+        # The checked-input paths of icp: the kinematics' arrays are finite floats, omega0 > 0.
+        polygon = SupportPolygon._from_checked_points(points[:, :2])
+        com = terms.com
+        icp = _icp(com[:2], terms.com_velocity[:2], self.omega0)
         icp_des, icp_rate_des = icp_target if icp_target is not None else (self.com_setpoint_xy, _ZERO2)
         gains = icp_gains if icp_gains is not None else self.icp_gains
         # The targets come from the walking plan (float arrays, finite while the state is) or the set point.
         result = self.icp_feedback.compute_in(polygon, icp, icp_des, icp_rate_des, self.omega0, dt_s, gains,
                                               c.support_margin_m)
-        z_acc = self._last_pelvis_z_acc
-        ldot = linear_momentum_rate_from_cmp(terms.mass, self.omega0, terms.com[:2], result.cmp_des_xy, z_acc)
-        kdot = -c.angular_momentum_kd * terms.momentum[3:]
+        hdot = np.empty(6)  # [l_dot; k_dot], filled in place
+        hdot[:3] = _momentum_rate(terms.mass, self.omega0, com.tolist(), result.cmp_des_xy.tolist(),
+                                  self._last_pelvis_z_acc)
+        np.multiply(terms.momentum[3:], -c.angular_momentum_kd, out=hdot[3:])
         self.last.update(icp=icp, icp_des=np.array(icp_des, dtype=float), cmp_des=result.cmp_des_xy,
-                         cmp_projected=result.projected, support_hull=hull)
-        return momentum_rate_task("momentum", terms.centroidal_map, terms.centroidal_drift,
-                                  np.concatenate([ldot, kdot]), self._momentum_weight)
+                         cmp_projected=result.projected, support_hull=polygon.hull)
+        return momentum_rate_task("momentum", terms.centroidal_map, terms.centroidal_drift, hdot,
+                                  self._momentum_weight)
 
     def _pelvis_tasks(self, terms: WholeBodyTerms, time_s: float, dt_s: float) -> list[MotionTask]:
         c = self.config
@@ -377,7 +379,7 @@ class StandingBalance:
         z_ref, zd_ref, zdd_ref = self._pelvis_height_reference(time_s)
         gains = c.pelvis_height  # the PD of pd_acceleration, in floats
         z = zdd_ref + gains.kp * (z_ref - float(pelvis.position[2])) + gains.kd * (zd_ref - float(pelvis.velocity[2]))
-        z = float(self._limiters["pelvis_height"](np.array([z]), dt_s)[0])
+        z = self._limiters["pelvis_height"](z, dt_s)
         self._last_pelvis_z_acc = z
         acc = np.array([0.0, 0.0, z, ang[0], ang[1], ang[2]])
         return [spatial_task("pelvis", pelvis.jacobian, pelvis.drift, acc, self._pelvis_weight, rows=PELVIS_ROWS)]

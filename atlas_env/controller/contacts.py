@@ -48,17 +48,17 @@ def contact_wrench_matrix(points: np.ndarray, com: np.ndarray, basis: np.ndarray
     r = points - com  # (P, 3)
     q = np.empty((6, len(r), BASIS_PER_POINT))
     q[:3] = basis.T[:, None, :]
-    # torque r x beta for each point (rows) and basis vector (columns), written in place: a few
-    # (P, 4) operations instead of stacking and concatenating (P, 4, 3) temporaries every tick
-    rx, ry, rz = r.T[:, :, None]
-    bx, by, bz = basis.T
-    np.multiply(ry, bz, out=q[3])
-    q[3] -= rz * by
-    np.multiply(rz, bx, out=q[4])
-    q[4] -= rx * bz
-    np.multiply(rx, by, out=q[5])
-    q[5] -= ry * bx
+    # torque r x beta for each point and basis vector: every product r_a beta_b in one outer product
+    # [a, point, j, b], then the cross product's pairs picked from it (the picked axes lead, giving
+    # Q's [row, point, j] layout) and subtracted straight into Q: a few numpy calls for all of it
+    products = np.multiply.outer(r.T, basis)
+    np.subtract(products[_NEXT, :, :, _AFTER_NEXT], products[_AFTER_NEXT, :, :, _NEXT], out=q[3:])
     return q.reshape(6, -1)
+
+
+# (r x beta)_k = r_{k+1} beta_{k+2} - r_{k+2} beta_{k+1}
+_NEXT = np.array([1, 2, 0])
+_AFTER_NEXT = np.array([2, 0, 1])
 
 
 def point_forces(rho: np.ndarray, basis: np.ndarray) -> np.ndarray:

@@ -138,7 +138,12 @@ def icp_from_com(com_xy: np.ndarray, com_vel_xy: np.ndarray, omega0: float) -> n
                          f"got {com.shape} and {vel.shape}")
     if not (math.isfinite(com.sum()) and math.isfinite(vel.sum())):
         raise ValueError("com_xy and com_vel_xy must be finite")
-    return com + vel / omega0
+    return _icp(com, vel, omega0)
+
+
+def _icp(com_xy: np.ndarray, com_vel_xy: np.ndarray, omega0: float) -> np.ndarray:
+    """:func:`icp_from_com` of checked finite float arrays and ``omega0 > 0`` (the controller's path)."""
+    return com_xy + com_vel_xy / omega0
 
 
 def linear_momentum_rate_from_cmp(
@@ -159,7 +164,15 @@ def linear_momentum_rate_from_cmp(
     com = _xy(com_xy, "com_xy")
     cmp = _xy(cmp_xy, "cmp_xy")
     z_acc = finite_float(com_z_acc_des, "com_z_acc_des")
-    return mass * np.array([*(omega0**2 * (com - cmp)), z_acc])
+    return np.array(_momentum_rate(mass, omega0, com.tolist(), cmp.tolist(), z_acc))
+
+
+def _momentum_rate(mass: float, omega0: float, com_xy: list[float], cmp_xy: list[float],
+                   com_z_acc_des: float) -> tuple[float, float, float]:
+    """:func:`linear_momentum_rate_from_cmp` of checked inputs, in plain floats (the controller's path)."""
+    stiffness = omega0**2
+    return (mass * (stiffness * (com_xy[0] - cmp_xy[0])), mass * (stiffness * (com_xy[1] - cmp_xy[1])),
+            mass * com_z_acc_des)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -175,11 +188,18 @@ def convex_hull_2d(points_xy: np.ndarray) -> np.ndarray:
     The first vertex is the lexicographically smallest (min x, then min y).
     """
     pts = _points(points_xy, "points_xy")
-    # Plain Python floats throughout: this runs every tick on a handful of points, where numpy's
-    # per-call cost dominates. Sorting tuples orders by x, then y; the set drops exact duplicates.
-    listed = sorted(set(map(tuple, pts.tolist())))
+    return np.array(_hull(pts.tolist()))
+
+
+def _hull(points_xy: list[list[float]]) -> list[tuple[float, float]]:
+    """:func:`convex_hull_2d` of checked finite points, as a list of (x, y) tuples.
+
+    Plain Python floats throughout: this runs every tick on a handful of points, where numpy's
+    per-call cost dominates. Sorting tuples orders by x, then y; the set drops exact duplicates.
+    """
+    listed = sorted(set(map(tuple, points_xy)))
     if len(listed) <= 2:
-        return np.array(listed)
+        return listed
     # Scale-aware tolerance, so nearly collinear points from float noise are dropped as well.
     tol = 1e-12 * max(1.0, max(max(abs(x), abs(y)) for x, y in listed)) ** 2
 
@@ -197,7 +217,7 @@ def convex_hull_2d(points_xy: np.ndarray) -> np.ndarray:
 
     lower = half(listed)
     upper = half(listed[::-1])
-    return np.array(lower[:-1] + upper[:-1])
+    return lower[:-1] + upper[:-1]
 
 
 class SupportPolygon(NamedTuple):
@@ -215,7 +235,14 @@ class SupportPolygon(NamedTuple):
     @classmethod
     def from_points(cls, points_xy: np.ndarray) -> SupportPolygon:
         """The convex hull of contact points (:func:`convex_hull_2d`)."""
-        return cls(*_polygon(convex_hull_2d(points_xy)))
+        return cls._from_checked_points(_points(points_xy, "points_xy"))
+
+    @classmethod
+    def _from_checked_points(cls, points_xy: np.ndarray) -> SupportPolygon:
+        """:meth:`from_points` of finite float points (N, 2), N >= 1 (the controller's every tick): the
+        hull stays in Python floats from the chain to the half-planes, with no check of its own input."""
+        vertices = _hull(points_xy.tolist())
+        return cls(*_half_planes(np.array(vertices), vertices))
 
 
 def _polygon(hull_ccw: object) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
@@ -224,10 +251,14 @@ def _polygon(hull_ccw: object) -> tuple[np.ndarray, np.ndarray | None, np.ndarra
     ``n_i . p >= b_i`` for all edges (None for fewer than 3 vertices). One pass in plain floats,
     because this runs every controller tick on a few vertices."""
     hull = _points(hull_ccw, "hull_ccw")
-    n = len(hull)
+    return _half_planes(hull, hull.tolist())
+
+
+def _half_planes(hull: np.ndarray, vertices: list) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """:func:`_polygon` of a finite hull (N, 2), given also as its list of vertices."""
+    n = len(vertices)
     if n < 2:
         return hull, None, None
-    vertices = hull.tolist()
     edges = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(vertices, vertices[1:] + vertices[:1])]
     lengths = [math.sqrt(ex * ex + ey * ey) for ex, ey in edges]
     if min(lengths) <= _GEOM_TOL_M:
@@ -444,7 +475,10 @@ class IcpFeedbackGains:
     def gain_matrix(self, icp_rate_des_xy: np.ndarray) -> np.ndarray:
         """2x2 symmetric positive-definite proportional gain (1/s) for a desired ICP rate."""
         rate = np.asarray(icp_rate_des_xy, dtype=float)
-        rx, ry = float(rate[0]), float(rate[1])
+        return self._gain_matrix(float(rate[0]), float(rate[1]))
+
+    def _gain_matrix(self, rx: float, ry: float) -> np.ndarray:
+        """:meth:`gain_matrix` of the rate's two components."""
         speed = math.hypot(rx, ry)
         mean = 0.5 * (self.kp_parallel + self.kp_perpendicular)
         if speed == 0.0:
@@ -537,8 +571,9 @@ class IcpFeedback:
         finite float arrays (2,), ``omega0`` and ``dt_s`` > 0 and the margin >= 0."""
         icp, icp_des, rate_des, omega0, dt = icp_xy, icp_des_xy, icp_rate_des_xy, omega0, dt_s
         error = icp - icp_des
-        integral = self._integral_m.copy()
-        cmp_raw = icp - rate_des / omega0 + gains.gain_matrix(rate_des) @ error / omega0 + integral
+        integral = self._integral_m  # replaced below, never written to: no copy
+        rx, ry = rate_des.tolist()
+        cmp_raw = icp - rate_des / omega0 + gains._gain_matrix(rx, ry) @ error / omega0 + integral
         cmp_des, projected = _project(cmp_raw, polygon, support_margin_m)
 
         if projected:

@@ -55,21 +55,48 @@ class AccelerationLimiter:
         self.max_acceleration = max_acceleration
         self.max_jerk = max_jerk
         self._jerk_limited = math.isfinite(max_jerk)
-        self._previous = np.zeros(size)
+        self._previous = self._value(np.zeros(size))
         self._started = False
+
+    # The value type and its norm clip; :class:`ScalarAccelerationLimiter` swaps both for floats.
+    @staticmethod
+    def _value(acc) -> np.ndarray:
+        return np.asarray(acc, dtype=float)
+
+    @staticmethod
+    def _clip(x: np.ndarray, limit: float) -> np.ndarray:
+        return _clip_norm(x, limit)
 
     def reset(self, value: np.ndarray | None = None) -> None:
         self._started = value is not None
         if value is not None:
-            self._previous = np.array(value, dtype=float)
+            self._previous = self._value(np.array(value, dtype=float))
 
     def __call__(self, acc: np.ndarray, dt_s: float) -> np.ndarray:
-        acc = _clip_norm(np.asarray(acc, dtype=float), self.max_acceleration)
+        acc = self._clip(self._value(acc), self.max_acceleration)
         if self._started and self._jerk_limited:
-            acc = self._previous + _clip_norm(acc - self._previous, self.max_jerk * dt_s)
+            acc = self._previous + self._clip(acc - self._previous, self.max_jerk * dt_s)
         self._previous = acc
         self._started = True
         return acc
+
+
+class ScalarAccelerationLimiter(AccelerationLimiter):
+    """:class:`AccelerationLimiter` of one acceleration, in plain floats (e.g. the pelvis height): a
+    1-element array would cost several numpy calls per tick for the same arithmetic."""
+
+    def __init__(self, max_acceleration: float, max_jerk: float):
+        super().__init__(1, max_acceleration, max_jerk)
+
+    @staticmethod
+    def _value(acc) -> float:
+        return float(acc[0]) if np.ndim(acc) else float(acc)
+
+    @staticmethod
+    def _clip(x: float, limit: float) -> float:
+        # the norm clip of a 1-vector: sqrt(x * x) == |x| exactly in IEEE arithmetic
+        n = abs(x)
+        return x if limit == np.inf or n <= limit else x * (limit / n)
 
 
 def _clip_norm(x: np.ndarray, limit: float) -> np.ndarray:
