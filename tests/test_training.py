@@ -14,12 +14,7 @@ from training.train import TrainConfig  # noqa: E402
 
 
 def test_train_save_load_and_evaluate(tmp_path):
-    config = yaml.safe_load(open("training/configs/ppo_residual.yaml"))
-    config.update(total_timesteps=64, n_envs=1, checkpoint_every_steps=32)
-    config["env"]["episode_s"] = 0.4
-    config["ppo"].update(n_steps=32, batch_size=32, n_epochs=1)
-    path = tmp_path / "tiny.yaml"
-    path.write_text(yaml.safe_dump(config))
+    path = _tiny_config(tmp_path, total_timesteps=64)
     run = tmp_path / "run"
     assert main(["train", "--config", str(path), "--out", str(run), "--quiet"]) == 0
     assert (run / "model.zip").is_file() and (run / "vecnormalize.pkl").is_file()
@@ -45,9 +40,10 @@ def test_missing_policy_and_bad_config_give_clear_errors(tmp_path, capsys):
         TrainConfig.load(bad)
 
 
-def _tiny_config(tmp_path):
+def _tiny_config(tmp_path, total_timesteps: int = 32):
+    """The real config, shrunk: one env, 0.4 s episodes, 32-step rollouts."""
     config = yaml.safe_load(open("training/configs/ppo_residual.yaml"))
-    config.update(total_timesteps=32, n_envs=1, checkpoint_every_steps=32)
+    config.update(total_timesteps=total_timesteps, n_envs=1, checkpoint_every_steps=32)
     config["env"]["episode_s"] = 0.4
     config["ppo"].update(n_steps=32, batch_size=32, n_epochs=1)
     path = tmp_path / "tiny.yaml"
