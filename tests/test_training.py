@@ -65,6 +65,10 @@ def test_resume_continues_the_step_count_and_the_curve(tmp_path):
     checkpoint = next((second / "checkpoints").glob("model_*_steps.zip"))
     assert main(["train", "--config", str(config), "--out", str(third), "--resume", str(checkpoint), "--quiet"]) == 0
     assert PPO.load(third / "model.zip").num_timesteps > 64
+    # A checkpoint is evaluated with its own observation statistics, not raw observations.
+    from training.evaluate import ResidualPolicy
+
+    assert ResidualPolicy(checkpoint).obs_rms is not None
 
 
 def test_a_resumed_curve_is_cut_at_the_models_step():
@@ -77,4 +81,4 @@ def test_a_resumed_curve_is_cut_at_the_models_step():
 
 def test_resume_from_nothing_is_a_clear_error(tmp_path, capsys):
     assert main(["train", "--config", str(_tiny_config(tmp_path)), "--resume", str(tmp_path / "nope"), "--quiet"]) == 2
-    assert "nothing to resume" in capsys.readouterr().err
+    assert "no policy" in capsys.readouterr().err

@@ -19,20 +19,31 @@ class EpisodeResult:
     seconds: float
 
 
+def policy_files(path: str | Path) -> tuple[Path, Path | None]:
+    """The model and its observation statistics (None if it has none) of a run or policies/ folder
+    (model.zip, vecnormalize.pkl) or of a checkpoint (model_<n>_steps.zip beside
+    model_vecnormalize_<n>_steps.pkl, as SB3's CheckpointCallback names them)."""
+    path = Path(path)
+    model = path / "model.zip" if path.is_dir() else path
+    if not model.is_file():
+        raise FileNotFoundError(f"no policy at {str(model)!r} (expected a model.zip or a checkpoint zip from training)")
+    if model.name == "model.zip":
+        stats = model.parent / "vecnormalize.pkl"
+    else:
+        stats = model.parent / model.name.replace("model_", "model_vecnormalize_", 1).replace(".zip", ".pkl")
+    return model, stats if stats.is_file() else None
+
+
 class ResidualPolicy:
-    """A trained PPO policy with its observation normalization, loaded from a run or policies/ folder."""
+    """A trained PPO policy with its observation normalization, from a run or policies/ folder or a checkpoint."""
 
     def __init__(self, folder: str | Path):
         from stable_baselines3 import PPO
 
-        folder = Path(folder)
-        model_path = folder / "model.zip" if folder.is_dir() else folder
-        if not model_path.is_file():
-            raise FileNotFoundError(f"no policy at {str(model_path)!r} (expected a model.zip from training)")
+        model_path, stats = policy_files(folder)
         self.model = PPO.load(model_path, device="cpu")
-        stats = model_path.parent / "vecnormalize.pkl"
         self.obs_rms = None
-        if stats.is_file():
+        if stats is not None:
             import pickle
 
             with open(stats, "rb") as f:

@@ -18,6 +18,8 @@ from pathlib import Path
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback  # training needs the 'train' extra
 
+from .evaluate import policy_files
+
 CURVE_KEYS = ("rollout/ep_rew_mean", "rollout/ep_len_mean")
 
 REQUIRED_KEYS = {"name", "seed", "total_timesteps", "n_envs", "env", "ppo"}
@@ -105,19 +107,13 @@ def train(config_path: str | Path, out_dir: str | Path | None = None, total_time
 
 
 def _resume_files(resume: str | Path) -> dict:
-    """The model, observation statistics and curve to continue from: a run or policies/ folder (its
-    model.zip), or a checkpoint zip (its vecnormalize beside it, as CheckpointCallback names them)."""
-    path = Path(resume)
-    model = path / "model.zip" if path.is_dir() else path
-    if not model.is_file():
-        raise FileNotFoundError(f"nothing to resume at {str(path)!r} (expected model.zip or a checkpoint zip)")
-    if model.name == "model.zip":
-        stats, curve_file = model.parent / "vecnormalize.pkl", model.parent / "training_curve.json"
-    else:  # checkpoints/model_<n>_steps.zip and model_vecnormalize_<n>_steps.pkl
-        stats = model.parent / model.name.replace("model_", "model_vecnormalize_").replace(".zip", ".pkl")
-        curve_file = model.parent.parent / "training_curve.json"
+    """The model, observation statistics and curve to continue from (see :func:`policy_files`); a
+    checkpoint's curve is its run's."""
+    model, stats = policy_files(resume)
+    run = model.parent if model.name == "model.zip" else model.parent.parent  # <run>/checkpoints/<zip>
+    curve_file = run / "training_curve.json"
     curve = json.loads(curve_file.read_text()) if curve_file.is_file() else None
-    return {"model": model, "vecnormalize": stats if stats.is_file() else None, "curve": curve}
+    return {"model": model, "vecnormalize": stats, "curve": curve}
 
 
 def curve_up_to(curve: dict | None, step: int) -> dict | None:
