@@ -39,7 +39,7 @@ from itertools import combinations
 from typing import NamedTuple
 
 import numpy as np
-from .validation import finite_float
+from .validation import finite_float, frozen_copy
 
 __all__ = [
     "omega0_from_height",
@@ -110,12 +110,6 @@ def _durations(value: object, name: str, count: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
         raise ValueError(f"{name} must be finite and >= 0 seconds, got {arr}")
     return arr
-
-
-def _frozen(arr: np.ndarray) -> np.ndarray:
-    out = np.array(arr, dtype=float, copy=True)
-    out.setflags(write=False)
-    return out
 
 
 # ----------------------------------------------------------------------------------------------
@@ -677,9 +671,9 @@ def plan_icp(
         xi_end = icp_ini[i]
     starts = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
     return IcpPlan(
-        cmp_points_xy=_frozen(cmps), step_durations_s=_frozen(durations), omega0=omega0,
-        final_icp_xy=_frozen(final), icp_initial=_frozen(icp_ini), icp_end=_frozen(icp_end),
-        segment_start_times_s=_frozen(starts),
+        cmp_points_xy=frozen_copy(cmps), step_durations_s=frozen_copy(durations), omega0=omega0,
+        final_icp_xy=frozen_copy(final), icp_initial=frozen_copy(icp_ini), icp_end=frozen_copy(icp_end),
+        segment_start_times_s=frozen_copy(starts),
     )
 
 
@@ -813,8 +807,8 @@ def plan_icp_with_double_support(
         p1, v1 = base.desired(t_end - offset)
         boundaries[k] = [p0, v0, p1, v1]
     return IcpPlanWithDoubleSupport(
-        base=base, single_support_durations_s=_frozen(single),
-        transfer_durations_s=_frozen(transfer), transfer_split=split,
-        initial_icp_xy=_frozen(initial), phase_start_times_s=_frozen(starts),
-        base_time_offset_s=offset, transfer_boundaries=_frozen(boundaries),
+        base=base, single_support_durations_s=frozen_copy(single),
+        transfer_durations_s=frozen_copy(transfer), transfer_split=split,
+        initial_icp_xy=frozen_copy(initial), phase_start_times_s=frozen_copy(starts),
+        base_time_offset_s=offset, transfer_boundaries=frozen_copy(boundaries),
     )

@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
-from .validation import finite_array, finite_float
+from .validation import finite_array, finite_float, frozen_copy
 
 __all__ = [
     "hat",
@@ -91,13 +91,6 @@ def _rotation(value: object, name: str) -> np.ndarray:
     if np.abs(rot @ rot.T - _EYE3).max() > _ROTATION_TOL or _det3(rot) <= 0.0:
         raise ValueError(f"{name} is not a rotation matrix (orthonormal, det +1)")
     return rot
-
-
-def _frozen(arr: np.ndarray) -> np.ndarray:
-    """A read-only copy, so a frozen dataclass cannot be mutated through its arrays."""
-    out = np.array(arr, dtype=float, copy=True)
-    out.setflags(write=False)
-    return out
 
 
 # ----------------------------------------------------------------------------------------------
@@ -428,7 +421,7 @@ class SwingTrajectory:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_z_knots", tuple(self.z_knots_s.tolist()))
-        object.__setattr__(self, "_xy_rot_coeffs", _frozen(np.concatenate([self.xy_coeffs, self.rot_coeffs], axis=1)))
+        object.__setattr__(self, "_xy_rot_coeffs", frozen_copy(np.concatenate([self.xy_coeffs, self.rot_coeffs], axis=1)))
 
     def evaluate(self, t: float) -> SwingState:
         """Reference at time ``t`` since the start of this (re)plan; see the class docstring."""
@@ -540,13 +533,13 @@ def plan_swing(
     theta_goal = so3_log(r0.T @ r1)
     return SwingTrajectory(
         duration_s=duration,
-        start_pos=_frozen(p0), goal_pos=_frozen(p1),
-        start_rot=_frozen(r0), goal_rot=_frozen(r1),
+        start_pos=frozen_copy(p0), goal_pos=frozen_copy(p1),
+        start_rot=frozen_copy(r0), goal_rot=frozen_copy(r1),
         apex_z_m=float(apex_z), touchdown_velocity_mps=v_td,
-        xy_coeffs=_frozen(quintic_coefficients(p0[:2], zeros, zeros, p1[:2], zeros, zeros, duration)),
-        z_knots_s=_frozen(knots), z_coeffs=_frozen(z_coeffs),
-        rot_base=_frozen(r0),
-        rot_coeffs=_frozen(quintic_coefficients(
+        xy_coeffs=frozen_copy(quintic_coefficients(p0[:2], zeros, zeros, p1[:2], zeros, zeros, duration)),
+        z_knots_s=frozen_copy(knots), z_coeffs=frozen_copy(z_coeffs),
+        rot_base=frozen_copy(r0),
+        rot_coeffs=frozen_copy(quintic_coefficients(
             np.zeros(3), np.zeros(3), np.zeros(3), theta_goal, np.zeros(3), np.zeros(3), duration)),
     )
 
@@ -618,10 +611,10 @@ def replan_swing(
         zeros3, rot.T @ omega, rot.T @ omegadot, theta_goal, zeros3, zeros3, remaining)
     return SwingTrajectory(
         duration_s=remaining,
-        start_pos=_frozen(p), goal_pos=_frozen(p1),
-        start_rot=_frozen(rot), goal_rot=_frozen(r1),
+        start_pos=frozen_copy(p), goal_pos=frozen_copy(p1),
+        start_rot=frozen_copy(rot), goal_rot=frozen_copy(r1),
         apex_z_m=float(apex_z), touchdown_velocity_mps=v_td,
-        xy_coeffs=_frozen(quintic_coefficients(p[:2], v[:2], a[:2], p1[:2], zeros2, zeros2, remaining)),
-        z_knots_s=_frozen(knots), z_coeffs=_frozen(z_coeffs),
-        rot_base=_frozen(rot), rot_coeffs=_frozen(rot_coeffs),
+        xy_coeffs=frozen_copy(quintic_coefficients(p[:2], v[:2], a[:2], p1[:2], zeros2, zeros2, remaining)),
+        z_knots_s=frozen_copy(knots), z_coeffs=frozen_copy(z_coeffs),
+        rot_base=frozen_copy(rot), rot_coeffs=frozen_copy(rot_coeffs),
     )

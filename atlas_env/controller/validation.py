@@ -1,4 +1,5 @@
-"""Input checks shared by the controller's modules: clear ValueErrors, cheap enough for every tick."""
+"""Input checks shared by the controller's modules (clear ValueErrors, cheap enough for every tick), and the
+read-only copies its frozen dataclasses keep."""
 
 from __future__ import annotations
 
@@ -25,3 +26,10 @@ def finite_array(value: object, name: str) -> np.ndarray:
     if not math.isfinite(arr.sum()):  # NaN or inf anywhere makes the sum so; cheaper than isfinite().all()
         raise ValueError(f"{name} must be finite, got {value!r}")
     return arr
+
+
+def frozen_copy(arr: object) -> np.ndarray:
+    """A read-only float copy, so a frozen dataclass cannot be mutated through its arrays."""
+    out = np.array(arr, dtype=float, copy=True)
+    out.setflags(write=False)
+    return out
