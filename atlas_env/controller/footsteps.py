@@ -38,6 +38,7 @@ __all__ = [
     "load_footsteps_file",
     "wrap_angle",
     "relative_pose",
+    "other_side",
 ]
 
 _SIDES = {"l": "l", "r": "r", "left": "l", "right": "r"}
@@ -61,7 +62,8 @@ def _side(value: Any, name: str = "side") -> str:
     return side
 
 
-def _other(side: str) -> str:
+def other_side(side: str) -> str:
+    """The other foot: "l" <-> "r"."""
     return "r" if side == "l" else "l"
 
 
@@ -276,7 +278,7 @@ def footsteps_from_velocity(
     yaw_done = 0.0  # yaw (rad) done by lead steps so far
     steps: list[Footstep] = []
     for k in range(1, num_steps + 1):
-        stance = feet[_other(side)]
+        stance = feet[other_side(side)]
         sign = _sign(side)
         # Lead steps anticipate the next (closing) step's share, except the last command step.
         horizon = min(k + 1, num_steps) * duration
@@ -296,10 +298,10 @@ def footsteps_from_velocity(
         step = _place(stance, side, forward, extra_width, d_yaw, limits)
         steps.append(step)
         feet[side] = step
-        side = _other(side)
+        side = other_side(side)
 
     if square_up:
-        stance = feet[_other(side)]
+        stance = feet[other_side(side)]
         final = _place(stance, side, 0.0, 0.0, 0.0, limits)
         x, y, yaw = relative_pose(stance, feet[side])
         if not (abs(x) < 1e-3 and abs(_sign(side) * y - limits.stance_width_m) < 1e-3
@@ -372,7 +374,7 @@ def footsteps_from_list(
                           finite_float(entry.get("z", 0.0), "z")]),
                 finite_float(entry.get("yaw", 0.0), "yaw"),
             )
-            stance = feet.get(_other(step.side))
+            stance = feet.get(other_side(step.side))
             if stance is not None:
                 problems = _violations(stance, step, limits)
                 if problems:

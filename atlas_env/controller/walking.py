@@ -32,13 +32,10 @@ import numpy as np
 from ..robot import GRAVITY, SIDES, RobotModel
 from .balance import StandingBalance
 from .dynamics import WholeBodyTerms
-from .footsteps import Footstep, FootstepLimits, FootstepPlan
+from .footsteps import Footstep, FootstepLimits, FootstepPlan, other_side
 from .icp import IcpFeedbackGains, cubic_hermite
 from .tasks import AccelerationLimiter, MotionTask, PDGains, constant_weights, pd_acceleration, spatial_task
 from .trajectories import SwingTrajectory, plan_swing, replan_swing, rot_z, rotation_error, yaw_of
-
-
-_OTHER_SIDE = {"l": "r", "r": "l"}
 
 
 class WalkingState(enum.Enum):
@@ -248,11 +245,11 @@ class WalkingController:
         those are the plan's last steps."""
         stances, feet = [], dict(self.stance_feet)
         if self.state is WalkingState.SWING:
-            stances.append(feet[_OTHER_SIDE[self.swing.side]])
+            stances.append(feet[other_side(self.swing.side)])
             feet[self.swing.side] = self.swing.step
         upcoming = self.plan.remaining()[: self.config.icp_plan_horizon_steps]
         for step in upcoming:
-            stances.append(feet[_OTHER_SIDE[step.side]])
+            stances.append(feet[other_side(step.side)])
             feet[step.side] = step
         return stances, feet, len(upcoming) == len(self.plan)
 
@@ -304,7 +301,7 @@ class WalkingController:
         omega0 = self.balance.omega0
         icp = terms.com[:2] + terms.com_velocity[:2] / omega0
         remaining = max(swing.planned_end_time - time_s, 0.0)
-        stance = self.stance_feet[_OTHER_SIDE[swing.side]]
+        stance = self.stance_feet[other_side(swing.side)]
         cmp = np.asarray(stance.position[:2])
         growth = math.exp(omega0 * remaining)
         predicted = cmp + growth * (icp - cmp)

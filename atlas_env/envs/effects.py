@@ -310,13 +310,6 @@ def yaw_quat_wxyz(yaw_rad: float) -> np.ndarray:
     return np.array([math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2)])
 
 
-def yawed_wxyz(yaw_rad: float, q: np.ndarray) -> np.ndarray:
-    """``quat_mul_wxyz(yaw_quat_wxyz(yaw_rad), q)`` with the zero terms left out (1 kHz)."""
-    c, s = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
-    w, x, y, z = q.tolist()
-    return np.array([c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w])
-
-
 class SensorEffects:
     """Per-episode sensor state: biases, the IMU's yaw drift, the backlash play.
 
@@ -381,7 +374,7 @@ class SensorEffects:
                                         + imu.accelerometer_noise_std_m_s2 * acc_noise),
         }
         if imu.orientation_yaw_drift:
-            out["imu_orientation_wxyz"] = yawed_wxyz(self.yaw_drift_rad, r.imu_orientation_wxyz)
+            out["imu_orientation_wxyz"] = quat_mul_wxyz(yaw_quat_wxyz(self.yaw_drift_rad), r.imu_orientation_wxyz)
         return out
 
     def _encoders(self, r: SensorReadings) -> dict:
