@@ -53,7 +53,7 @@ def controller_tick_benchmark(seconds: float = 3.0, qp_rate_hz: float = 1000.0) 
     n = int(round(seconds / sim.dt))
     for k in range(n):
         command = controller.tick(sim.readings())
-        if k % controller._period == 0 and k > 100:  # skip the warm-up
+        if k % controller.qp_period_ticks == 0 and k > 100:  # skip the warm-up
             for s in STAGES:
                 samples[s].append(controller.diagnostics.timings_s[s])
         t0 = time.perf_counter()

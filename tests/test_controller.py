@@ -9,8 +9,9 @@ import pytest
 from atlas_env.controller.contacts import contact_wrench_matrix, friction_pyramid_basis, point_forces
 from atlas_env.controller.controller import AtlasController, ControllerConfig
 from atlas_env.controller.dynamics import compute_terms, gravity_wrench, inverse_dynamics
-from atlas_env.controller.qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
-from atlas_env.controller.tasks import AccelerationLimiter, joint_task
+from atlas_env.controller.qp import MomentumQP, QPFailure, QPSettings, joint_limit_acceleration_bounds
+from atlas_env.controller.whole_body import WholeBodyQP
+from atlas_env.controller.tasks import AccelerationLimiter, joint_task, stack_tasks
 from atlas_env.envs.simulation import AtlasSimulation
 from atlas_env.robot import GRAVITY, SIDES
 
@@ -69,12 +70,12 @@ def test_qp_solution_is_newton_euler_consistent(robot, standing_tick):
     centroidal momentum derivative (not the QP's matrices)."""
     ctrl, _ = standing_tick
     terms = ctrl.terms
-    sol = ctrl.qp.previous
+    sol = ctrl.whole_body.qp.previous
     data = robot.model.createData()
     pin.computeCentroidalMomentumTimeVariation(robot.model, data, terms.q, terms.v, sol.vdot)
     hdot = data.dhg.vector.copy()
     points = np.concatenate([terms.contact_points[s] for s in SIDES])
-    forces = point_forces(sol.rho, ctrl._basis)
+    forces = point_forces(sol.rho, ctrl.whole_body.basis)
     com = data.com[0]
     wrench = np.concatenate([forces.sum(0), np.cross(points - com, forces).sum(0)])
     total = wrench + gravity_wrench(robot.total_mass)
@@ -85,10 +86,10 @@ def test_qp_solution_is_newton_euler_consistent(robot, standing_tick):
 
 def test_qp_contact_forces_in_friction_cone_and_rho_nonnegative(standing_tick):
     ctrl, _ = standing_tick
-    sol = ctrl.qp.previous
+    sol = ctrl.whole_body.qp.previous
     assert sol.solved
     assert (sol.rho >= 0).all()
-    forces = point_forces(sol.rho, ctrl._basis)
+    forces = point_forces(sol.rho, ctrl.whole_body.basis)
     mu = ctrl.config.balance.friction_coefficient
     assert (np.linalg.norm(forces[:, :2], axis=1) <= mu * forces[:, 2] + 1e-9).all()
 
@@ -96,9 +97,9 @@ def test_qp_contact_forces_in_friction_cone_and_rho_nonnegative(standing_tick):
 def test_inverse_dynamics_base_rows_vanish_and_reproduce_vdot(robot, standing_tick):
     """Forward dynamics of the torques and contact forces gives back the QP's acceleration."""
     ctrl, _ = standing_tick
-    terms, sol = ctrl.terms, ctrl.qp.previous
+    terms, sol = ctrl.terms, ctrl.whole_body.qp.previous
     data = robot.model.createData()
-    forces = point_forces(sol.rho, ctrl._basis)
+    forces = point_forces(sol.rho, ctrl.whole_body.basis)
     jac = np.concatenate([terms.contact_point_jacobians(s) for s in SIDES])
     tau, base = inverse_dynamics(robot, data, terms.q, terms.v, sol.vdot, jac, forces)
     assert np.linalg.norm(base) < 1e-3
@@ -131,10 +132,10 @@ def _fresh_qp_with_hold_task(robot, ctrl):
     terms = ctrl.terms
     qp = MomentumQP(robot.nv, 32, QPSettings())
     hold = joint_task("hold", robot.nv, np.arange(6, robot.nv), np.zeros(robot.nv - 6), 1.0)
-    wrench = contact_wrench_matrix(np.concatenate([terms.contact_points[s] for s in SIDES]), terms.com, ctrl._basis)
+    wrench = contact_wrench_matrix(np.concatenate([terms.contact_points[s] for s in SIDES]), terms.com, ctrl.whole_body.basis)
 
     def solve(tasks, active):
-        return qp.solve(tasks, terms.centroidal_map, terms.centroidal_drift, gravity_wrench(robot.total_mass),
+        return qp.solve(*stack_tasks(tasks), terms.centroidal_map, terms.centroidal_drift, gravity_wrench(robot.total_mass),
                         wrench, np.full(32, active))
     return hold, solve
 
@@ -196,3 +197,63 @@ def test_controller_never_sends_nan(robot, standing_tick):
 def test_qp_rate_must_divide_physics_rate(robot):
     with pytest.raises(ValueError, match="divide"):
         AtlasController(robot, ControllerConfig(qp_rate_hz=300.0))
+
+
+def test_whole_body_qp_takes_plain_arrays(robot, standing_tick):
+    """The seam: arrays in, a consistent solution out (forces from rho, base rows of the dynamics ~0)."""
+    ctrl, _ = standing_tick
+    terms = ctrl.terms
+    wb = WholeBodyQP(robot, QPSettings(), ctrl.config.balance.friction_coefficient)
+    hold = joint_task("hold", robot.nv, np.arange(6, robot.nv), np.zeros(robot.nv - 6), 1.0)
+    jacobians = np.stack([terms.frames[f"{s}_foot"].jacobian for s in SIDES])
+    positions = np.stack([terms.frames[f"{s}_foot"].position for s in SIDES])
+    points = np.concatenate([terms.contact_points[s] for s in SIDES])
+    sol = wb.solve(terms.q, terms.v, *stack_tasks([hold]), terms.centroidal_map, terms.centroidal_drift, points,
+                   terms.com, (True, True), jacobians, positions)
+    assert sol.solved and sol.status == "PROXQP_SOLVED"
+    assert sol.vdot.shape == (36,) and sol.rho.shape == (32,) and sol.joint_torque.shape == (30,)
+    np.testing.assert_allclose(sol.contact_forces, point_forces(sol.rho, wb.basis))
+    assert np.linalg.norm(sol.base_residual) < 1e-3
+    assert sol.rho.min() >= QPSettings().rho_min_n - 1e-6  # every corner in contact pushes
+    # one foot lifted: its four corners carry nothing
+    sol = wb.solve(terms.q, terms.v, *stack_tasks([hold]), terms.centroidal_map, terms.centroidal_drift, points,
+                   terms.com, (False, True), jacobians, positions)
+    assert np.allclose(sol.contact_forces[:4], 0.0, atol=1e-6) and sol.contact_forces[4:, 2].sum() > 0
+
+
+def _failing_controller(robot, limit):
+    """A controller whose QP cannot converge (one iteration allowed) and stops after ``limit`` failures."""
+    sim = AtlasSimulation()
+    sim.reset(robot.q_nominal)
+    config = ControllerConfig(qp_rate_hz=1000.0, qp=QPSettings(max_iter=1), max_consecutive_qp_failures=limit)
+    ctrl = AtlasController(robot, config)
+    ctrl.reset(sim.readings())
+    return ctrl, sim
+
+
+def test_qp_failures_are_counted_then_stop_the_controller(robot):
+    ctrl, sim = _failing_controller(robot, limit=3)
+    for k in range(2):
+        command = ctrl.tick(sim.readings())
+        assert np.isfinite(command.torque).all()
+        d = ctrl.diagnostics
+        assert not d.qp_solved and d.qp_failures == k + 1 and d.qp_consecutive_failures == k + 1
+        assert d.qp_status == "PROXQP_MAX_ITER_REACHED"
+        sim.step(command.torque)
+    with pytest.raises(QPFailure, match="3 QP ticks in a row") as failure:
+        ctrl.tick(sim.readings())
+    assert failure.value.status == "PROXQP_MAX_ITER_REACHED"
+    assert failure.value.time_s == pytest.approx(sim.readings().time_s)
+
+
+def test_a_solved_qp_resets_the_consecutive_count(robot, standing_tick):
+    ctrl, sim = _failing_controller(robot, limit=5)
+    ctrl.tick(sim.readings())
+    assert ctrl.diagnostics.qp_consecutive_failures == 1
+    ctrl.whole_body.qp.settings = QPSettings()  # the next solve may iterate again
+    ctrl.whole_body.qp._qp.settings.max_iter = QPSettings().max_iter
+    ctrl.tick(sim.readings())
+    d = ctrl.diagnostics
+    assert d.qp_solved and d.qp_failures == 1 and d.qp_consecutive_failures == 0
+    with pytest.raises(ValueError, match="max_consecutive_qp_failures"):
+        AtlasController(robot, ControllerConfig(max_consecutive_qp_failures=0))

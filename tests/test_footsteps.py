@@ -262,7 +262,7 @@ def test_load_footsteps_file_json_and_yaml(tmp_path):
 def test_footstep_plan_queue_and_replacement():
     steps = footsteps_from_velocity(0.4, 0.0, 0.0, 4, LEFT, RIGHT, limits=LIMITS)
     plan = FootstepPlan(steps)
-    assert len(plan) == 5 and plan.version == 0
+    assert len(plan) == 5
     assert plan.peek() is steps[0] and plan.peek(1) is steps[1] and plan.peek(10) is None
     assert plan.pop() is steps[0]
     assert len(plan) == 4 and plan.remaining() == tuple(steps[1:])
@@ -271,7 +271,7 @@ def test_footstep_plan_queue_and_replacement():
     new = footsteps_from_velocity(0.0, 0.0, 0.3, 3, stance.position, RIGHT, limits=LIMITS,
                                   first_side="r")
     plan.replace(new)
-    assert plan.version == 1 and plan.remaining() == tuple(new)
+    assert plan.remaining() == tuple(new)
     while plan:
         plan.pop()
     assert plan.peek() is None
@@ -279,5 +279,3 @@ def test_footstep_plan_queue_and_replacement():
         plan.pop()
     with pytest.raises(ValueError):
         plan.replace([{"side": "l"}])
-    plan.extend(steps[:2])
-    assert len(plan) == 2 and plan.version == 2

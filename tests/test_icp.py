@@ -1,4 +1,5 @@
-"""ICP planner, feedback (error dynamics in a point-mass simulation), polygons, momentum rate."""
+"""ICP planner (against the analytic ICP solution), feedback (error dynamics in a point-mass simulation),
+support polygons, momentum rate."""
 
 from __future__ import annotations
 
@@ -12,20 +13,33 @@ from scipy.spatial import ConvexHull
 from atlas_env.controller.icp import (
     IcpFeedback,
     IcpFeedbackGains,
-    convex_hull_2d,
-    icp_from_com,
-    linear_momentum_rate_from_cmp,
-    omega0_from_height,
+    SwingPhase,
+    TransferPhase,
+    linear_momentum_rate,
     plan_icp,
-    plan_icp_with_double_support,
-    polygon_inradius,
-    project_into_polygon,
-    shrink_polygon,
 )
+from atlas_env.controller.support_polygon import SupportPolygon, convex_hull, polygon_inradius
 
 OMEGA0 = 3.0
 BIG_POLYGON = np.array([[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]])
 FOOT = np.array([[-0.1, -0.05], [0.15, -0.05], [0.15, 0.05], [-0.1, 0.05]])  # a sole, CCW
+
+
+def convex_hull_2d(points):
+    return np.array(convex_hull(np.asarray(points, float).tolist()))
+
+
+def project_into_polygon(point, hull, margin_m=0.0):
+    return SupportPolygon.from_hull(hull).project(np.asarray(point, float), margin_m)
+
+
+def shrink_polygon(hull, margin_m):
+    return SupportPolygon.from_hull(hull).shrunk(margin_m)
+
+
+def compute(feedback, icp, icp_des, rate_des, omega0, hull, dt, gains, margin=0.0):
+    return feedback.compute(SupportPolygon.from_hull(hull), np.asarray(icp, float), np.asarray(icp_des, float),
+                            np.asarray(rate_des, float), omega0, dt, gains, margin)
 
 
 def inside(point, hull, tol=1e-9) -> bool:
@@ -70,7 +84,7 @@ def simulate(plant, plan, gains, duration, dt, hull=BIG_POLYGON, cmp_offset=(0.0
         t = k * dt
         icp_des, rate_des = plan(t)
         if law is None:
-            res = feedback.compute(plant.xi, icp_des, rate_des, plant.omega0, hull, dt, gains)
+            res = compute(feedback, plant.xi, icp_des, rate_des, plant.omega0, hull, dt, gains)
             cmp = res.cmp_des_xy
             results.append(res)
         else:
@@ -91,27 +105,9 @@ def standing(point=(0.0, 0.0)):
 # ----------------------------------------------------------------------------------------------
 
 
-def test_omega0_and_icp_from_com():
-    assert omega0_from_height(9.81 / 9.0) == pytest.approx(3.0)
-    assert omega0_from_height(1.144) == pytest.approx(2.928, abs=1e-3)  # DESIGN's nominal posture
-    np.testing.assert_allclose(icp_from_com([0.1, 0.2], [0.3, -0.6], 3.0), [0.2, 0.0], atol=1e-15)
-    with pytest.raises(ValueError):
-        omega0_from_height(0.0)
-    with pytest.raises(ValueError):
-        omega0_from_height(np.nan)
-    with pytest.raises(ValueError):
-        icp_from_com([0.0, 0.0], [0.0, 0.0, 0.0], 3.0)
-    with pytest.raises(ValueError):
-        icp_from_com([0.0, 0.0], [0.0, 0.0], 0.0)
-
-
-def test_linear_momentum_rate_from_cmp():
-    ldot = linear_momentum_rate_from_cmp(175.0, 3.0, [0.1, -0.05], [0.0, 0.05], 0.2)
+def test_linear_momentum_rate():
+    ldot = linear_momentum_rate(175.0, 3.0, [0.1, -0.05], [0.0, 0.05], 0.2)
     np.testing.assert_allclose(ldot, 175.0 * np.array([0.9, -0.9, 0.2]))
-    with pytest.raises(ValueError):
-        linear_momentum_rate_from_cmp(-1.0, 3.0, [0, 0], [0, 0], 0.0)
-    with pytest.raises(ValueError):
-        linear_momentum_rate_from_cmp(175.0, 3.0, [0, np.inf], [0, 0], 0.0)
 
 
 def test_controller_modules_do_not_import_mujoco():
@@ -121,107 +117,73 @@ def test_controller_modules_do_not_import_mujoco():
 
 
 # ----------------------------------------------------------------------------------------------
-# planner
+# planner: against the analytic solution xi(t) = cmp + exp(omega0 t) (xi(0) - cmp) per segment
 # ----------------------------------------------------------------------------------------------
 
+SWING_S, TRANSFER_S = 0.6, 0.25
+STANCES = [(0.0, -0.12), (0.3, 0.12), (0.6, -0.12)]  # the CMP of the current and two previewed steps
+FINAL = (0.6, 0.0)
 
-def walking_plan():
-    cmps = np.array([[0.0, -0.12], [0.3, 0.12], [0.6, -0.12], [0.9, 0.12]])
-    return plan_icp(cmps, np.array([0.85, 0.85, 0.7, 0.85]), OMEGA0, np.array([1.05, 0.0]))
+
+def analytic(xi0, cmp, duration):
+    """The ICP after ``duration`` at a constant CMP, from ``xi0``."""
+    return np.asarray(cmp) + np.exp(OMEGA0 * duration) * (np.asarray(xi0) - np.asarray(cmp))
 
 
-def test_plan_recursion_boundaries_and_end():
-    plan = walking_plan()
-    np.testing.assert_allclose(plan.icp_end[-1], [1.05, 0.0])
-    np.testing.assert_allclose(plan.icp_end[:-1], plan.icp_initial[1:])
-    for i in range(plan.num_segments):
-        decay = np.exp(-OMEGA0 * plan.step_durations_s[i])
-        expect = plan.cmp_points_xy[i] + decay * (plan.icp_end[i] - plan.cmp_points_xy[i])
-        np.testing.assert_allclose(plan.icp_initial[i], expect)
-    # the trajectory is continuous at every segment boundary and reaches final_icp at the end
-    for boundary in np.cumsum(plan.step_durations_s):
-        before, _ = plan.desired(boundary - 1e-9)
-        after, _ = plan.desired(boundary + 1e-9)
-        np.testing.assert_allclose(before, after, atol=1e-7)
-    np.testing.assert_allclose(plan.desired(plan.total_duration_s - 1e-12)[0], [1.05, 0.0], atol=1e-9)
-    icp, rate = plan.desired(plan.total_duration_s + 1.0)
-    np.testing.assert_allclose(icp, [1.05, 0.0])
+def forward(xi0, cmps, first_segment_s):
+    """The analytic ICP at the end of the preview: segments of first_segment_s, then transfer + swing."""
+    xi = analytic(xi0, cmps[0], first_segment_s)
+    for cmp in cmps[1:]:
+        xi = analytic(xi, cmp, TRANSFER_S + SWING_S)
+    return xi
+
+
+@pytest.mark.parametrize("remaining_s", [0.0, 0.17, 0.6])
+def test_swing_plan_reaches_the_final_icp_along_the_analytic_solution(remaining_s):
+    """The CMP switches at mid-transfer: the analytic ICP from the plan's state lands on the final ICP."""
+    icp, rate = plan_icp(STANCES, FINAL, OMEGA0, SWING_S, TRANSFER_S, SwingPhase(remaining_s))
+    np.testing.assert_allclose(forward(icp, STANCES, remaining_s + 0.5 * TRANSFER_S), FINAL, atol=1e-12)
+    np.testing.assert_allclose(rate, OMEGA0 * (icp - np.asarray(STANCES[0])), atol=1e-12)  # xi_dot = w (xi - r)
+
+
+def test_swing_plan_moves_along_the_analytic_solution_in_time():
+    """Re-planned later in the same swing, the plan is where the analytic ICP has gone meanwhile."""
+    start, _ = plan_icp(STANCES, FINAL, OMEGA0, SWING_S, TRANSFER_S, SwingPhase(0.5))
+    for remaining_s in (0.4, 0.2, 0.0):
+        later, _ = plan_icp(STANCES, FINAL, OMEGA0, SWING_S, TRANSFER_S, SwingPhase(remaining_s))
+        np.testing.assert_allclose(later, analytic(start, STANCES[0], 0.5 - remaining_s), atol=1e-12)
+
+
+def test_single_stance_plan_is_one_exponential():
+    icp, _ = plan_icp(STANCES[:1], FINAL, OMEGA0, SWING_S, TRANSFER_S, SwingPhase(0.3))
+    expected = np.asarray(STANCES[0]) + np.exp(-OMEGA0 * (0.3 + 0.5 * TRANSFER_S)) * (np.subtract(FINAL, STANCES[0]))
+    np.testing.assert_allclose(icp, expected, atol=1e-15)
+
+
+def test_transfer_plan_is_c1_from_its_start_into_the_swing():
+    """The Hermite starts at the transfer's start state and ends at the next swing's plan (position and
+    rate), and its rate is its derivative."""
+    p0, v0 = np.array([0.05, 0.02]), np.array([0.1, -0.3])
+    start = plan_icp(STANCES, FINAL, OMEGA0, SWING_S, TRANSFER_S, TransferPhase(0.0, p0, v0))
+    np.testing.assert_allclose(start[0], p0)
+    np.testing.assert_allclose(start[1], v0)
+    end = plan_icp(STANCES, FINAL, OMEGA0, SWING_S, TRANSFER_S, TransferPhase(TRANSFER_S, p0, v0))
+    swing = plan_icp(STANCES, FINAL, OMEGA0, SWING_S, TRANSFER_S, SwingPhase(SWING_S))
+    np.testing.assert_allclose(end[0], swing[0], atol=1e-15)
+    np.testing.assert_allclose(end[1], swing[1], atol=1e-15)
+    h = 1e-6
+    for t in (0.05, 0.125, 0.2):
+        icp, rate = plan_icp(STANCES, FINAL, OMEGA0, SWING_S, TRANSFER_S, TransferPhase(t, p0, v0))
+        ahead = plan_icp(STANCES, FINAL, OMEGA0, SWING_S, TRANSFER_S, TransferPhase(t + h, p0, v0))[0]
+        behind = plan_icp(STANCES, FINAL, OMEGA0, SWING_S, TRANSFER_S, TransferPhase(t - h, p0, v0))[0]
+        np.testing.assert_allclose(rate, (ahead - behind) / (2 * h), atol=1e-6)
+
+
+def test_final_transfer_comes_to_rest_at_the_final_icp():
+    p0, v0 = np.array([0.5, -0.05]), np.array([0.2, 0.1])
+    icp, rate = plan_icp([], FINAL, OMEGA0, SWING_S, TRANSFER_S, TransferPhase(TRANSFER_S, p0, v0))
+    np.testing.assert_allclose(icp, FINAL)
     np.testing.assert_allclose(rate, 0.0)
-    np.testing.assert_allclose(plan.desired(0.0)[0], plan.icp_initial[0])
-    np.testing.assert_allclose(plan.desired(-1.0)[0], plan.icp_initial[0])
-
-
-def test_plan_satisfies_icp_dynamics():
-    plan = walking_plan()
-    h = 1e-6
-    for t in np.linspace(0.01, plan.total_duration_s - 0.01, 40):
-        if np.min(np.abs(t - np.cumsum(plan.step_durations_s))) < 1e-3:
-            continue
-        icp, rate = plan.desired(t)
-        fd = (plan.desired(t + h)[0] - plan.desired(t - h)[0]) / (2 * h)
-        np.testing.assert_allclose(rate, fd, atol=1e-6)
-        index, _ = plan.segment_at(t)
-        np.testing.assert_allclose(rate, OMEGA0 * (icp - plan.cmp_points_xy[index]), atol=1e-12)
-        np.testing.assert_allclose(plan.cmp_at(t), icp - rate / OMEGA0, atol=1e-12)
-
-
-def test_segment_at():
-    plan = walking_plan()
-    assert plan.segment_at(0.0) == (0, 0.0)
-    index, tau = plan.segment_at(0.9)
-    assert index == 1 and tau == pytest.approx(0.05)
-    index, tau = plan.segment_at(10.0)
-    assert index == 3 and tau > plan.step_durations_s[3] and plan.finished(10.0)
-    zero = plan_icp(np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([0.0, 1.0]), OMEGA0, np.zeros(2))
-    assert zero.segment_at(0.0)[0] == 1  # an empty segment is skipped
-
-
-@pytest.mark.parametrize("kwargs", [
-    dict(step_durations_s=np.array([0.8, -0.1])),
-    dict(step_durations_s=np.array([0.8])),
-    dict(cmp_points_xy=np.array([[0.0, np.nan], [0.0, 0.0]])),
-    dict(omega0=0.0),
-    dict(final_icp_xy=np.zeros(3)),
-])
-def test_plan_rejects_bad_input(kwargs):
-    args = dict(cmp_points_xy=np.zeros((2, 2)), step_durations_s=np.array([0.8, 0.8]),
-                omega0=OMEGA0, final_icp_xy=np.zeros(2))
-    args.update(kwargs)
-    with pytest.raises(ValueError):
-        plan_icp(**args)
-
-
-def test_plan_with_double_support_is_c1_and_starts_and_ends_at_rest():
-    cmps = np.array([[0.0, -0.12], [0.3, 0.12], [0.6, -0.12]])
-    plan = plan_icp_with_double_support(
-        cmps, np.full(3, 0.6), np.full(4, 0.25), OMEGA0,
-        initial_icp_xy=np.array([0.0, 0.0]), final_icp_xy=np.array([0.6, 0.0]))
-    icp0, rate0 = plan.desired(0.0)
-    np.testing.assert_allclose(icp0, [0.0, 0.0])
-    np.testing.assert_allclose(rate0, 0.0)
-    end = plan.total_duration_s
-    assert end == pytest.approx(3 * 0.6 + 4 * 0.25)
-    np.testing.assert_allclose(plan.desired(end - 1e-9)[0], [0.6, 0.0], atol=1e-7)
-    np.testing.assert_allclose(plan.desired(end - 1e-9)[1], 0.0, atol=1e-6)
-    # C1 at every phase boundary
-    for boundary in plan.phase_start_times_s[1:]:
-        (p_a, v_a), (p_b, v_b) = plan.desired(boundary - 1e-9), plan.desired(boundary + 1e-9)
-        np.testing.assert_allclose(p_a, p_b, atol=1e-7)
-        np.testing.assert_allclose(v_a, v_b, atol=1e-6)
-    # single support follows the ICP dynamics about the stance CMP; rates match differences
-    h = 1e-6
-    for t in np.linspace(0.01, end - 0.01, 60):
-        kind, index, tau = plan.phase_at(t)
-        icp, rate = plan.desired(t)
-        fd = (plan.desired(t + h)[0] - plan.desired(t - h)[0]) / (2 * h)
-        if min(np.abs(t - plan.phase_start_times_s)) > 1e-3:
-            np.testing.assert_allclose(rate, fd, atol=1e-5)
-        if kind == "single_support":
-            np.testing.assert_allclose(rate, OMEGA0 * (icp - cmps[index]), atol=1e-9)
-            np.testing.assert_allclose(plan.cmp_at(t), cmps[index], atol=1e-9)
-    assert plan.phase_at(0.1)[:2] == ("transfer", 0)
-    assert plan.phase_at(0.3)[:2] == ("single_support", 0)
-    assert plan.phase_at(end + 0.1)[0] == "done"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -250,10 +212,14 @@ def test_parallel_and_perpendicular_gains_act_along_the_motion():
     """With the ICP moving along x, the x error decays at kp_parallel and the y error at
     kp_perpendicular."""
     gains = IcpFeedbackGains(kp_parallel=7.5, kp_perpendicular=5.0, ki=0.0)
-    plan = plan_icp(np.array([[0.0, 0.0]]), np.array([0.6]), OMEGA0, np.array([0.3, 0.0]))
-    xi0 = plan.icp_initial[0] + np.array([0.01, 0.01])
+    # one stance at the origin, the ICP planned to reach (0.3, 0) at the end of the step
+
+    def plan(t):
+        return plan_icp([(0.0, 0.0)], (0.3, 0.0), OMEGA0, 0.6, 0.0, SwingPhase(0.6 - t))
+
+    xi0 = plan(0.0)[0] + np.array([0.01, 0.01])
     plant = Lipm(com=xi0, com_vel=[0.0, 0.0])
-    times, errors, _ = simulate(plant, plan.desired, gains, 0.5, 1e-3)
+    times, errors, _ = simulate(plant, plan, gains, 0.5, 1e-3)
     for axis, kp in ((0, 7.5), (1, 5.0)):
         rate = -np.polyfit(times, np.log(np.abs(errors[:, axis])), 1)[0]
         assert rate == pytest.approx(kp, rel=0.02)
@@ -261,10 +227,10 @@ def test_parallel_and_perpendicular_gains_act_along_the_motion():
 
 def test_gain_is_continuous_when_standing_still():
     gains = IcpFeedbackGains()
-    np.testing.assert_allclose(gains.gain_matrix(np.zeros(2)), 6.25 * np.eye(2))
-    tiny = gains.gain_matrix(np.array([1e-9, 0.0]))
+    np.testing.assert_allclose(gains.gain_matrix(0.0, 0.0), 6.25 * np.eye(2))
+    tiny = gains.gain_matrix(1e-9, 0.0)
     np.testing.assert_allclose(tiny, 6.25 * np.eye(2), atol=1e-6)
-    np.testing.assert_allclose(gains.gain_matrix(np.array([0.0, 1.0])), np.diag([5.0, 7.5]))
+    np.testing.assert_allclose(gains.gain_matrix(0.0, 1.0), np.diag([5.0, 7.5]))
     assert IcpFeedbackGains.from_dimensionless(2.5, 1.5, 3.0).kp_parallel == pytest.approx(7.5)
 
 
@@ -293,9 +259,9 @@ def test_default_gains_converge_with_model_error():
     assert np.linalg.norm(errors[-1]) < 0.05 * OMEGA0 * np.linalg.norm(offset) / 6.25
 
 
-def test_seed_slide_sign_diverges():
-    """The seed's slide, r = xi + (Kp/omega0)(xi_d - xi) - xi_dot_d/omega0, gives e_dot = +Kp e:
-    a 1 mm error grows by exp(Kp t). This is why the stable form is used."""
+def test_flipped_proportional_sign_diverges():
+    """The law with the proportional sign flipped, r = xi + (Kp/omega0)(xi_d - xi) - xi_dot_d/omega0,
+    gives e_dot = +Kp e: a 1 mm error grows by exp(Kp t). This is why the stable form is used."""
     kp = 2.5 * OMEGA0
 
     def seed_law(xi, xi_d, rate_d):
@@ -311,21 +277,20 @@ def test_seed_slide_sign_diverges():
 
 
 def test_momentum_rate_closes_the_loop_on_a_point_mass():
-    """Integrating m c_ddot = l_dot from linear_momentum_rate_from_cmp gives the same ICP
-    convergence as the exact LIPM."""
+    """Integrating m c_ddot = l_dot from linear_momentum_rate gives the same ICP convergence as the
+    exact LIPM."""
     mass, dt, kp = 175.0, 1e-3, 6.0
     gains = IcpFeedbackGains(kp_parallel=kp, kp_perpendicular=kp, ki=0.0)
     feedback = IcpFeedback()
     com, vel = np.array([0.0, 0.0]), np.array([0.2, -0.1])
-    e0 = np.linalg.norm(icp_from_com(com, vel, OMEGA0))
+    e0 = np.linalg.norm(com + vel / OMEGA0)
     for _ in range(500):
-        res = feedback.compute(icp_from_com(com, vel, OMEGA0), np.zeros(2), np.zeros(2), OMEGA0,
-                               BIG_POLYGON, dt, gains)
+        res = compute(feedback, com + vel / OMEGA0, np.zeros(2), np.zeros(2), OMEGA0, BIG_POLYGON, dt, gains)
         for _ in range(10):  # sub-steps: the plant is continuous, the controller holds its CMP
-            acc = linear_momentum_rate_from_cmp(mass, OMEGA0, com, res.cmp_des_xy, 0.0)[:2] / mass
+            acc = np.array(linear_momentum_rate(mass, OMEGA0, com.tolist(), res.cmp_des_xy.tolist(), 0.0)[:2]) / mass
             vel = vel + acc * dt / 10
             com = com + vel * dt / 10
-    assert np.linalg.norm(icp_from_com(com, vel, OMEGA0)) / e0 == pytest.approx(np.exp(-kp * 0.5), rel=0.05)
+    assert np.linalg.norm(com + vel / OMEGA0) / e0 == pytest.approx(np.exp(-kp * 0.5), rel=0.05)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -353,8 +318,7 @@ def test_integral_is_capped():
     gains = IcpFeedbackGains(ki=50.0, integral_cap_m=0.02)
     feedback = IcpFeedback()
     for _ in range(500):
-        res = feedback.compute(np.array([0.05, 0.05]), np.zeros(2), np.zeros(2), OMEGA0,
-                               BIG_POLYGON, 4e-3, gains)
+        res = compute(feedback, np.array([0.05, 0.05]), np.zeros(2), np.zeros(2), OMEGA0, BIG_POLYGON, 4e-3, gains)
     assert np.linalg.norm(res.integral_xy) == pytest.approx(0.02)
     np.testing.assert_allclose(res.integral_xy / 0.02, [2**-0.5, 2**-0.5])
     feedback.reset()
@@ -363,17 +327,12 @@ def test_integral_is_capped():
 
 def test_feedback_reports_projection_and_margin():
     feedback = IcpFeedback()
-    res = feedback.compute(np.array([0.3, 0.0]), np.array([0.0, 0.0]), np.zeros(2), OMEGA0, FOOT,
-                           4e-3, IcpFeedbackGains(), support_margin_m=0.02)
+    res = compute(feedback, np.array([0.3, 0.0]), np.array([0.0, 0.0]), np.zeros(2), OMEGA0, FOOT, 4e-3,
+                  IcpFeedbackGains(), margin=0.02)
     assert res.projected
     np.testing.assert_allclose(res.cmp_des_xy, [0.13, 0.0])
     np.testing.assert_allclose(res.icp_error_xy, [0.3, 0.0])
     assert res.cmp_unprojected_xy[0] > 0.3
-    with pytest.raises(ValueError):
-        feedback.compute(np.array([np.nan, 0.0]), np.zeros(2), np.zeros(2), OMEGA0, FOOT, 4e-3,
-                         IcpFeedbackGains())
-    with pytest.raises(ValueError):
-        feedback.compute(np.zeros(2), np.zeros(2), np.zeros(2), OMEGA0, FOOT, 0.0, IcpFeedbackGains())
 
 
 @pytest.mark.parametrize("kwargs", [dict(kp_parallel=-1.0), dict(ki=np.nan), dict(integral_cap_m=-0.1),
@@ -410,10 +369,6 @@ def test_convex_hull_edge_cases():
     edge_points = np.array([[0.0, 0.17], [0.15, 0.0], [-0.1, 0.0]])
     hull = convex_hull_2d(np.vstack([left, right, left, edge_points]))
     np.testing.assert_allclose(hull, [[-0.1, -0.17], [0.15, -0.17], [0.15, 0.17], [-0.1, 0.17]])
-    with pytest.raises(ValueError):
-        convex_hull_2d(np.zeros((0, 2)))
-    with pytest.raises(ValueError):
-        convex_hull_2d(np.array([[0.0, np.nan]]))
 
 
 def test_project_into_polygon_cases():
@@ -473,13 +428,11 @@ def test_project_rejects_bad_hulls():
     with pytest.raises(ValueError):
         project_into_polygon([0.0, 0.0], np.array([[0, 0], [1, 0], [1, 0], [0, 1]], float))
     with pytest.raises(ValueError):
-        project_into_polygon([0.0, 0.0], FOOT, margin_m=-0.1)
-    with pytest.raises(ValueError):
-        project_into_polygon([0.0, np.inf], FOOT)
+        project_into_polygon([0.0, 0.0], np.array([[0.0, 0.0], [1.0, np.inf], [0.0, 1.0]]))
 
 
 def test_shrink_fast_path_matches_half_plane_clipping():
-    from atlas_env.controller.icp import _polygon, _shrink_by_clipping, _shrink_by_offsetting
+    from atlas_env.controller.support_polygon import _polygon, _shrink_by_clipping, _shrink_by_offsetting
 
     rng = np.random.default_rng(2)
     for _ in range(30):

@@ -258,7 +258,10 @@ def test_replan_mid_swing_is_continuous_and_lands_on_new_goal(t_now):
     new_goal = traj.goal_pos + np.array([-0.08, 0.10, 0.0])  # after a push: step wider, shorter
     new_rot = pin.rpy.rpyToMatrix(0.0, 0.0, 0.3)
     remaining = 0.6 - t_now - 0.08  # and land 80 ms earlier
-    new = traj.replan(t_now, new_goal, new_rot, remaining)
+    s = traj.evaluate(t_now)
+    new = replan_swing(s.pos, s.vel, s.rot, new_goal, new_rot, remaining, current_acc=s.acc, current_omega=s.omega,
+                       current_omegadot=s.omegadot, touchdown_velocity_mps=traj.touchdown_velocity_mps,
+                       apex_z_m=traj.apex_z_m)
     old_state, new_state = traj.evaluate(t_now), new.evaluate(0.0)
     for a, b in zip(old_state, new_state):  # C2 in position, C1 in orientation rates
         np.testing.assert_allclose(a, b, atol=1e-10)

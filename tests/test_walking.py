@@ -10,7 +10,7 @@ import pytest
 from atlas_env.cli import main
 from atlas_env.controller.controller import AtlasController
 from atlas_env.controller.footsteps import Footstep
-from atlas_env.controller.walking import WalkingKnobs, WalkingState
+from atlas_env.controller.walking import WalkingInput, WalkingKnobs, WalkingState
 from atlas_env.envs.simulation import AtlasSimulation, Push
 from atlas_env.envs.walk import run_walking
 
@@ -84,7 +84,7 @@ def test_survives_sideways_push_at_mid_swing(fy):
 
 
 def test_bigger_push_needs_the_step_adjustment():
-    """500 N x 0.1 s at mid-swing: the seed's controller (no step adjustment) falls, ours does not."""
+    """500 N x 0.1 s at mid-swing: the controller without step adjustment falls, with it it does not."""
     from dataclasses import replace
 
     from atlas_env.controller.controller import ControllerConfig
@@ -110,63 +110,63 @@ def walker(robot):
     feet = w.feet_from_terms(ctrl.terms)
     step = Footstep("l", feet["l"].position + np.array([0.2, 0.0, 0.0]), 0.0)
     step2 = Footstep("r", feet["r"].position + np.array([0.4, 0.0, 0.0]), 0.0)
-    w.start([step, step2], ctrl.terms, 0.0)
-    return w, ctrl.terms, robot.total_mass * 9.81
+    w.start([step, step2], ctrl.terms, 0.0, ctrl.balance.com_setpoint_xy)
+    return w, ctrl.terms, robot.total_mass * 9.81, ctrl.balance.omega0
 
 
-def _advance(w, terms, t0, t1, load_fn, dt=0.004):
+def _advance(w, terms, omega0, t0, t1, load_fn, dt=0.004):
     t = t0
     while t < t1 - 1e-9:
-        w.update(terms, load_fn(t), t)
+        w.update(terms, load_fn(t), t, omega0)
         t += dt
     return t
 
 
 def test_state_machine_transfer_then_swing(walker):
-    w, terms, weight = walker
+    w, terms, weight, omega0 = walker
     assert w.state is WalkingState.TRANSFER and w.feet_in_contact == (True, True)
-    _advance(w, terms, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
+    _advance(w, terms, omega0, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
     assert w.state is WalkingState.SWING and w.swing.side == "l"
     assert w.feet_in_contact == (False, True)
 
 
 def test_early_touchdown_ends_the_swing(walker):
-    w, terms, weight = walker
-    t = _advance(w, terms, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
+    w, terms, weight, omega0 = walker
+    t = _advance(w, terms, omega0, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
     swing_start = w.state_start_time
     # unloaded for 0.4 s (past half the swing), then the swing foot is loaded 0.1 s early
-    _advance(w, terms, t, swing_start + 0.5, lambda t: np.array([0.0 if t < swing_start + 0.45 else 0.5 * weight,
+    _advance(w, terms, omega0, t, swing_start + 0.5, lambda t: np.array([0.0 if t < swing_start + 0.45 else 0.5 * weight,
                                                                    weight]))
     assert w.state is WalkingState.TRANSFER and w.touchdowns[-1][1] == "early"
     assert w.steps_taken == 1
 
 
 def test_touchdown_before_half_swing_is_ignored(walker):
-    w, terms, weight = walker
-    t = _advance(w, terms, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
-    _advance(w, terms, t, t + 0.2, lambda t: np.array([0.5 * weight, weight]))  # a scuff at lift-off
+    w, terms, weight, omega0 = walker
+    t = _advance(w, terms, omega0, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
+    _advance(w, terms, omega0, t, t + 0.2, lambda t: np.array([0.5 * weight, weight]))  # a scuff at lift-off
     assert w.state is WalkingState.SWING
 
 
 def test_late_and_missing_touchdowns(walker):
-    w, terms, weight = walker
-    t = _advance(w, terms, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
+    w, terms, weight, omega0 = walker
+    t = _advance(w, terms, omega0, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
     end = w.swing.planned_end_time
-    t = _advance(w, terms, t, end + 0.1, lambda t: np.array([0.0 if t < end + 0.08 else weight, weight]))
+    t = _advance(w, terms, omega0, t, end + 0.1, lambda t: np.array([0.0 if t < end + 0.08 else weight, weight]))
     assert w.touchdowns[-1][1] == "late"
     # Next step: no load ever on the swing foot -> contact assumed after max_late_s.
-    t = _advance(w, terms, t, t + 0.26, lambda t: np.array([weight / 2] * 2))
+    t = _advance(w, terms, omega0, t, t + 0.26, lambda t: np.array([weight / 2] * 2))
     assert w.state is WalkingState.SWING and w.swing.side == "r"
     end = w.swing.planned_end_time
-    _advance(w, terms, t, end + w.config.max_late_s + 0.01, lambda t: np.array([weight, 0.0]))
+    _advance(w, terms, omega0, t, end + w.config.max_late_s + 0.01, lambda t: np.array([weight, 0.0]))
     assert w.touchdowns[-1][1] == "forced"
 
 
 def test_residual_can_retime_the_swing(walker):
-    w, terms, weight = walker
-    t = _advance(w, terms, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
+    w, terms, weight, omega0 = walker
+    t = _advance(w, terms, omega0, 0.0, 0.26, lambda t: np.array([weight / 2] * 2))
     w.set_knobs(WalkingKnobs(swing_remaining_s=0.3))
-    w.update(terms, np.array([0.0, weight]), t)
+    w.update(terms, np.array([0.0, weight]), t, omega0)
     assert w.swing.planned_end_time == pytest.approx(t + 0.3)
     with pytest.raises(ValueError):
         WalkingKnobs(swing_duration_s=-1.0)
@@ -175,18 +175,18 @@ def test_residual_can_retime_the_swing(walker):
 def test_desired_icp_is_continuous_through_the_phases(walker):
     from dataclasses import replace
 
-    w, terms, weight = walker
+    w, terms, weight, omega0 = walker
     w.config = replace(w.config, step_adjust_threshold_m=np.inf)  # the synthetic robot does not move
-    omega0 = w.balance.omega0
     previous, t, jumps = None, 0.0, []
     while t < 2.0:
         load = np.array([weight / 2] * 2) if w.state is not WalkingState.SWING else (
             np.array([0.0, weight]) if w.swing.side == "l" else np.array([weight, 0.0]))
         if w.state is WalkingState.SWING and t >= w.swing.planned_end_time:
             load = np.array([weight, weight])
-        w.update(terms, load, t)
-        icp, _ = w.desired_icp(t, omega0)
-        w.icp_des, w.icp_rate_des = icp, w.desired_icp(t, omega0)[1]
+        out = w.tick(WalkingInput(terms, load, t, 0.004, omega0))
+        if not out.walking:
+            break
+        icp = out.icp_des_xy
         if previous is not None:
             jumps.append(np.linalg.norm(icp - previous))
         previous = icp

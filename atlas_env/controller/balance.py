@@ -1,9 +1,10 @@
-"""Standing balance and the seed's whole-body tasks, as motion tasks for the momentum QP.
+"""Standing balance and the whole-body goals, as motion tasks for the momentum QP.
 
 Balance: the ICP is regulated over the support polygon through the momentum-rate task (stable ICP
 feedback, CMP projected into the support polygon); the pelvis holds its height and orientation
-(minimum-jerk reference + PD, the seed's pelvis module); the chest holds its orientation; arms and neck
-hold a posture; feet in contact are held still.
+(minimum-jerk reference + PD); the chest holds its orientation; arms and neck hold a posture; feet in
+contact are held still. One QP tick: :meth:`StandingBalance.tasks` takes a :class:`BalanceInput` (what
+walking asks for, if anything) and returns a :class:`BalanceOutput` (the tasks and the ICP quantities).
 
 Whole-body goals, each runnable while balancing (:class:`ChestRotationGoal`, :class:`HandGoal`):
 chest rotation is a joint-space goal, "scratch head" a hand goal in a body frame (the head), "reach
@@ -18,10 +19,12 @@ import numpy as np
 
 from ..robot import CHEST_FRAME, HAND_FRAMES, HEAD_FRAME, PELVIS_FRAME, SIDES, RobotModel
 from .dynamics import WholeBodyTerms
-from .icp import IcpFeedback, IcpFeedbackGains, SupportPolygon, _icp, _momentum_rate
+from .icp import IcpFeedback, IcpFeedbackGains, linear_momentum_rate
+from .support_polygon import SupportPolygon
 from .tasks import (AccelerationLimiter, MotionTask, PDGains, ScalarAccelerationLimiter, constant_weights, joint_task,
                     momentum_rate_task, pd_acceleration, selection_matrix, spatial_task)
-from .trajectories import MinimumJerk, MinimumJerkRotation, _profile, cross3, rot_z, rotation_error
+from .trajectories import MinimumJerk, MinimumJerkRotation, cross3, minimum_jerk_profile, rot_z, rotation_error
+from .validation import checked_duration, finite_vector3, rotation_matrix
 
 # Rows of the [linear; angular] frame tasks that balance controls (slices: views, no copies).
 PELVIS_ROWS = slice(2, 6)  # height and orientation
@@ -96,6 +99,33 @@ class HandGoal:
     # not be), then the hand task closes the remaining error
 
 
+@dataclass(frozen=True)
+class BalanceInput:
+    """What one QP tick of balance reads; the ICP target, gains and heading are walking's (None: standing
+    at the CoM set point with the config's gains and the last heading)."""
+
+    terms: WholeBodyTerms
+    time_s: float
+    dt_s: float  # QP period
+    feet_in_contact: tuple[bool, bool] = (True, True)
+    icp_des_xy: np.ndarray | None = None
+    icp_rate_des_xy: np.ndarray | None = None
+    icp_gains: IcpFeedbackGains | None = None
+    heading: np.ndarray | None = None  # (3, 3): the pelvis and chest orientation references from now on
+
+
+@dataclass(frozen=True)
+class BalanceOutput:
+    """One QP tick of balance: its motion tasks and the ICP quantities behind the momentum task."""
+
+    tasks: list[MotionTask]
+    icp_xy: np.ndarray  # the estimated ICP
+    icp_des_xy: np.ndarray
+    cmp_des_xy: np.ndarray  # in the support polygon shrunk by the margin
+    cmp_projected: bool
+    support_hull: np.ndarray  # (N, 2) CCW
+
+
 @dataclass
 class _ActiveHandGoal:
     """A hand goal being reached; its references are built (and checked) once, evaluated every tick."""
@@ -158,7 +188,17 @@ class StandingBalance:
         }
         self.hand_goals: dict[str, _ActiveHandGoal] = {}
         self.chest_goal: _ActiveChestGoal | None = None
-        self.last: dict[str, np.ndarray | bool] = {}
+        # Set points, set by reset (from the robot's stance) and changed by set_pelvis_height, stand_at and
+        # the walking heading.
+        self.com_setpoint_xy = np.zeros(2)
+        self.com_height = 1.0
+        self.omega0 = 1.0
+        self.pelvis_height = self.standing_pelvis_height = 0.0
+        self._height_move = (0.0, 0.0, 1.0, 0.0)  # start, goal, duration, t0
+        self.pelvis_rotation_ref = self.chest_rotation_ref = np.eye(3)
+        self.posture_ref = robot.q_nominal[7:][self._posture_idx].copy()
+        self.back_hold = np.zeros(len(BACK_JOINTS))
+        self._last_pelvis_z_acc = 0.0
         # Constant per-task weights and the posture task's selection, built once (not every tick).
         self._pelvis_weight = constant_weights([0.0, 0.0, c.weight_pelvis_height] + [c.weight_pelvis_orientation] * 3, 6)
         self._chest_weight = constant_weights([0.0] * 3 + [c.weight_chest] * 3, 6)
@@ -206,7 +246,7 @@ class StandingBalance:
                 if not (np.isfinite(value) and lo <= value <= hi):
                     raise ValueError(f"{name} goal {value} rad is outside its range [{lo:.3f}, {hi:.3f}]")
                 target[BACK_JOINTS.index(name)] = value
-            _check_duration(goal.duration_s)
+            checked_duration(goal.duration_s, "goal duration_s", allow_zero=False)
             start = terms.q[7:][self._back_idx].copy()
             self.chest_goal = _ActiveChestGoal(goal, time_s, start, target, MinimumJerk(start, target, goal.duration_s))
             return
@@ -214,14 +254,10 @@ class StandingBalance:
             raise TypeError(f"unknown goal type {type(goal).__name__}")
         if goal.side not in SIDES:
             raise ValueError(f"hand goal side must be 'l' or 'r', got {goal.side!r}")
-        _check_duration(goal.duration_s)
-        position = np.asarray(goal.position, dtype=float)
-        if position.shape != (3,) or not np.isfinite(position).all():
-            raise ValueError("hand goal position must be 3 finite numbers")
+        checked_duration(goal.duration_s, "goal duration_s", allow_zero=False)
+        position = finite_vector3(goal.position, "hand goal position")
         if goal.rotation is not None:
-            rot = np.asarray(goal.rotation, dtype=float)
-            if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0:
-                raise ValueError("hand goal rotation must be a 3x3 rotation matrix")
+            rotation_matrix(goal.rotation, "hand goal rotation")
         if goal.frame != "world" and goal.frame not in CONTROLLED_FRAMES:
             raise ValueError(f"unknown goal frame {goal.frame!r}; use 'world' or one of {CONTROLLED_FRAMES}")
         frame_pos, frame_rot = self._goal_frame_pose(goal.frame, terms)
@@ -251,23 +287,31 @@ class StandingBalance:
         self._update_posture_weight()
         self._limiters[f"{goal.side}_hand"].reset()
 
+    def stand_at(self, com_xy: np.ndarray) -> None:
+        """Hold the CoM (and the ICP) over ``com_xy`` from now on (e.g. between the feet after a walk)."""
+        self.com_setpoint_xy = com_xy
+
+    def set_pelvis_lowering(self, lowering_m: float, duration_s: float, time_s: float) -> None:
+        """Move the pelvis to ``lowering_m`` below its standing height (:meth:`set_pelvis_height`)."""
+        self.set_pelvis_height(self.standing_pelvis_height - lowering_m, duration_s, time_s)
+
     def set_pelvis_height(self, height_m: float, duration_s: float, time_s: float) -> None:
         """Move the pelvis height set point along a minimum-jerk reference."""
         if not (np.isfinite(height_m) and 0.5 <= height_m <= 1.0):
             raise ValueError(f"pelvis height {height_m} m is outside [0.5, 1.0] m")
-        _check_duration(duration_s)
+        checked_duration(duration_s, "pelvis height duration_s", allow_zero=False)
         start, _, _ = self._pelvis_height_reference(time_s)
         self._height_move = (float(start), float(height_m), float(duration_s), float(time_s))
         self.pelvis_height = float(height_m)
 
     def _pelvis_height_reference(self, time_s: float) -> tuple[float, float, float]:
         start, goal, duration, t0 = self._height_move
-        s, s_dot, s_ddot = _profile(duration, time_s - t0)  # minimum_jerk in floats; the move was checked when set
+        s, s_dot, s_ddot = minimum_jerk_profile(duration, time_s - t0)  # the move was checked when set
         delta = goal - start
         return start + s * delta, s_dot * delta, s_ddot * delta
 
     def required_frames(self) -> tuple[str, ...]:
-        """Frames the next QP tick needs (computing all of them every tick costs ~30 us)."""
+        """Frames the next QP tick needs (not all: each costs Pinocchio calls every tick)."""
         if not self.hand_goals:
             return BALANCE_FRAMES
         extra = []
@@ -319,15 +363,15 @@ class StandingBalance:
         return float(np.max(np.abs(terms.q[7:][self._back_idx] - self.chest_goal.target)))
 
     # ---- tasks ------------------------------------------------------------------------------------
-    def tasks(self, terms: WholeBodyTerms, time_s: float, dt_s: float,
-              feet_in_contact: tuple[bool, bool] = (True, True),
-              icp_target: tuple[np.ndarray, np.ndarray] | None = None,
-              icp_gains: IcpFeedbackGains | None = None) -> list[MotionTask]:
-        """All tasks of one QP tick. ``icp_target`` (desired ICP, its rate) and ``icp_gains`` default to
-        standing at the CoM set point with this config's gains (walking passes its own)."""
+    def tasks(self, inp: BalanceInput) -> BalanceOutput:
+        """All balance and goal tasks of one QP tick (:class:`BalanceInput`, :class:`BalanceOutput`)."""
         c = self.config
+        terms, time_s, dt_s, feet_in_contact = inp.terms, inp.time_s, inp.dt_s, inp.feet_in_contact
+        if inp.heading is not None:
+            self.pelvis_rotation_ref = self.chest_rotation_ref = inp.heading
         tasks = self._pelvis_tasks(terms, time_s, dt_s)  # first: the momentum task uses its height acceleration
-        tasks.append(self._momentum_task(terms, dt_s, feet_in_contact, icp_target, icp_gains))
+        momentum, out = self._momentum_task(terms, dt_s, feet_in_contact, inp)
+        tasks.append(momentum)
         tasks += self._chest_tasks(terms, time_s, dt_s)
         for k, side in enumerate(SIDES):
             if feet_in_contact[k]:
@@ -346,29 +390,32 @@ class StandingBalance:
             # With a posture hint the arm first travels in joint space, then the hand task takes over.
             if active.posture_ref is None or time_s - active.start_time >= active.goal.duration_s:
                 tasks.append(self._hand_task(side, terms, time_s, dt_s))
-        return tasks
+        return BalanceOutput(tasks, *out)
 
-    def _momentum_task(self, terms: WholeBodyTerms, dt_s: float, feet_in_contact, icp_target, icp_gains) -> MotionTask:
+    def _momentum_task(self, terms: WholeBodyTerms, dt_s: float, feet_in_contact: tuple[bool, bool],
+                       inp: BalanceInput) -> tuple[MotionTask, tuple]:
         c = self.config
         points = np.concatenate([terms.contact_points[s] for k, s in enumerate(SIDES) if feet_in_contact[k]])
         # (the contact points move by ~1e-8 m per tick even standing still, so the hull is not cached)
-        # The checked-input paths of icp: the kinematics' arrays are finite floats, omega0 > 0.
-        polygon = SupportPolygon._from_checked_points(points[:, :2])
+        # The kinematics' arrays are finite floats and omega0 > 0: the preconditions of icp's functions.
+        polygon = SupportPolygon.from_points(points[:, :2])
         com = terms.com
-        icp = _icp(com[:2], terms.com_velocity[:2], self.omega0)
-        icp_des, icp_rate_des = icp_target if icp_target is not None else (self.com_setpoint_xy, _ZERO2)
-        gains = icp_gains if icp_gains is not None else self.icp_gains
+        icp = com[:2] + terms.com_velocity[:2] / self.omega0
+        if inp.icp_des_xy is not None:
+            icp_des, icp_rate_des = inp.icp_des_xy, inp.icp_rate_des_xy
+        else:
+            icp_des, icp_rate_des = self.com_setpoint_xy, _ZERO2
+        gains = inp.icp_gains if inp.icp_gains is not None else self.icp_gains
         # The targets come from the walking plan (float arrays, finite while the state is) or the set point.
-        result = self.icp_feedback.compute_in(polygon, icp, icp_des, icp_rate_des, self.omega0, dt_s, gains,
-                                              c.support_margin_m)
+        result = self.icp_feedback.compute(polygon, icp, icp_des, icp_rate_des, self.omega0, dt_s, gains,
+                                           c.support_margin_m)
         hdot = np.empty(6)  # [l_dot; k_dot], filled in place
-        hdot[:3] = _momentum_rate(terms.mass, self.omega0, com.tolist(), result.cmp_des_xy.tolist(),
-                                  self._last_pelvis_z_acc)
+        hdot[:3] = linear_momentum_rate(terms.mass, self.omega0, com.tolist(), result.cmp_des_xy.tolist(),
+                                        self._last_pelvis_z_acc)
         np.multiply(terms.momentum[3:], -c.angular_momentum_kd, out=hdot[3:])
-        self.last.update(icp=icp, icp_des=np.array(icp_des, dtype=float), cmp_des=result.cmp_des_xy,
-                         cmp_projected=result.projected, support_hull=polygon.hull)
-        return momentum_rate_task("momentum", terms.centroidal_map, terms.centroidal_drift, hdot,
+        task = momentum_rate_task("momentum", terms.centroidal_map, terms.centroidal_drift, hdot,
                                   self._momentum_weight)
+        return task, (icp, np.array(icp_des, dtype=float), result.cmp_des_xy, result.projected, polygon.hull)
 
     def _pelvis_tasks(self, terms: WholeBodyTerms, time_s: float, dt_s: float) -> list[MotionTask]:
         c = self.config
@@ -435,15 +482,11 @@ class StandingBalance:
         return spatial_task(f"{side}_hand", hand.jacobian, hand.drift, acc, self._hand_weight, rows=rows)
 
 
-def _check_duration(duration_s: float) -> None:
-    if not (np.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(f"goal duration must be positive, got {duration_s}")
-
-
 def _yaw_of(*rotations: np.ndarray) -> float:
     """Mean heading of a few frames (their x axes projected on the ground)."""
     x = sum(r[:, 0] for r in rotations)
     return float(np.arctan2(x[1], x[0]))
 
 
-__all__ = ["BalanceConfig", "ChestRotationGoal", "HandGoal", "StandingBalance", "CONTROLLED_FRAMES"]
+__all__ = ["BalanceConfig", "BalanceInput", "BalanceOutput", "ChestRotationGoal", "HandGoal", "StandingBalance",
+           "CONTROLLED_FRAMES"]

@@ -66,10 +66,9 @@ def point_forces(rho: np.ndarray, basis: np.ndarray) -> np.ndarray:
     return rho.reshape(-1, BASIS_PER_POINT) @ basis
 
 
-def center_of_pressure(points: np.ndarray, forces: np.ndarray) -> np.ndarray | None:
-    """Horizontal CoP of point forces on flat ground, or None when nothing pushes."""
+def center_of_pressure(points: np.ndarray, forces: np.ndarray, fallback_xy: np.ndarray) -> np.ndarray:
+    """Horizontal CoP of point forces (P, 3) at points (P, 3) on flat ground; ``fallback_xy`` (copied) when
+    nothing pushes (a total normal force of 1e-6 N or less)."""
     fz = forces[:, 2]
-    total = fz.sum()
-    if total <= 1e-6:
-        return None
-    return (points[:, :2] * fz[:, None]).sum(axis=0) / total
+    total = np.add.reduce(fz)
+    return fz @ points[:, :2] / total if total > 1e-6 else np.array(fallback_xy, dtype=float)

@@ -3,8 +3,13 @@
 One call of :meth:`AtlasController.tick` per physics step (1 kHz):
 
     readings --estimator--> estimated q, v
-    every QP period: whole-body terms --behaviour--> motion tasks --momentum QP--> vdot, rho
-                     --inverse dynamics--> tau_ff; the joint servo is re-referenced
+    every QP period (:meth:`AtlasController._qp_tick`):
+        formulate: whole-body terms --walking (WalkingInput -> WalkingOutput)
+                   --balance (BalanceInput -> BalanceOutput)--> motion tasks stacked into rows
+        solve:     WholeBodyQP.solve (plain arrays in and out): momentum QP --> vdot, rho
+                   --inverse dynamics--> tau_ff
+        actuate:   the joint servo is re-referenced (vdot, tau_ff)
+        diagnose:  TickDiagnostics (QP failures counted; too many in a row raise QPFailure)
     joint servo (every tick) --> torque, clipped to the effort limits, never NaN
 
 The controller reads only :class:`SensorReadings`; it never sees simulator state.
@@ -19,15 +24,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..robot import SIDES, RobotModel
-from .balance import CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, ChestRotationGoal, HandGoal, StandingBalance
-from .contacts import BASIS_PER_POINT, contact_wrench_matrix, friction_pyramid_basis, point_forces
-from .dynamics import compute_terms, gravity_wrench, inverse_dynamics
+from .balance import (CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, BalanceInput, BalanceOutput, ChestRotationGoal,
+                      HandGoal, StandingBalance)
+from .dynamics import WholeBodyTerms, compute_terms
 from .estimation import EstimatorConfig, StateEstimator
 from .interfaces import ActuatorCommand, EstimatedState, SensorReadings
 from .joint_servo import JointServo, JointServoGains
+from .contacts import center_of_pressure
+from .qp import QPFailure, QPSettings
 from .sensor_processing import SensorProcessingConfig, SensorProcessor
-from .qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
-from .walking import WalkingConfig, WalkingController, WalkingKnobs
+from .tasks import stack_tasks
+from .walking import WalkingConfig, WalkingController, WalkingInput, WalkingKnobs, WalkingOutput
+from .whole_body import WholeBodyQP, WholeBodySolution
 
 
 @dataclass(frozen=True)
@@ -44,6 +52,9 @@ class ControllerConfig:
     # Off by default: the simulated sensors are ideal unless effects are on; runs with effects use
     # atlas_env.envs.effects.matching_sensor_processing(effects).
     sensor_processing: SensorProcessingConfig = SensorProcessingConfig.disabled()
+    # After this many failed QP ticks in a row (0.1 s at 250 Hz) the controller raises QPFailure; a single
+    # failure reuses the previous solution (and is counted in the diagnostics).
+    max_consecutive_qp_failures: int = 25
 
     @property
     def qp_period_ticks(self) -> int:
@@ -60,7 +71,10 @@ class TickDiagnostics:
 
     time_s: float = 0.0
     qp_solved: bool = True
+    qp_status: str = ""
     qp_iterations: int = 0
+    qp_failures: int = 0  # QP ticks whose QP failed, since reset
+    qp_consecutive_failures: int = 0
     rho_min: float = 0.0
     newton_euler_residual: float = 0.0
     base_residual: float = 0.0  # |floating-base rows of the inverse dynamics|, N and N m
@@ -73,26 +87,48 @@ class TickDiagnostics:
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class QPTickInput:
+    """What one QP tick formulates: the kinematics and the motion tasks of walking and balance."""
+
+    terms: WholeBodyTerms
+    time_s: float
+    in_contact: tuple[bool, bool]
+    task_jacobian: np.ndarray  # (k, nv) stacked rows of every motion task
+    task_target: np.ndarray  # (k,)
+    task_weight: np.ndarray  # (k,)
+
+
+@dataclass(frozen=True)
+class QPTickOutput:
+    """What one QP tick produced: the whole-body solution, and the walking and balance outputs behind it."""
+
+    solution: WholeBodySolution
+    walking: WalkingOutput
+    balance: BalanceOutput
+
+
 class AtlasController:
     def __init__(self, robot: RobotModel, config: ControllerConfig = ControllerConfig()):
         self.robot, self.config = robot, config
-        self._period = config.qp_period_ticks
+        self.qp_period_ticks = config.qp_period_ticks
+        self._dt_qp = self.qp_period_ticks * config.physics_dt_s
+        if not (isinstance(config.max_consecutive_qp_failures, int) and config.max_consecutive_qp_failures >= 1):
+            raise ValueError(f"max_consecutive_qp_failures must be an integer >= 1, "
+                             f"got {config.max_consecutive_qp_failures!r}")
         self._data = robot.model.createData()
         self.estimator = StateEstimator(robot, config.physics_dt_s, config.estimator)
         self.balance = StandingBalance(robot, config.balance)
-        self.walking = WalkingController(robot, self.balance, config.walking)
-        self.qp = MomentumQP(robot.nv, len(SIDES) * 4 * BASIS_PER_POINT, config.qp)
+        self.walking = WalkingController(robot, config.walking)
+        self.whole_body = WholeBodyQP(robot, config.qp, config.balance.friction_coefficient)
         self.servo = JointServo(config.servo)
         self.sensor_processor = SensorProcessor(config.sensor_processing)
-        self._basis = friction_pyramid_basis(config.balance.friction_coefficient)
-        self._gravity = gravity_wrench(robot.total_mass)
-        # QP mask of the basis vectors that may push, for each (left, right) contact combination
-        self._active_masks = {c: _read_only(np.repeat(np.repeat(np.array(c), 4), BASIS_PER_POINT))
-                              for c in ((True, True), (True, False), (False, True), (False, False))}
         self.diagnostics = TickDiagnostics()
+        self.last_qp_tick: QPTickOutput | None = None
         self._state: EstimatedState | None = None
-        self.terms = None
+        self.terms: WholeBodyTerms | None = None
         self._tick = 0
+        self._time = 0.0
         self.qp_ticked = False
         self._last_torque = np.zeros(robot.model.nv - 6)
         self._lower_effort = -robot.effort_limit
@@ -107,7 +143,9 @@ class AtlasController:
         self.terms = self._compute_terms(self.state)
         self.balance.reset(self.terms)
         self.walking.reset_state()
-        self.qp.reset()
+        self.whole_body.reset()
+        self.diagnostics = TickDiagnostics()
+        self.last_qp_tick = None
         self._tick = 0
         self._time = readings.time_s
 
@@ -121,8 +159,9 @@ class AtlasController:
         """Walk a list of footsteps (sole centres, world), from standing or replacing the plan."""
         if self.terms is None:
             raise RuntimeError("AtlasController.walk before reset")
-        self.walking.start(list(steps), self.terms, self._time)
-
+        change = self.walking.start(list(steps), self.terms, self._time, self.balance.com_setpoint_xy)
+        if change is not None:
+            self.balance.set_pelvis_lowering(change.lowering_m, change.duration_s, self._time)
     def set_knobs(self, knobs: WalkingKnobs) -> None:
         """The residual's knobs: ICP feedback gains and step timing."""
         self.walking.set_knobs(knobs)
@@ -149,6 +188,8 @@ class AtlasController:
         return compute_terms(self.robot, self._data, state.q, state.v, self.balance.required_frames())
 
     def tick(self, readings: SensorReadings) -> ActuatorCommand:
+        """One physics tick. Raises :class:`~atlas_env.controller.qp.QPFailure` when the QP has failed
+        ``config.max_consecutive_qp_failures`` QP ticks in a row."""
         if self.terms is None:
             raise RuntimeError("AtlasController.tick before reset")
         readings.validate()
@@ -158,7 +199,7 @@ class AtlasController:
         self.estimator.advance(readings)
         self._state = None
         t_est = time.perf_counter()
-        self.qp_ticked = self._tick % self._period == 0
+        self.qp_ticked = self._tick % self.qp_period_ticks == 0
         if self.qp_ticked:
             self._qp_tick(readings, t0, t_est)
         self._tick += 1
@@ -167,68 +208,78 @@ class AtlasController:
         # Never send NaN: hold the last good command (one sum tests every element; the servo's array is new).
         if not math.isfinite(np.add.reduce(torque)):
             torque = self._last_torque.copy()
-        np.maximum(torque, self._lower_effort, out=torque)  # clip in place: np.clip costs twice as much
+        np.maximum(torque, self._lower_effort, out=torque)  # clip in place (cheaper than np.clip)
         np.minimum(torque, self.robot.effort_limit, out=torque)
         self._last_torque = torque
         return ActuatorCommand(torque=torque)
 
     def _qp_tick(self, readings: SensorReadings, t0: float, t_est: float) -> None:
-        dt_qp = self._period * self.config.physics_dt_s
         terms = self._compute_terms(self.state)
         self.terms = terms
         t_kin = time.perf_counter()
-        t = readings.time_s
-        walking = self.walking
-        walking.update(terms, self.state.foot_load_n, t)
-        icp_target = gains = None
-        if walking.walking:
-            icp_target = walking.desired_icp(t, self.balance.omega0)
-            walking.icp_des, walking.icp_rate_des = icp_target
-            gains = walking.knobs.icp_gains
-            heading = walking.heading_rotation()
-            self.balance.pelvis_rotation_ref = self.balance.chest_rotation_ref = heading
-        in_contact = walking.feet_in_contact
-        tasks = self.balance.tasks(terms, t, dt_qp, in_contact, icp_target, gains)
-        swing_task = walking.swing_task(terms, t, dt_qp)
-        if swing_task is not None:
-            tasks.append(swing_task)
-        points = np.concatenate([terms.contact_points[s] for s in SIDES])
-        wrench = contact_wrench_matrix(points, terms.com, self._basis)
-        active = self._active_masks[in_contact]
+        inp, walking, balance = self._formulate(terms, readings.time_s)
         t_tasks = time.perf_counter()
-        bounds = joint_limit_acceleration_bounds(terms.q[7:], terms.v[6:], self.robot.position_lower,
-                                                 self.robot.position_upper, self.config.qp)
-        sol = self.qp.solve(tasks, terms.centroidal_map, terms.centroidal_drift, self._gravity, wrench, active,
-                            bounds)
-        t_qp = time.perf_counter()
-        forces = point_forces(sol.rho, self._basis)
-        # J^T f through each foot's (6, nv) Jacobian and the wrench of its four point forces
-        foot_jacobians = [terms.frames[f"{s}_foot"].jacobian for s in SIDES]
-        tau, base = inverse_dynamics(self.robot, self._data, terms.q, terms.v, sol.vdot, foot_jacobians,
-                                     terms.foot_wrenches(forces))
+        sol = self.whole_body.solve(
+            terms.q, terms.v, inp.task_jacobian, inp.task_target, inp.task_weight, terms.centroidal_map,
+            terms.centroidal_drift, np.concatenate([terms.contact_points[s] for s in SIDES]), terms.com,
+            inp.in_contact, [terms.frames[f"{s}_foot"].jacobian for s in SIDES],
+            [terms.frames[f"{s}_foot"].position for s in SIDES])
         t_id = time.perf_counter()
-        self.servo.set_support_ankles(in_contact)
-        self.servo.set_reference(readings.joint_position, readings.joint_velocity, sol.vdot[6:], tau)
+        self._actuate(readings, inp.in_contact, sol)
+        out = QPTickOutput(sol, walking, balance)
+        self.last_qp_tick = out
+        self._diagnose(inp, out, (t0, t_est, t_kin, t_tasks, t_id))
         d = self.diagnostics
-        d.time_s = readings.time_s
-        d.qp_solved, d.qp_iterations = sol.solved, sol.iterations
+        if d.qp_consecutive_failures >= self.config.max_consecutive_qp_failures:
+            raise QPFailure(d.time_s, sol.status, d.qp_consecutive_failures)
+
+    def _formulate(self, terms: WholeBodyTerms, t: float) -> tuple[QPTickInput, WalkingOutput, BalanceOutput]:
+        """Walking, then balance: their motion tasks stacked into the QP's rows."""
+        walking = self.walking.tick(WalkingInput(terms, self.state.foot_load_n, t, self._dt_qp, self.balance.omega0))
+        if walking.stand_at_xy is not None:
+            self.balance.stand_at(walking.stand_at_xy)
+        if walking.pelvis_height_change is not None:
+            change = walking.pelvis_height_change
+            self.balance.set_pelvis_lowering(change.lowering_m, change.duration_s, t)
+        balance = self.balance.tasks(BalanceInput(terms, t, self._dt_qp, walking.feet_in_contact, walking.icp_des_xy,
+                                                  walking.icp_rate_des_xy, walking.icp_gains, walking.heading))
+        tasks = balance.tasks
+        if walking.swing_task is not None:
+            tasks = tasks + [walking.swing_task]
+        jacobian, target, weight = stack_tasks(tasks)
+        return QPTickInput(terms, t, walking.feet_in_contact, jacobian, target, weight), walking, balance
+
+    def _actuate(self, readings: SensorReadings, in_contact: tuple[bool, bool], sol: WholeBodySolution) -> None:
+        """Re-reference the joint servo: the QP's joint accelerations and the inverse dynamics' torques."""
+        self.servo.set_support_ankles(in_contact)
+        self.servo.set_reference(readings.joint_position, readings.joint_velocity, sol.vdot[6:], sol.joint_torque)
+
+    def _diagnose(self, inp: QPTickInput, out: QPTickOutput, stamps: tuple[float, ...]) -> None:
+        sol, balance, terms = out.solution, out.balance, inp.terms
+        t0, t_est, t_kin, t_tasks, t_id = stamps
+        d = self.diagnostics
+        d.time_s = inp.time_s
+        d.qp_solved, d.qp_status, d.qp_iterations = sol.solved, sol.status, sol.iterations
+        if sol.solved:
+            d.qp_consecutive_failures = 0
+        else:
+            d.qp_failures += 1
+            d.qp_consecutive_failures += 1
         # (ufunc reductions here: the array methods .min/.max/.sum add a Python layer around the same ones)
-        d.rho_min = float(np.minimum.reduce(sol.rho[active])) if any(in_contact) else 0.0
+        active = self.whole_body.active_mask(inp.in_contact)
+        d.rho_min = float(np.minimum.reduce(sol.rho[active])) if any(inp.in_contact) else 0.0
         d.newton_euler_residual = sol.newton_euler_residual
+        base = sol.base_residual
         d.base_residual = math.sqrt(base @ base)
-        ratio = np.divide(np.abs(tau, out=self._torque_ratio), self.robot.effort_limit, out=self._torque_ratio)
+        ratio = np.divide(np.abs(sol.joint_torque, out=self._torque_ratio), self.robot.effort_limit,
+                          out=self._torque_ratio)
         d.torque_ratio_max = float(np.maximum.reduce(ratio))
         d.com = terms.com  # terms' arrays are new every QP tick and never written to
-        last = self.balance.last
-        d.icp, d.icp_des, d.cmp_des = last["icp"], last["icp_des"], last["cmp_des"]
-        fz = forces[:, 2]
-        fz_total = np.add.reduce(fz)
-        d.cop = fz @ points[:, :2] / fz_total if fz_total > 1e-6 else terms.com[:2].copy()
+        d.icp, d.icp_des, d.cmp_des = balance.icp_xy, balance.icp_des_xy, balance.cmp_des_xy
+        d.cop = center_of_pressure(np.concatenate([terms.contact_points[s] for s in SIDES]), sol.contact_forces,
+                                   terms.com[:2])
+        qp = self.whole_body.qp
         d.timings_s = {"estimator": t_est - t0, "kinematics": t_kin - t_est, "tasks": t_tasks - t_kin,
-                       "qp_assembly": self.qp.last_assembly_s, "qp_solve": self.qp.last_solve_s,
-                       "inverse_dynamics": t_id - t_qp, "total": t_id - t0}
-
-
-def _read_only(a: np.ndarray) -> np.ndarray:
-    a.setflags(write=False)
-    return a
+                       "qp_assembly": qp.last_assembly_s, "qp_solve": qp.last_solve_s,
+                       "inverse_dynamics": t_id - t_tasks - qp.last_assembly_s - qp.last_solve_s,
+                       "total": t_id - t0}

@@ -19,8 +19,8 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class FrameState(NamedTuple):
-    """One frame's kinematics (a NamedTuple: built for several frames every QP tick, ~5x cheaper than a
-    frozen dataclass)."""
+    """One frame's kinematics (a NamedTuple: built for several frames every QP tick, cheaper than a frozen
+    dataclass)."""
 
     position: np.ndarray  # (3,) world
     rotation: np.ndarray  # (3, 3) world from frame
@@ -55,19 +55,8 @@ class WholeBodyTerms:
         cross[:, 2, 0], cross[:, 2, 1] = -r[:, 1], r[:, 0]
         return j_lin[None] - cross @ j_ang
 
-    def foot_wrenches(self, forces: np.ndarray) -> list[list[float]]:
-        """Per side (SIDES order), [force; torque about the foot origin] of the point forces (4 per foot,
-        (8, 3), SIDES order) at the feet's contact points.
 
-        ``J_foot^T wrench`` equals ``sum_p J_p^T f_p`` over the foot's points: the same joint torques as the
-        point Jacobians give, from one (6, nv) Jacobian instead of four (3, nv) ones.
-        """
-        per_point = forces.tolist()  # plain floats: 3-vectors, where numpy's per-call cost would dominate
-        return [_wrench_about(self.frames[f"{side}_foot"].position.tolist(), self.contact_points[side].tolist(),
-                              per_point[4 * k:4 * k + 4]) for k, side in enumerate(SIDES)]
-
-
-def _wrench_about(origin: list[float], points: list[list[float]], forces: list[list[float]]) -> list[float]:
+def wrench_about(origin: list[float], points: list[list[float]], forces: list[list[float]]) -> list[float]:
     """[force; torque about ``origin``] of point forces at ``points``."""
     ox, oy, oz = origin
     fx = fy = fz = tx = ty = tz = 0.0
@@ -86,7 +75,7 @@ def compute_terms(robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarra
     """
     model = robot.model
     frame_ids = robot.frame_ids
-    # Four passes that together cost about half of dccrba's (which recomputes all the kinematics):
+    # Four passes that together cost less than dccrba (which recomputes all the kinematics):
     pin.computeCentroidalMap(model, data, q)  # placements, the joint Jacobians data.J and Ag
     pin.forwardKinematics(model, data, q, v, _zeros(model.nv))  # velocities; accelerations at vdot = 0
     pin.updateFramePlacements(model, data)

@@ -27,7 +27,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 from .trajectories import rot_z
-from .validation import finite_float
+from .validation import finite_float, finite_vector3
 
 __all__ = [
     "Footstep",
@@ -44,15 +44,6 @@ __all__ = [
 _SIDES = {"l": "l", "r": "r", "left": "l", "right": "r"}
 # Slack for limit checks (m, rad), so that a step generated exactly at a limit passes.
 _LIMIT_TOL = 1e-9
-
-
-def _position(value: Any, name: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return arr
 
 
 def _side(value: Any, name: str = "side") -> str:
@@ -93,7 +84,7 @@ class Footstep:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "side", _side(self.side))
-        pos = _position(self.position, "position").copy()
+        pos = finite_vector3(self.position, "position").copy()
         pos.setflags(write=False)
         object.__setattr__(self, "position", pos)
         object.__setattr__(self, "yaw_rad", finite_float(self.yaw_rad, "yaw_rad"))
@@ -122,7 +113,7 @@ class Footstep:
 
 @dataclass(frozen=True)
 class FootstepLimits:
-    """Step limits and timing (DESIGN.md's reference numbers for the simulated Atlas).
+    """Step limits and timing: the reference controller's numbers for the simulated Atlas.
 
     All lengths are between sole centres, measured in the frame of the stance foot (x forward,
     y toward the swing foot's side).
@@ -166,11 +157,6 @@ class FootstepLimits:
         return float(self.swing_duration_s + self.transfer_duration_s)
 
     @property
-    def max_step_length_m(self) -> float:
-        """Alias of ``max_step_forward_m``."""
-        return float(self.max_step_forward_m)
-
-    @property
     def max_stance_width_m(self) -> float:
         return float(self.stance_width_m + self.max_step_lateral_m)
 
@@ -205,8 +191,8 @@ def _violations(stance: Footstep, step: Footstep, limits: FootstepLimits) -> lis
 def _check_start(start_left_pos: Any, start_right_pos: Any, start_yaw_rad: float
                  ) -> tuple[Footstep, Footstep]:
     yaw = finite_float(start_yaw_rad, "start_yaw_rad")
-    left = Footstep("l", _position(start_left_pos, "start_left_pos"), yaw)
-    right = Footstep("r", _position(start_right_pos, "start_right_pos"), yaw)
+    left = Footstep("l", finite_vector3(start_left_pos, "start_left_pos"), yaw)
+    right = Footstep("r", finite_vector3(start_right_pos, "start_right_pos"), yaw)
     if relative_pose(right, left)[1] <= 0.0:
         raise ValueError("start_left_pos must be to the left of start_right_pos (in the start yaw frame)")
     return left, right
@@ -410,13 +396,12 @@ class FootstepPlan:
 
     ``peek()`` the next target (``None`` when empty), ``pop()`` it at lift-off, ``replace()`` the
     upcoming steps while walking (the step being swung, already popped, is not affected: to move
-    it, replan the swing). ``version`` increases on every change that is not a ``pop``, so the
-    controller can tell when to replan the ICP.
+    it, replan the swing). The walking controller re-plans the ICP every tick, so a replacement needs no
+    notice.
     """
 
     def __init__(self, steps: Iterable[Footstep] = ()) -> None:
         self._steps: deque[Footstep] = deque(self._checked(steps))
-        self._version = 0
 
     @staticmethod
     def _checked(steps: Iterable[Footstep]) -> list[Footstep]:
@@ -431,10 +416,6 @@ class FootstepPlan:
 
     def __iter__(self):
         return iter(tuple(self._steps))
-
-    @property
-    def version(self) -> int:
-        return self._version
 
     def peek(self, index: int = 0) -> Footstep | None:
         """The ``index``-th upcoming step, or ``None`` if there are not that many."""
@@ -453,13 +434,3 @@ class FootstepPlan:
     def replace(self, new_steps: Iterable[Footstep]) -> None:
         """Replace all upcoming steps (e.g. a new velocity command or a push)."""
         self._steps = deque(self._checked(new_steps))
-        self._version += 1
-
-    def extend(self, steps: Iterable[Footstep]) -> None:
-        """Append steps after the current ones."""
-        self._steps.extend(self._checked(steps))
-        self._version += 1
-
-    def clear(self) -> None:
-        self._steps.clear()
-        self._version += 1

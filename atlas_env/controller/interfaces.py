@@ -38,7 +38,7 @@ class SensorReadings:
 
     def validate(self) -> None:
         # A sum is NaN or inf when any element is. This runs at 1 kHz: one concatenation and one sum of
-        # all fields (~2.5 us; a sum per field costs twice that), and the field by field search only on failure.
+        # all fields (cheaper than a sum per field), and the field by field search only on failure.
         values = (  # in _FIELDS order
             self.joint_position, self.joint_velocity, self.joint_torque, self.imu_orientation_wxyz,
             self.imu_angular_velocity, self.imu_linear_acceleration, self.foot_force, self.foot_torque)

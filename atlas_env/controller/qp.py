@@ -14,7 +14,8 @@ Newton-Euler is a hard equality here (the reference weights it at 150 instead; b
 these machines). It is always feasible: the floating-base block of A is the body's composite inertia, so
 any joint acceleration and any admissible rho have a base acceleration that satisfies it. If proxsuite
 still fails (NaN input, iteration limit), :meth:`MomentumQP.solve` returns the previous solution and
-says so, and the caller decides what to do; NaNs never leave this module.
+says so (``solved`` False, ``status`` the reason); NaNs never leave this module. The controller counts
+such failures and stops with :class:`QPFailure` after too many in a row.
 """
 
 from __future__ import annotations
@@ -26,8 +27,6 @@ import time
 
 import numpy as np
 import proxsuite
-
-from .tasks import MotionTask
 
 
 @dataclass(frozen=True)
@@ -50,13 +49,20 @@ class QPSolution:
     solved: bool  # False: the previous solution was reused (the safe fallback)
     iterations: int
     newton_euler_residual: float  # |A vdot - Q rho - (W_g - Adot v)|
+    status: str = "not solved yet"  # the solver's status ("PROXQP_SOLVED", ...) or "non-finite input"
 
 
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+_SOLVED_NAME = _SOLVED.name
 
 
 class QPFailure(RuntimeError):
-    """Raised by callers that want a hard stop when the QP cannot be solved."""
+    """The QP failed too many QP ticks in a row (the controller's ``max_consecutive_qp_failures``)."""
+
+    def __init__(self, time_s: float, status: str, consecutive: int):
+        super().__init__(f"the whole-body QP failed {consecutive} QP ticks in a row at t = {time_s:.3f} s "
+                         f"(solver status {status})")
+        self.time_s, self.status, self.consecutive = time_s, status, consecutive
 
 
 class MomentumQP:
@@ -87,16 +93,17 @@ class MomentumQP:
     def previous(self) -> QPSolution:
         return self._previous
 
-    def solve(self, tasks: list[MotionTask], centroidal_map: np.ndarray, centroidal_drift: np.ndarray,
-              gravity_wrench: np.ndarray, wrench_matrix: np.ndarray, rho_active: np.ndarray,
+    def solve(self, task_jacobian: np.ndarray, task_target: np.ndarray, task_weight: np.ndarray,
+              centroidal_map: np.ndarray, centroidal_drift: np.ndarray, gravity_wrench: np.ndarray,
+              wrench_matrix: np.ndarray, rho_active: np.ndarray,
               joint_acc_bounds: tuple[np.ndarray, np.ndarray] | None = None) -> QPSolution:
-        """Assemble and solve. ``wrench_matrix`` Q (6, n_rho); ``rho_active`` (n_rho,) bool;
-        ``joint_acc_bounds`` (lower, upper) for the joints, e.g. from :func:`joint_limit_acceleration_bounds`."""
+        """Assemble and solve. The stacked task rows ``task_jacobian`` (k, nv) ``vdot = task_target`` (k,)
+        with weights (k,) (:func:`~atlas_env.controller.tasks.stack_tasks`); ``wrench_matrix`` Q
+        (6, n_rho); ``rho_active`` (n_rho,) bool; ``joint_acc_bounds`` (lower, upper) for the joints,
+        e.g. from :func:`joint_limit_acceleration_bounds`."""
         t0 = time.perf_counter()
         s, nv = self.settings, self.nv
-        jac = np.concatenate([t.jacobian for t in tasks])
-        target = np.concatenate([t.target for t in tasks])
-        weight = np.concatenate([t.weight for t in tasks])
+        jac, target, weight = task_jacobian, task_target, task_weight
         weighted = jac * weight[:, None]
         h, g = self._h, self._g
         h_v = h[:nv, :nv]  # written in place (a view): no temporary (nv, nv) to copy in
@@ -116,7 +123,7 @@ class MomentumQP:
         # One sum of the arrays' sums: a NaN or inf anywhere makes it non-finite.
         if not math.isfinite(np.add.reduce(h_v, None) + np.add.reduce(g) + np.add.reduce(self._a_eq, None)
                              + np.add.reduce(b_eq)):
-            return self._fallback()
+            return self._fallback("non-finite input")
         if not self._initialized:
             self._qp.init(h, g, self._a_eq, b_eq, None, None, None, self._lower, self._upper)
             self._initialized = True
@@ -127,12 +134,14 @@ class MomentumQP:
         self.last_solve_s = time.perf_counter() - t1
         results = self._qp.results  # (each attribute of the solver is a binding call)
         info, x = results.info, results.x
-        if info.status != _SOLVED or not math.isfinite(np.add.reduce(x)):
-            return self._fallback()
+        if info.status != _SOLVED:
+            return self._fallback(info.status.name)
+        if not math.isfinite(np.add.reduce(x)):
+            return self._fallback("non-finite solution")
         vdot, rho = x[:nv].copy(), np.maximum(x[nv:], 0.0)
         r = centroidal_map @ vdot - wrench_matrix @ rho - b_eq
         residual = math.sqrt(float(r @ r))
-        self._previous = QPSolution(vdot, rho, True, int(info.iter), residual)
+        self._previous = QPSolution(vdot, rho, True, int(info.iter), residual, _SOLVED_NAME)
         return self._previous
 
     def _rho_bounds(self, rho_active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -146,12 +155,12 @@ class MomentumQP:
             self._rho_bounds_cache[key] = bounds
         return bounds
 
-    def _fallback(self) -> QPSolution:
+    def _fallback(self, status: str) -> QPSolution:
         prev = self._previous
         # A solver failure invalidates the warm start; start cold next time.
         self._initialized = False
         self._qp = _make_solver(self.nv + self.n_rho, self.settings)
-        return QPSolution(prev.vdot, prev.rho, False, 0, prev.newton_euler_residual)
+        return QPSolution(prev.vdot, prev.rho, False, 0, prev.newton_euler_residual, status)
 
 
 def joint_limit_acceleration_bounds(q: np.ndarray, v: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -170,7 +179,7 @@ def joint_limit_acceleration_bounds(q: np.ndarray, v: np.ndarray, lower: np.ndar
     b -= v * horizon
     b *= 2.0
     b /= horizon**2
-    np.maximum(b, -a_max, out=b)  # clip in place: np.clip costs twice as much
+    np.maximum(b, -a_max, out=b)  # clip in place (cheaper than np.clip)
     np.minimum(b, a_max, out=b)
     return np.minimum(b[0], b[1]), np.maximum(b[0], b[1])
 

@@ -5,7 +5,8 @@
 * centroidal momentum rate: ``A vdot = hdot_des - Adot v``.
 
 Desired accelerations come from a PD on a reference, ``a_des = a_ref + Kp (x_ref - x) + Kd (xd_ref - xd)``,
-then limited in acceleration and in jerk (:class:`AccelerationLimiter`): the seed's cure for chatter.
+then limited in acceleration and in jerk (:class:`AccelerationLimiter`), which keeps the QP's
+solution from chattering between ticks.
 """
 
 from __future__ import annotations
@@ -26,8 +27,11 @@ class MotionTask:
     target: np.ndarray  # (k,)
     weight: np.ndarray  # (k,)
 
-    def residual(self, vdot: np.ndarray) -> np.ndarray:
-        return self.jacobian @ vdot - self.target
+
+def stack_tasks(tasks: list[MotionTask]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The tasks' rows as one (jacobian (k, nv), target (k,), weight (k,)), in the tasks' order."""
+    return (np.concatenate([t.jacobian for t in tasks]), np.concatenate([t.target for t in tasks]),
+            np.concatenate([t.weight for t in tasks]))
 
 
 @dataclass(frozen=True)
@@ -38,10 +42,6 @@ class PDGains:
     kd: float
     max_acceleration: float = np.inf
     max_jerk: float = np.inf
-
-    @staticmethod
-    def critically_damped(kp: float, damping_ratio: float = 1.0, **limits) -> "PDGains":
-        return PDGains(kp=kp, kd=2.0 * damping_ratio * np.sqrt(kp), **limits)
 
 
 def pd_acceleration(gains: PDGains, pos_error, vel_error, acc_ref=0.0) -> np.ndarray:

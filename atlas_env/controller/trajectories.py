@@ -22,7 +22,8 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
-from .validation import finite_array, finite_float, frozen_copy
+from .validation import (checked_duration, finite_array, finite_float, finite_vector3, frozen_copy,
+                         rotation_matrix)
 
 __all__ = [
     "hat",
@@ -50,47 +51,8 @@ _SMALL_ANGLE_RAD = 0.1
 # Within this distance of pi, the axis of log(R) is taken from the symmetric part of R, because
 # the antisymmetric part (2 sin(theta) u) vanishes there.
 _NEAR_PI_RAD = 1e-3
-# Rotation matrices from an estimator or Pinocchio are orthonormal to ~1e-12; anything worse than
-# this is a bug upstream (e.g. a transposed or unnormalized matrix), not noise.
-_ROTATION_TOL = 1e-6
 _EYE3 = np.eye(3)
 _EYE3.setflags(write=False)  # a constant, shared read-only
-
-
-# ----------------------------------------------------------------------------------------------
-# validation helpers
-# ----------------------------------------------------------------------------------------------
-
-
-def _duration(value: float, name: str, *, allow_zero: bool) -> float:
-    out = finite_float(value, name)
-    if out < 0.0 or (out == 0.0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be {bound} seconds, got {value!r}")
-    return out
-
-
-def _vector3(value: object, name: str) -> np.ndarray:
-    arr = finite_array(value, name)
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,), got {arr.shape}")
-    return arr
-
-
-def _det3(m: np.ndarray) -> float:
-    return float(m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1])
-                 - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
-                 + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
-
-
-def _rotation(value: object, name: str) -> np.ndarray:
-    rot = finite_array(value, name)
-    if rot.shape != (3, 3):
-        raise ValueError(f"{name} must be a 3x3 rotation matrix, got shape {rot.shape}")
-    # (cheap checks: this runs on every rotation_error call)
-    if np.abs(rot @ rot.T - _EYE3).max() > _ROTATION_TOL or _det3(rot) <= 0.0:
-        raise ValueError(f"{name} is not a rotation matrix (orthonormal, det +1)")
-    return rot
 
 
 # ----------------------------------------------------------------------------------------------
@@ -123,15 +85,9 @@ def _sinc_terms(angle: float) -> tuple[float, float, float]:
 
 
 def so3_exp(w: np.ndarray) -> np.ndarray:
-    """Rotation matrix ``exp([w])`` of a rotation vector ``w`` (axis * angle, rad)."""
-    w = finite_array(w, "rotation vector")
-    if w.shape != (3,):
-        raise ValueError(f"rotation vector must have shape (3,), got {w.shape}")
-    return _so3_exp(w)
-
-
-def _so3_exp(w: np.ndarray) -> np.ndarray:
-    """:func:`so3_exp` of a rotation vector known to be a finite (3,) float array (no checks)."""
+    """Rotation matrix ``exp([w])`` of a rotation vector ``w`` (axis * angle, rad). Precondition (not
+    checked: the trajectories evaluate it every tick on vectors they checked once): a finite (3,) float
+    array."""
     sinc, cosc, _ = _sinc_terms(math.sqrt(float(w @ w)))
     wx = hat(w)
     return _EYE3 + sinc * wx + cosc * (wx @ wx)
@@ -232,7 +188,7 @@ def _cross_floats(a: list[float], b: list[float]) -> tuple[float, float, float]:
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """3-vector cross product; np.cross costs ~10 us per call, this ~1 us (it runs every tick)."""
+    """3-vector cross product in plain floats (np.cross costs far more per call; this runs every tick)."""
     return np.array(_cross_floats(a.tolist(), b.tolist()))
 
 
@@ -241,17 +197,13 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------------------------
 
 
-def minimum_jerk_profile(duration_s: float, t: float) -> tuple[float, float, float]:
+def minimum_jerk_profile(duration: float, t: float) -> tuple[float, float, float]:
     """Scalar rest-to-rest minimum-jerk profile ``s(t)`` from 0 to 1 and its two time derivatives.
 
     ``s = 10 x^3 - 15 x^4 + 6 x^5`` with ``x = t / duration`` clipped to [0, 1]; a zero duration
-    gives ``(1, 0, 0)`` (the goal, at rest).
+    gives ``(1, 0, 0)`` (the goal, at rest). Preconditions (not checked: callers check a duration once,
+    then evaluate every tick): a finite ``duration`` >= 0 and a finite ``t``.
     """
-    return _profile(_duration(duration_s, "duration_s", allow_zero=True), finite_float(t, "t"))
-
-
-def _profile(duration: float, t: float) -> tuple[float, float, float]:
-    """:func:`minimum_jerk_profile` for a duration (>= 0) and time already checked."""
     if duration == 0.0:
         return 1.0, 0.0, 0.0
     x = min(max(t / duration, 0.0), 1.0)
@@ -270,10 +222,10 @@ class MinimumJerk:
         if p0.shape != p1.shape:
             raise ValueError(f"start and goal must have the same shape, got {p0.shape} and {p1.shape}")
         self.start, self.delta = p0, p1 - p0
-        self.duration_s = _duration(duration_s, "duration_s", allow_zero=True)
+        self.duration_s = checked_duration(duration_s, "duration_s", allow_zero=True)
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        s, s_dot, s_ddot = _profile(self.duration_s, finite_float(t, "t"))
+        s, s_dot, s_ddot = minimum_jerk_profile(self.duration_s, finite_float(t, "t"))
         delta = self.delta
         # np.asarray: 0-d inputs would otherwise come back as numpy scalars, not arrays
         return np.asarray(self.start + s * delta), np.asarray(s_dot * delta), np.asarray(s_ddot * delta)
@@ -294,17 +246,17 @@ class MinimumJerkRotation:
     """The rotation of :func:`minimum_jerk_rotation`, checked and its ``log(R0^T R_goal)`` computed once."""
 
     def __init__(self, rot_start: np.ndarray, rot_goal: np.ndarray, duration_s: float):
-        r0 = _rotation(rot_start, "rot_start")
-        r1 = _rotation(rot_goal, "rot_goal")
-        self.duration_s = _duration(duration_s, "duration_s", allow_zero=True)
+        r0 = rotation_matrix(rot_start, "rot_start")
+        r1 = rotation_matrix(rot_goal, "rot_goal")
+        self.duration_s = checked_duration(duration_s, "duration_s", allow_zero=True)
         self.start = r0
         self._w_body = so3_log(r0.T @ r1)
         self._w_world = r0 @ self._w_body
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        s, s_dot, s_ddot = _profile(self.duration_s, finite_float(t, "t"))
+        s, s_dot, s_ddot = minimum_jerk_profile(self.duration_s, finite_float(t, "t"))
         w_world = self._w_world
-        return self.start @ _so3_exp(s * self._w_body), s_dot * w_world, s_ddot * w_world
+        return self.start @ so3_exp(s * self._w_body), s_dot * w_world, s_ddot * w_world
 
 
 def minimum_jerk_rotation(
@@ -330,7 +282,7 @@ def quintic_coefficients(
     Normalized time keeps the coefficients well scaled for any duration; velocities and
     accelerations are converted with ``duration`` and ``duration**2``.
     """
-    duration = _duration(duration_s, "duration_s", allow_zero=False)
+    duration = checked_duration(duration_s, "duration_s", allow_zero=False)
     arrays = [finite_array(v, n) for v, n in zip(
         (p0, v0, a0, p1, v1, a1), ("p0", "v0", "a0", "p1", "v1", "a1"))]
     shape = np.broadcast_shapes(*(a.shape for a in arrays))
@@ -444,7 +396,7 @@ class SwingTrajectory:
             t0 = knots[piece]
             z, vz, az = evaluate_quintic(self.z_coeffs[piece], knots[piece + 1] - t0, tc - t0)
 
-        rot = self.rot_base @ _so3_exp(theta)
+        rot = self.rot_base @ so3_exp(theta)
         omega_body, omegadot_body = _right_jacobian_terms(theta, theta_dot, theta_ddot)
         return SwingState(
             pos=np.array([xy[0], xy[1], float(z)]),
@@ -454,24 +406,6 @@ class SwingTrajectory:
             omega=rot @ omega_body,
             # d/dt (R omega_b) = R [omega_b] omega_b + R omegadot_b = R omegadot_b
             omegadot=rot @ omegadot_body,
-        )
-
-    def replan(
-        self,
-        t_now: float,
-        new_goal_pos: np.ndarray,
-        new_goal_rot: np.ndarray,
-        new_remaining_s: float,
-    ) -> SwingTrajectory:
-        """A new swing that starts from this reference's state at ``t_now`` (so the reference is
-        C2-continuous) and lands at the new goal after ``new_remaining_s``. Keeps this swing's
-        apex height and touchdown velocity. Use it to shorten the swing or move the footstep
-        after a push."""
-        state = self.evaluate(t_now)
-        return replan_swing(
-            state.pos, state.vel, state.rot, new_goal_pos, new_goal_rot, new_remaining_s,
-            current_acc=state.acc, current_omega=state.omega, current_omegadot=state.omegadot,
-            touchdown_velocity_mps=self.touchdown_velocity_mps, apex_z_m=self.apex_z_m,
         )
 
 
@@ -515,16 +449,16 @@ def plan_swing(
     """Swing from rest at ``start`` to ``goal`` in ``duration_s`` (> 0).
 
     Apex ``max(start_z, goal_z) + swing_height_m`` at mid swing; touchdown with vertical velocity
-    ``touchdown_velocity_mps`` (<= 0) and zero horizontal velocity. Defaults are DESIGN.md's
-    reference numbers (0.10 m, -0.3 m/s). The descent is monotone (no bump above the apex) as long
+    ``touchdown_velocity_mps`` (<= 0) and zero horizontal velocity. Defaults are the reference
+    controller's numbers (0.10 m, -0.3 m/s). The descent is monotone (no bump above the apex) as long
     as ``touchdown_velocity_mps >= -5 (apex - goal_z) / duration`` (-0.83 m/s at the defaults
     with a 0.6 s swing).
     """
-    p0 = _vector3(start_pos, "start_pos")
-    p1 = _vector3(goal_pos, "goal_pos")
-    r0 = _rotation(start_rot, "start_rot")
-    r1 = _rotation(goal_rot, "goal_rot")
-    duration = _duration(duration_s, "duration_s", allow_zero=False)
+    p0 = finite_vector3(start_pos, "start_pos")
+    p1 = finite_vector3(goal_pos, "goal_pos")
+    r0 = rotation_matrix(start_rot, "start_rot")
+    r1 = rotation_matrix(goal_rot, "goal_rot")
+    duration = checked_duration(duration_s, "duration_s", allow_zero=False)
     height, v_td = _check_swing_shape(swing_height_m, touchdown_velocity_mps)
     apex_z = max(p0[2], p1[2]) + height
     zeros = np.zeros(2)
@@ -568,7 +502,7 @@ def replan_swing(
     footstep after a push. Time ``t`` of the result counts from now.
 
     Vertical: the apex is ``apex_z_m`` (default ``goal_z + swing_height_m``; pass the original
-    swing's ``apex_z_m`` to keep it, as :meth:`SwingTrajectory.replan` does). While the foot is
+    swing's ``apex_z_m`` to keep it). While the foot is
     still below the apex and not yet descending (``vz >= -0.01`` m/s), it first rises to the
     apex, over the share of ``remaining_s`` proportional to the height still to gain
     ``(apex - z) / ((apex - z) + (apex - goal_z))`` (half the time from the lift-off height, so a
@@ -576,18 +510,18 @@ def replan_swing(
     ``min_rise_s`` it goes straight into the descent. The descent ends at ``goal_z`` with
     ``touchdown_velocity_mps`` and zero acceleration.
     """
-    p = _vector3(current_pos, "current_pos")
-    v = _vector3(current_vel, "current_vel")
-    a = np.zeros(3) if current_acc is None else _vector3(current_acc, "current_acc")
-    rot = _rotation(current_rot, "current_rot")
-    omega = np.zeros(3) if current_omega is None else _vector3(current_omega, "current_omega")
+    p = finite_vector3(current_pos, "current_pos")
+    v = finite_vector3(current_vel, "current_vel")
+    a = np.zeros(3) if current_acc is None else finite_vector3(current_acc, "current_acc")
+    rot = rotation_matrix(current_rot, "current_rot")
+    omega = np.zeros(3) if current_omega is None else finite_vector3(current_omega, "current_omega")
     omegadot = (np.zeros(3) if current_omegadot is None
-                else _vector3(current_omegadot, "current_omegadot"))
-    p1 = _vector3(goal_pos, "goal_pos")
-    r1 = _rotation(goal_rot, "goal_rot")
-    remaining = _duration(remaining_s, "remaining_s", allow_zero=False)
+                else finite_vector3(current_omegadot, "current_omegadot"))
+    p1 = finite_vector3(goal_pos, "goal_pos")
+    r1 = rotation_matrix(goal_rot, "goal_rot")
+    remaining = checked_duration(remaining_s, "remaining_s", allow_zero=False)
     height, v_td = _check_swing_shape(swing_height_m, touchdown_velocity_mps)
-    min_rise = _duration(min_rise_s, "min_rise_s", allow_zero=True)
+    min_rise = checked_duration(min_rise_s, "min_rise_s", allow_zero=True)
     apex_z = p1[2] + height if apex_z_m is None else finite_float(apex_z_m, "apex_z_m")
     if apex_z < p1[2]:
         raise ValueError(f"apex_z_m ({apex_z}) must not be below the goal height ({p1[2]})")

@@ -4,20 +4,19 @@ States: STANDING -> TRANSFER k (double support, the weight moves onto the stance
 -> SWING k (single support; the swing foot follows its trajectory) -> touchdown -> TRANSFER k+1 ...
 -> after the last step a final TRANSFER to the middle of the feet -> STANDING.
 
-ICP plan (the seed's simple case, re-planned every tick from the current state): the CMP sits at the
-stance foot's sole centre for each step; the backward recursion over the upcoming steps gives the
-desired ICP ``xi_d`` and its rate. Each double support is treated as an instant CMP shift at its
-middle for the recursion; during a transfer the desired ICP follows a cubic Hermite from its state at
-the transfer's start to the recursion's state at the transfer's end, so ``xi_d`` is continuous.
-Because the plan is recomputed from "now", plan replacement, early or late touchdown and timing
-changes by the residual need no special handling in the planner.
+ICP plan: :func:`~atlas_env.controller.icp.plan_icp`, re-planned every QP tick from the current state
+over the stance feet of the current and the next ``icp_plan_horizon_steps`` steps.
+
+Data flow: :meth:`WalkingController.tick` takes a :class:`WalkingInput` and returns a
+:class:`WalkingOutput` (the ICP target, the heading, the swing-foot task, and what standing balance
+must change at the start and the end of a walk); the walking controller writes into no other object.
 
 Touchdown is detected from the swing foot's force sensor: after ``min_swing_fraction`` of the swing a
 load above ``touchdown_load_fraction`` of the weight ends the swing (early touchdown); past the planned
 duration the swing trajectory keeps descending at the touchdown velocity until contact (late
 touchdown), up to ``max_late_s``, after which contact is assumed.
 
-Push recovery beyond the seed: while swinging, if the predicted ICP at touchdown is far from its plan,
+Push recovery (step adjustment): while swinging, if the predicted ICP at touchdown is far from its plan,
 the remaining swing is shortened and the footstep moved toward the predicted ICP (within reach).
 """
 
@@ -30,10 +29,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..robot import GRAVITY, SIDES, RobotModel
-from .balance import StandingBalance
 from .dynamics import WholeBodyTerms
 from .footsteps import Footstep, FootstepLimits, FootstepPlan, other_side
-from .icp import IcpFeedbackGains, cubic_hermite
+from .icp import IcpFeedbackGains, SwingPhase, TransferPhase, plan_icp
 from .tasks import AccelerationLimiter, MotionTask, PDGains, constant_weights, pd_acceleration, spatial_task
 from .trajectories import SwingTrajectory, plan_swing, replan_swing, rot_z, rotation_error, yaw_of
 
@@ -89,6 +87,41 @@ class WalkingConfig:
     min_swing_remaining_s: float = 0.15
 
 
+@dataclass(frozen=True)
+class PelvisHeightChange:
+    """Standing balance moves its pelvis height to the standing height minus ``lowering_m`` over
+    ``duration_s``, from the time of the request."""
+
+    lowering_m: float
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class WalkingInput:
+    """What one QP tick of walking reads."""
+
+    terms: WholeBodyTerms
+    foot_load_n: np.ndarray  # (2,) N, the estimator's vertical load on each foot (l, r)
+    time_s: float
+    dt_s: float  # QP period
+    omega0: float  # standing balance's LIPM frequency
+
+
+@dataclass(frozen=True)
+class WalkingOutput:
+    """What one QP tick of walking asks of balance and the QP (None: standing balance's own value)."""
+
+    walking: bool
+    feet_in_contact: tuple[bool, bool]
+    icp_des_xy: np.ndarray | None
+    icp_rate_des_xy: np.ndarray | None
+    icp_gains: IcpFeedbackGains | None
+    heading: np.ndarray | None  # (3, 3) pelvis and chest heading while walking
+    swing_task: MotionTask | None
+    pelvis_height_change: PelvisHeightChange | None  # set at the end of the walk (back to standing)
+    stand_at_xy: np.ndarray | None  # where to stand when the walk ended this tick
+
+
 @dataclass
 class _Swing:
     side: str
@@ -112,10 +145,10 @@ def _sole_to_foot(robot: RobotModel, step: Footstep) -> tuple[np.ndarray, np.nda
 
 
 class WalkingController:
-    """Per-run walking state over a :class:`StandingBalance` (which builds the shared tasks)."""
+    """Per-run walking state; one :meth:`tick` per QP tick (module docstring)."""
 
-    def __init__(self, robot: RobotModel, balance: StandingBalance, config: WalkingConfig = WalkingConfig()):
-        self.robot, self.balance, self.config = robot, balance, config
+    def __init__(self, robot: RobotModel, config: WalkingConfig = WalkingConfig()):
+        self.robot, self.config = robot, config
         self.knobs = WalkingKnobs()
         self.plan = FootstepPlan()
         self._swing_limiter = AccelerationLimiter(6, config.swing_foot.max_acceleration, config.swing_foot.max_jerk)
@@ -130,7 +163,7 @@ class WalkingController:
         self.stance_feet: dict[str, Footstep] = {}
         self.steps_taken = 0
         self.touchdowns: list[tuple[str, str, float]] = []  # (side, "early"|"on time"|"late"|"forced", time)
-        self.icp_des = None
+        self.icp_des: np.ndarray | None = None  # the last tick's plan (None: standing)
         self.icp_rate_des = np.zeros(2)
         self._transfer_start = (np.zeros(2), np.zeros(2))
         self.footprints: list[Footstep] = []
@@ -145,15 +178,19 @@ class WalkingController:
             feet[side] = Footstep(side=side, position=np.array([sole[0], sole[1], 0.0]), yaw_rad=yaw_of(foot.rotation))
         return feet
 
-    def start(self, steps: list[Footstep], terms: WholeBodyTerms, time_s: float) -> None:
-        """Walk a footstep plan, from standing or replacing the current plan while walking."""
+    def start(self, steps: list[Footstep], terms: WholeBodyTerms, time_s: float,
+              icp_xy: np.ndarray) -> PelvisHeightChange | None:
+        """Walk a footstep plan, from standing (the desired ICP at ``icp_xy``, standing balance's set point)
+        or replacing the current plan while walking. Returns the pelvis height change that a walk from
+        standing needs, else None."""
         self.plan.replace(steps)
         if self.state is WalkingState.STANDING and len(self.plan):
             self.stance_feet = self.feet_from_terms(terms)
             self.footprints = list(self.stance_feet.values())
-            self.balance.set_pelvis_height(self.balance.standing_pelvis_height - self.config.pelvis_lowering_m,
-                                           self.config.pelvis_height_change_s, time_s)
+            self.icp_des = np.array(icp_xy, dtype=float)
             self._begin_transfer(time_s)
+            return PelvisHeightChange(self.config.pelvis_lowering_m, self.config.pelvis_height_change_s)
+        return None
 
     def set_knobs(self, knobs: WalkingKnobs) -> None:
         if not isinstance(knobs, WalkingKnobs):
@@ -174,8 +211,6 @@ class WalkingController:
     def _begin_transfer(self, time_s: float) -> None:
         self.state = WalkingState.TRANSFER
         self.state_start_time = time_s
-        if self.icp_des is None:
-            self.icp_des = self.balance.com_setpoint_xy.copy()
         self._transfer_start = (self.icp_des.copy(), self.icp_rate_des.copy())
 
     def _begin_swing(self, terms: WholeBodyTerms, time_s: float) -> None:
@@ -201,15 +236,29 @@ class WalkingController:
         self.swing = None
         self._begin_transfer(time_s)
 
-    def update(self, terms: WholeBodyTerms, foot_load_n: np.ndarray, time_s: float) -> None:
-        """Advance the state machine (once per QP tick, before :meth:`tasks`)."""
+    def tick(self, inp: WalkingInput) -> WalkingOutput:
+        """One QP tick: advance the state machine, then plan the ICP and the swing foot."""
+        ended = self.update(inp.terms, inp.foot_load_n, inp.time_s, inp.omega0)
+        if ended is not None:
+            return WalkingOutput(False, (True, True), None, None, None, None, None,
+                                 PelvisHeightChange(0.0, self.config.pelvis_height_change_s), ended)
+        if not self.walking:
+            return WalkingOutput(False, (True, True), None, None, None, None, None, None, None)
+        self.icp_des, self.icp_rate_des = self.desired_icp(inp.time_s, inp.omega0)
+        return WalkingOutput(True, self.feet_in_contact, self.icp_des, self.icp_rate_des, self.knobs.icp_gains,
+                             self.heading_rotation(), self.swing_task(inp.terms, inp.time_s, inp.dt_s), None, None)
+
+    def update(self, terms: WholeBodyTerms, foot_load_n: np.ndarray, time_s: float,
+               omega0: float) -> np.ndarray | None:
+        """Advance the state machine (the first part of :meth:`tick`); returns where to stand when this tick
+        ended the walk, else None."""
         c = self.config
         if self.state is WalkingState.TRANSFER:
-            if time_s - self.state_start_time >= self._transfer_duration() - 1e-9:
+            if time_s - self.state_start_time >= self.knobs.transfer_duration_s - 1e-9:
                 if len(self.plan):
                     self._begin_swing(terms, time_s)
                 else:
-                    self._finish(terms, time_s)
+                    return self._finish()
         elif self.state is WalkingState.SWING:
             swing = self.swing
             remaining = self.knobs.swing_remaining_s
@@ -226,18 +275,15 @@ class WalkingController:
             elif time_s >= swing.planned_end_time + c.max_late_s:
                 self._touchdown("forced", time_s)
             else:
-                self._maybe_adjust_step(terms, time_s)
+                self._maybe_adjust_step(terms, time_s, omega0)
+        return None
 
-    def _finish(self, terms: WholeBodyTerms, time_s: float) -> None:
+    def _finish(self) -> np.ndarray:
+        """Stand again; returns where: the final transfer brought the ICP between the feet as placed."""
         self.state = WalkingState.STANDING
-        self.balance.set_pelvis_height(self.balance.standing_pelvis_height, self.config.pelvis_height_change_s, time_s)
-        # Stand where the final transfer brought the ICP: between the feet as placed.
-        self.balance.com_setpoint_xy = 0.5 * (self.stance_feet["l"].position[:2] + self.stance_feet["r"].position[:2])
         self.icp_des = None
         self.icp_rate_des = np.zeros(2)
-
-    def _transfer_duration(self) -> float:
-        return self.knobs.transfer_duration_s
+        return 0.5 * (self.stance_feet["l"].position[:2] + self.stance_feet["r"].position[:2])
 
     # ---- ICP plan ----------------------------------------------------------------------------------
     def _upcoming_stances(self) -> tuple[list[Footstep], dict[str, Footstep], bool]:
@@ -253,52 +299,27 @@ class WalkingController:
             feet[step.side] = step
         return stances, feet, len(upcoming) == len(self.plan)
 
-    def _recursion(self, first_segment_s: float, time_offset_stances: list[Footstep],
-                   final_icp: tuple[float, float], omega0: float) -> tuple[np.ndarray, np.ndarray]:
-        """Desired ICP and rate at the start of the first segment (backward recursion, in floats: 2-vectors
-        over a few steps, every QP tick)."""
-        t_ss, t_ds = self.knobs.swing_duration_s, self.knobs.transfer_duration_s
-        cmps = [_xy_of(s) for s in time_offset_stances]
-        durations = [first_segment_s] + [t_ds + t_ss] * (len(cmps) - 1)
-        x, y = final_icp
-        for (cx, cy), duration in zip(reversed(cmps), reversed(durations)):
-            decay = math.exp(-omega0 * duration)
-            x, y = cx + decay * (x - cx), cy + decay * (y - cy)
-        cx, cy = cmps[0]
-        return np.array([x, y]), np.array([omega0 * (x - cx), omega0 * (y - cy)])
-
     def desired_icp(self, time_s: float, omega0: float) -> tuple[np.ndarray, np.ndarray]:
+        """The desired ICP and its rate while walking (:func:`~atlas_env.controller.icp.plan_icp`)."""
         if self.state is WalkingState.STANDING:
-            return self.balance.com_setpoint_xy.copy(), np.zeros(2)
+            raise RuntimeError("desired_icp while standing: standing balance holds its own set point")
         stances, feet, plan_ends = self._upcoming_stances()
         (lx, ly), (rx, ry) = _xy_of(feet["l"]), _xy_of(feet["r"])
         final_mid = (0.5 * (lx + rx), 0.5 * (ly + ry))
-        t_ds = self.knobs.transfer_duration_s
+        cmps = [_xy_of(s) for s in stances]
+        final = final_mid if plan_ends or not cmps else cmps[-1]
         if self.state is WalkingState.SWING:
-            remaining = max(self.swing.planned_end_time - time_s, 0.0)
-            final = final_mid if plan_ends else _xy_of(stances[-1])
-            return self._recursion(remaining + 0.5 * t_ds, stances, final, omega0)
-        # TRANSFER: Hermite from the transfer's start to the recursion at the transfer's end.
-        elapsed = time_s - self.state_start_time
-        duration = self._transfer_duration()
-        if stances:
-            final = final_mid if plan_ends else _xy_of(stances[-1])
-            end_icp, end_rate = self._recursion(self.knobs.swing_duration_s + 0.5 * t_ds, stances, final, omega0)
-        else:  # the final transfer: come to rest between the feet
-            end_icp, end_rate = np.array(final_mid), np.zeros(2)
-        p0, v0 = self._transfer_start
-        return cubic_hermite(p0, v0, end_icp, end_rate, duration, elapsed)
-
-    def support_points(self, terms: WholeBodyTerms) -> np.ndarray:
-        return np.concatenate([terms.contact_points[s] for k, s in enumerate(SIDES) if self.feet_in_contact[k]])
+            phase = SwingPhase(max(self.swing.planned_end_time - time_s, 0.0))
+        else:
+            phase = TransferPhase(time_s - self.state_start_time, *self._transfer_start)
+        return plan_icp(cmps, final, omega0, self.knobs.swing_duration_s, self.knobs.transfer_duration_s, phase)
 
     # ---- push recovery --------------------------------------------------------------------------------
-    def _maybe_adjust_step(self, terms: WholeBodyTerms, time_s: float) -> None:
+    def _maybe_adjust_step(self, terms: WholeBodyTerms, time_s: float, omega0: float) -> None:
         """Shorten the swing and move the footstep when the ICP will land far from its plan."""
         c, swing = self.config, self.swing
         if swing.adjusted or self.icp_des is None:
             return
-        omega0 = self.balance.omega0
         icp = terms.com[:2] + terms.com_velocity[:2] / omega0
         remaining = max(swing.planned_end_time - time_s, 0.0)
         stance = self.stance_feet[other_side(swing.side)]

@@ -252,6 +252,7 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         truth = self.sim.truth()
         return {"reward_terms": terms, "fell": self._fell, "speed_command_mps": self.speed_mps,
                 "steps_taken": self.controller.walking.steps_taken,
+                "qp_failures": self.controller.diagnostics.qp_failures,
                 "true_pelvis_xy": truth.q[:2].copy(), "true_yaw_rad": yaw_of_quat_xyzw(truth.q[3:7]),
                 "estimated_pelvis_xy": self.controller.state.q[:2].copy(),
                 "effects": self.effects.enabled}

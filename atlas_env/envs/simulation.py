@@ -183,18 +183,6 @@ class AtlasSimulation:
         mujoco.mj_subtreeVel(self.model, d)
         return d.subtree_com[self._root_id].copy(), d.subtree_linvel[self._root_id].copy()
 
-    def sole_normal_forces(self) -> np.ndarray:
-        """(2,) total normal force of the floor on each sole (truth, for analysis)."""
-        forces = np.zeros(2)
-        wrench = np.zeros(6)
-        for i in range(self.data.ncon):
-            con = self.data.contact[i]
-            for k, geom in enumerate(self._sole_geoms):
-                if (con.geom1 == geom and con.geom2 == self._floor) or (con.geom2 == geom and con.geom1 == self._floor):
-                    mujoco.mj_contactForce(self.model, self.data, i, wrench)
-                    forces[k] += wrench[0]
-        return forces
-
     def robot_touches_floor_with_other_than_feet(self) -> bool:
         """A fall: some geom other than the soles touches the floor."""
         pairs = self.data.contact.geom  # (ncon, 2)

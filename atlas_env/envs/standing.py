@@ -18,7 +18,8 @@ from ..robot import RobotModel, load_robot_model
 from .effects import EffectsConfig, matching_sensor_processing, parse_effects
 from .simulation import AtlasSimulation, Push, Truth
 
-# The seed's three whole-body tasks, as goals for a robot standing at the origin in the nominal posture.
+# The three whole-body tasks (chest rotation, scratch head, reach the torus), as goals for a robot standing
+# at the origin in the nominal posture.
 # Hand orientations are those of an IK solution (position goal, joints 0.05 rad inside their ranges), so each
 # goal is reachable within the joint limits.
 WHOLE_BODY_TASKS = ("chest", "scratch-head", "reach-torus")
@@ -87,11 +88,13 @@ class StandResult:
     qp_rate_hz: float
     realtime_factor: float
     yaw_error_max_rad: float  # |estimated - true pelvis yaw|, largest over the run
+    qp_failures: int  # QP ticks whose QP failed (the previous solution was reused)
     log: RunLog
 
     def metrics(self) -> dict:
         keys = ("fell", "seconds", "effects", "com_xy_max_dev_m", "com_xy_final_dev_m", "task", "task_error_m",
-                "task_error_rad", "task_converged_s", "yaw_error_max_rad", "qp_rate_hz", "realtime_factor")
+                "task_error_rad", "task_converged_s", "yaw_error_max_rad", "qp_failures", "qp_rate_hz",
+                "realtime_factor")
         return {k: getattr(self, k) for k in keys}
 
 
@@ -166,7 +169,8 @@ def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Pu
         task_error_rad=float(log.task_error_rad[-1]) if goal is not None else None,
         task_converged_s=converged, qp_rate_hz=qp_rate_hz,
         realtime_factor=float(len(log.time_s) and (k + 1) * sim.dt / wall),
-        yaw_error_max_rad=float(np.abs(wrapped(log.yaw_est - log.yaw)).max()), log=log,
+        yaw_error_max_rad=float(np.abs(wrapped(log.yaw_est - log.yaw)).max()),
+        qp_failures=controller.diagnostics.qp_failures, log=log,
     )
 
 

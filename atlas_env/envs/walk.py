@@ -33,6 +33,7 @@ class WalkResult:
     qp_rate_hz: float
     estimator_drift_horizontal_m_per_step: float  # growth of |estimated - true pelvis| over the walk, per step
     estimator_drift_vertical_m_per_step: float
+    qp_failures: int  # QP ticks whose QP failed (the previous solution was reused)
     log: RunLog
     footprints: list
 
@@ -40,7 +41,7 @@ class WalkResult:
         keys = ("fell", "seconds", "effects", "steps_planned", "steps_taken", "distance_m", "icp_error_rms_m",
                 "realtime_factor", "ended_standing", "final_foot_error_m", "final_yaw_rad", "touchdowns",
                 "step_adjustments", "estimator_drift_horizontal_m_per_step", "estimator_drift_vertical_m_per_step",
-                "qp_rate_hz")
+                "qp_failures", "qp_rate_hz")
         return {k: getattr(self, k) for k in keys}
 
 
@@ -134,7 +135,8 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
         realtime_factor=float(sim_time / wall), ended_standing=(not fell and finished_at is not None),
         final_foot_error_m=float(foot_err), final_yaw_rad=yaw_of_quat_xyzw(truth.q[3:7]),
         touchdowns=kinds, step_adjustments=len(w.step_adjustments), qp_rate_hz=qp_rate_hz,
-        estimator_drift_horizontal_m_per_step=drift_h, estimator_drift_vertical_m_per_step=drift_v, log=log,
+        estimator_drift_horizontal_m_per_step=drift_h, estimator_drift_vertical_m_per_step=drift_v,
+        qp_failures=controller.diagnostics.qp_failures, log=log,
         footprints=[f.to_dict() for f in w.footprints],
     )
 

@@ -1,0 +1,103 @@
+"""One whole-body step of the controller with plain arrays in and out: the momentum QP and inverse dynamics.
+
+:meth:`WholeBodyQP.solve` takes the stacked motion tasks and the kinematics of one QP tick and returns the
+accelerations, contact forces and joint torques that realize them:
+
+1. joint-limit acceleration bounds from (q, v) (:func:`~atlas_env.controller.qp.joint_limit_acceleration_bounds`);
+2. the friction-pyramid contact wrench matrix Q about the CoM for the 8 sole corners (4 per foot, l then r);
+   corners of a foot not in contact get ``rho = 0``;
+3. the momentum QP (:class:`~atlas_env.controller.qp.MomentumQP`, proxsuite dense, warm-started, with the
+   previous rho as its rate regularisation: both kept inside);
+4. inverse dynamics ``tau = RNEA(q, v, vdot) - sum_feet J_foot^T w_foot + damping v`` with each foot's
+   wrench of its four point forces about the foot origin.
+
+This is the seam a compiled core implements: nothing here reads the controller's objects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..robot import SIDES, RobotModel
+from .contacts import BASIS_PER_POINT, contact_wrench_matrix, friction_pyramid_basis, point_forces
+from .dynamics import gravity_wrench, inverse_dynamics, wrench_about
+from .qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
+
+POINTS_PER_FOOT = 4
+N_CONTACT_POINTS = len(SIDES) * POINTS_PER_FOOT
+N_RHO = N_CONTACT_POINTS * BASIS_PER_POINT
+
+
+@dataclass(frozen=True)
+class WholeBodySolution:
+    vdot: np.ndarray  # (nv,) generalized acceleration
+    rho: np.ndarray  # (32,) friction-pyramid basis magnitudes, >= 0
+    contact_forces: np.ndarray  # (8, 3) world forces at the sole corners (l's four, then r's)
+    joint_torque: np.ndarray  # (nv - 6,) inverse dynamics' joint torques (before clipping to the limits)
+    base_residual: np.ndarray  # (6,) floating-base rows of the inverse dynamics (~0 when consistent)
+    solved: bool  # False: the QP failed and the previous vdot and rho were reused
+    status: str  # the solver's status name, or why the QP was not solved
+    iterations: int
+    newton_euler_residual: float  # |A vdot - Q rho - (W_g - Adot v)|
+
+
+class WholeBodyQP:
+    """Formulated tasks and kinematics in, vdot, contact forces and joint torques out (module docstring).
+
+    Keeps the QP's warm start and the previous rho (its rate regularisation) between calls; :meth:`reset`
+    forgets both.
+    """
+
+    def __init__(self, robot: RobotModel, settings: QPSettings, friction_coefficient: float):
+        self.robot, self.settings = robot, settings
+        self.nv = robot.nv
+        self._data = robot.model.createData()
+        self._basis = friction_pyramid_basis(friction_coefficient)
+        self._gravity = gravity_wrench(robot.total_mass)
+        self.qp = MomentumQP(robot.nv, N_RHO, settings)
+        # QP mask of the basis vectors that may push, for each (left, right) contact combination
+        self._active_masks = {c: _read_only(np.repeat(np.repeat(np.array(c), POINTS_PER_FOOT), BASIS_PER_POINT))
+                              for c in ((True, True), (True, False), (False, True), (False, False))}
+
+    @property
+    def basis(self) -> np.ndarray:
+        """(4, 3) world friction-pyramid basis shared by every contact point (flat ground)."""
+        return self._basis
+
+    def reset(self) -> None:
+        self.qp.reset()
+
+    def active_mask(self, in_contact: tuple[bool, bool]) -> np.ndarray:
+        """(32,) bool: the basis vectors that may push for feet ``in_contact`` (l, r)."""
+        return self._active_masks[in_contact]
+
+    def solve(self, q: np.ndarray, v: np.ndarray, task_jacobian: np.ndarray, task_target: np.ndarray,
+              task_weight: np.ndarray, centroidal_map: np.ndarray, centroidal_drift: np.ndarray,
+              contact_points: np.ndarray, com: np.ndarray, in_contact: tuple[bool, bool],
+              foot_jacobians, foot_positions: np.ndarray) -> WholeBodySolution:
+        """One QP tick. Preconditions (not checked: this runs every QP tick on the controller's own arrays):
+        finite float arrays of the shapes q (nv + 1,), v (nv,), task_jacobian (k, nv), task_target (k,),
+        task_weight (k,) >= 0, centroidal_map (6, nv), centroidal_drift (6,), contact_points (8, 3) world
+        (l's four sole corners, then r's), com (3,), in_contact a pair of bools (l, r), foot_jacobians
+        (2, 6, nv) world-aligned [linear; angular] (an array or a pair of (6, nv) arrays), foot_positions
+        (2, 3) world. A non-finite input is not an error: the QP reports it as not solved."""
+        bounds = joint_limit_acceleration_bounds(q[7:], v[6:], self.robot.position_lower,
+                                                 self.robot.position_upper, self.settings)
+        wrench = contact_wrench_matrix(contact_points, com, self._basis)
+        sol = self.qp.solve(task_jacobian, task_target, task_weight, centroidal_map, centroidal_drift,
+                            self._gravity, wrench, self._active_masks[in_contact], bounds)
+        forces = point_forces(sol.rho, self._basis)
+        # J^T f through each foot's (6, nv) Jacobian and the wrench of its four point forces
+        per_point, points = forces.tolist(), contact_points.tolist()  # plain floats: 3-vectors
+        wrenches = [wrench_about(foot_positions[k].tolist(), points[4 * k:4 * k + 4], per_point[4 * k:4 * k + 4])
+                    for k in range(len(SIDES))]
+        tau, base = inverse_dynamics(self.robot, self._data, q, v, sol.vdot, foot_jacobians, wrenches)
+        return WholeBodySolution(sol.vdot, sol.rho, forces, tau, base, sol.solved, sol.status, sol.iterations,
+                                 sol.newton_euler_residual)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
