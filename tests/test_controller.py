@@ -246,12 +246,12 @@ def test_qp_failures_are_counted_then_stop_the_controller(robot):
     assert failure.value.time_s == pytest.approx(sim.readings().time_s)
 
 
-def test_a_solved_qp_resets_the_consecutive_count(robot, standing_tick):
+def test_a_solved_qp_resets_the_consecutive_count(robot):
     ctrl, sim = _failing_controller(robot, limit=5)
     ctrl.tick(sim.readings())
     assert ctrl.diagnostics.qp_consecutive_failures == 1
-    ctrl.whole_body.qp.settings = QPSettings()  # the next solve may iterate again
-    ctrl.whole_body.qp._qp.settings.max_iter = QPSettings().max_iter
+    # a QP that may iterate again: the next tick solves
+    ctrl.whole_body = WholeBodyQP(robot, QPSettings(), ctrl.config.balance.friction_coefficient)
     ctrl.tick(sim.readings())
     d = ctrl.diagnostics
     assert d.qp_solved and d.qp_failures == 1 and d.qp_consecutive_failures == 0

@@ -192,6 +192,12 @@ def test_desired_icp_is_continuous_through_the_phases(walker):
         previous = icp
         t += 0.004
     assert max(jumps) < 0.01  # m per 4 ms tick: no jumps at transfer, swing or touchdown
+    # the tick that ends the walk asks balance to stand between the feet as placed, at standing height
+    assert not out.walking and out.icp_des_xy is None and out.swing_task is None
+    feet = w.stance_feet
+    np.testing.assert_allclose(out.stand_at_xy, 0.5 * (feet["l"].position[:2] + feet["r"].position[:2]))
+    assert out.pelvis_height_change.lowering_m == 0.0
+    assert w.steps_taken == 2 and w.state is WalkingState.STANDING
 
 
 def test_cli_walk_footsteps_file_and_errors(tmp_path, capsys):
