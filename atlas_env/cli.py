@@ -20,6 +20,16 @@ def _write_json(path: str | None, payload: dict) -> None:
         Path(path).write_text(json.dumps(payload, indent=2) + "\n")
 
 
+def _controller_config(args: argparse.Namespace):
+    """The run's controller configuration and QP rate: ``--qp-rate-hz`` overrides the file's."""
+    from .envs.standing import controller_config
+
+    config = controller_config(args.controller_config)
+    if args.qp_rate_hz is None:
+        args.qp_rate_hz = config.qp_rate_hz
+    return config
+
+
 def _print_metrics(metrics: dict) -> None:
     width = max(len(k) for k in metrics)
     for k, v in metrics.items():
@@ -40,9 +50,10 @@ def cmd_stand(args: argparse.Namespace) -> int:
         from .envs.video import VideoRecorder
 
         recorder = VideoRecorder(args.video)
+    config = _controller_config(args)
     result = run_standing(seconds=args.seconds, task=args.task, pushes=pushes, qp_rate_hz=args.qp_rate_hz,
                           frame_callback=recorder, progress=None if args.quiet else _progress("stand"),
-                          effects=args.effects, seed=args.seed)
+                          effects=args.effects, seed=args.seed, config=config)
     if not args.quiet:
         print(file=sys.stderr)
     metrics = result.metrics()
@@ -69,10 +80,11 @@ def cmd_walk(args: argparse.Namespace) -> int:
         from .envs.video import VideoRecorder
 
         recorder = VideoRecorder(args.video)
+    config = _controller_config(args)
     result = run_walking(speed_mps=args.speed, lateral_mps=args.lateral, yaw_rate_radps=args.yaw_rate,
                          steps=args.steps, footsteps_file=args.footsteps, pushes=pushes, qp_rate_hz=args.qp_rate_hz,
                          frame_callback=recorder, progress=None if args.quiet else _progress("walk"),
-                         effects=args.effects, seed=args.seed)
+                         effects=args.effects, seed=args.seed, config=config)
     if not args.quiet:
         print(file=sys.stderr)
     metrics = result.metrics()
@@ -190,7 +202,11 @@ def _add_run_options(parser: argparse.ArgumentParser, push_at_s: float, plot_hel
     parser.add_argument("--push", action="append", metavar="FX,FY,DURATION_S",
                         help="a force on the pelvis (N, N, s); repeatable")
     parser.add_argument("--push-at", type=float, default=push_at_s, metavar="SECONDS", help="when pushes start")
-    parser.add_argument("--qp-rate-hz", type=float, default=250.0)
+    parser.add_argument("--qp-rate-hz", type=float, default=None,
+                        help="QP rate (default: the controller config's, 250 Hz unless a file says otherwise)")
+    parser.add_argument("--controller-config", metavar="FILE",
+                        help="YAML controller configuration (ControllerConfig.to_yaml's form; keys left out keep "
+                             "their defaults)")
     parser.add_argument("--json", metavar="PATH")
     parser.add_argument("--plot", metavar="PATH", help=plot_help)
     parser.add_argument("--video", metavar="PATH", help="offscreen MP4 (set MUJOCO_GL=egl without a screen)")

@@ -22,6 +22,7 @@ from .icp import IcpFeedback, IcpFeedbackGains, SupportPolygon, _icp, _momentum_
 from .tasks import (AccelerationLimiter, MotionTask, PDGains, ScalarAccelerationLimiter, constant_weights, joint_task,
                     momentum_rate_task, pd_acceleration, selection_matrix, spatial_task)
 from .trajectories import MinimumJerk, MinimumJerkRotation, _profile, cross3, rot_z, rotation_error
+from .config_io import ConfigIO
 
 # Rows of the [linear; angular] frame tasks that balance controls (slices: views, no copies).
 PELVIS_ROWS = slice(2, 6)  # height and orientation
@@ -39,7 +40,7 @@ POINT_FRAMES = tuple(SHOULDER_FRAMES.values())  # frames the controller needs th
 
 
 @dataclass(frozen=True)
-class BalanceConfig:
+class BalanceConfig(ConfigIO):
     """Gains and QP weights of standing balance (weights follow the reference's proportions)."""
 
     friction_coefficient: float = 0.7  # the controller's mu, below the simulated floor's 1.0

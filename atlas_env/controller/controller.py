@@ -28,10 +28,11 @@ from .joint_servo import JointServo, JointServoGains
 from .sensor_processing import SensorProcessingConfig, SensorProcessor
 from .qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
 from .walking import WalkingConfig, WalkingController, WalkingKnobs
+from .config_io import ConfigIO
 
 
 @dataclass(frozen=True)
-class ControllerConfig:
+class ControllerConfig(ConfigIO):
     """Rates and the configuration of every layer. Rates are configuration, not constants."""
 
     qp_rate_hz: float = 250.0

@@ -21,7 +21,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -31,12 +31,13 @@ from .interfaces import EstimatedState, SensorReadings
 from .footsteps import wrap_angle
 from .sensor_processing import low_pass_alpha
 from .trajectories import yaw_of
+from .config_io import ConfigIO
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 @dataclass(frozen=True)
-class EstimatorConfig:
+class EstimatorConfig(ConfigIO):
     velocity_break_frequency_hz: float = 0.4261  # the reference's values
     position_break_frequency_hz: float = 11.79
     trust_load_fraction: float = 0.3
@@ -50,6 +51,13 @@ class EstimatorConfig:
     # While walking, the accelerometer bias is learned from the kinematic velocity: the fused velocity
     # lags a biased accelerometer by b / (2 pi f_v), and integrating (v_kin - v) into the bias removes it.
     accelerometer_bias_gain_per_s2: float = 0.5
+
+    def for_perfect_imu(self) -> "EstimatorConfig":
+        """This configuration for a perfect IMU: it has no drift or bias to learn, and dead reckoning on it is
+        exact (the leg kinematics would only add the soft contact's sinking and creep), so the filters hold
+        the integrated IMU alone and the estimate equals the truth."""
+        return replace(self, yaw_drift_compensation=False, bias_learning=False,
+                       velocity_break_frequency_hz=0.0, position_break_frequency_hz=0.0)
 
 
 Vec3 = tuple[float, float, float]

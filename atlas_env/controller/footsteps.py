@@ -28,6 +28,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 from .trajectories import rot_z
 from .validation import finite_float
+from .config_io import ConfigIO
 
 __all__ = [
     "Footstep",
@@ -121,7 +122,7 @@ class Footstep:
 
 
 @dataclass(frozen=True)
-class FootstepLimits:
+class FootstepLimits(ConfigIO):
     """Step limits and timing (DESIGN.md's reference numbers for the simulated Atlas).
 
     All lengths are between sole centres, measured in the frame of the stance foot (x forward,

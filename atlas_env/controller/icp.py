@@ -40,6 +40,7 @@ from typing import NamedTuple
 
 import numpy as np
 from .validation import finite_float, frozen_copy
+from .config_io import ConfigIO
 
 __all__ = [
     "omega0_from_height",
@@ -419,7 +420,7 @@ def _project(point: np.ndarray, polygon: SupportPolygon, margin: float) -> tuple
 
 
 @dataclass(frozen=True)
-class IcpFeedbackGains:
+class IcpFeedbackGains(ConfigIO):
     """ICP feedback gains, in SI time units (the residual policy's knobs).
 
     DESIGN.md quotes the reference's dimensionless gains ``K = Kp / omega0`` (parallel 2.5,

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..robot import JOINT_NAMES
+from .config_io import ConfigIO
 
 
 class ServoMode(enum.Enum):
@@ -36,7 +37,7 @@ class ServoMode(enum.Enum):
 
 
 @dataclass(frozen=True)
-class GroupGains:
+class GroupGains(ConfigIO):
     k_ff_qd: float = 0.0  # N m s/rad, viscous feed-forward (the QP's inverse dynamics already has the damping)
     k_tau_p: float = 0.0
     k_tau_i: float = 0.0  # 1/s
@@ -47,7 +48,7 @@ class GroupGains:
 
 
 @dataclass(frozen=True)
-class JointServoGains:
+class JointServoGains(ConfigIO):
     """Gains per joint group; light links get low gains so the explicit 1 kHz loop stays stable."""
 
     legs_back: GroupGains = GroupGains(k_tau_p=0.3, k_qd=40.0)

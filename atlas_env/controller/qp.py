@@ -28,10 +28,11 @@ import numpy as np
 import proxsuite
 
 from .tasks import MotionTask
+from .config_io import ConfigIO
 
 
 @dataclass(frozen=True)
-class QPSettings:
+class QPSettings(ConfigIO):
     vdot_weight: float = 0.005
     rho_weight: float = 1e-5
     rho_rate_weight: float = 1e-4

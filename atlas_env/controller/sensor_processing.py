@@ -20,6 +20,7 @@ import numpy as np
 
 from ..robot import JOINT_NAMES
 from .interfaces import SensorReadings
+from .config_io import ConfigIO
 
 JOINT_GROUPS = ("legs_back", "arms", "wrists_neck")
 
@@ -34,7 +35,7 @@ def joint_group(name: str) -> str:
 
 
 @dataclass(frozen=True)
-class JointGroupValues:
+class JointGroupValues(ConfigIO):
     """One value per joint group, expanded to the 30 joints in :data:`JOINT_NAMES` order by :meth:`per_joint`."""
 
     legs_back: float
@@ -132,7 +133,7 @@ class BacklashFilter:
 
 
 @dataclass(frozen=True)
-class SensorProcessingConfig:
+class SensorProcessingConfig(ConfigIO):
     """What the controller does to the raw readings. ``None`` switches a stage off.
 
     Defaults: elasticity compensated with the simulated default stiffness; joint velocity through the

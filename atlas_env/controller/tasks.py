@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from .config_io import ConfigIO
+
 
 @dataclass(frozen=True)
 class MotionTask:
@@ -31,7 +33,7 @@ class MotionTask:
 
 
 @dataclass(frozen=True)
-class PDGains:
+class PDGains(ConfigIO):
     """PD gains with an acceleration and jerk limit (inf: none)."""
 
     kp: float

@@ -36,6 +36,7 @@ from .footsteps import Footstep, FootstepLimits, FootstepPlan, other_side
 from .icp import IcpFeedbackGains, cubic_hermite
 from .tasks import AccelerationLimiter, MotionTask, PDGains, constant_weights, pd_acceleration, spatial_task
 from .trajectories import SwingTrajectory, plan_swing, replan_swing, rot_z, rotation_error, yaw_of
+from .config_io import ConfigIO
 
 
 class WalkingState(enum.Enum):
@@ -45,7 +46,7 @@ class WalkingState(enum.Enum):
 
 
 @dataclass(frozen=True)
-class WalkingKnobs:
+class WalkingKnobs(ConfigIO):
     """What the residual policy turns: the ICP feedback gains and the step timing.
 
     ``swing_remaining_s`` (optional, one-shot) re-times the rest of the current swing once, within
@@ -70,7 +71,7 @@ class WalkingKnobs:
 
 
 @dataclass(frozen=True)
-class WalkingConfig:
+class WalkingConfig(ConfigIO):
     swing_height_m: float = 0.10
     touchdown_velocity_mps: float = -0.3
     pelvis_lowering_m: float = 0.11  # walk lower than standing: 0.5 m steps need bent knees (0.08 fell at 0.6 m/s)

@@ -40,6 +40,9 @@ Keyword arguments:
 * ``policy_rate_hz`` (float, default 25) and ``qp_rate_hz`` (float, default 250).
 * ``reward`` (:class:`RewardScales`), ``residual_scales`` (:class:`ResidualScales`).
 * ``render_mode`` (None or "rgb_array").
+* ``controller_config`` (``ControllerConfig``, dict or YAML path, default None: the defaults): the base
+  controller, e.g. a tuned one shipped beside a policy. Sensor processing and estimator are still matched
+  to the effects, and the rates to the simulation and ``qp_rate_hz``.
 """
 
 from __future__ import annotations
@@ -51,12 +54,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import EzPickle
 
-from ..controller.controller import ControllerConfig
 from ..controller.walking import WalkingKnobs, WalkingState
 from ..robot import load_robot_model
 from .effects import (ActuatorEffect, EffectsConfig, EncoderEffect, FootSlipEffect, ImuEffect, JointFrictionEffect,
                       ModelErrorEffect, PushEffect, parse_effects)
-from .standing import make_run, yaw_of_quat_xyzw
+from .standing import ControllerConfigSource, make_run, yaw_of_quat_xyzw
+from .standing import controller_config as controller_config_from  # the kwarg's name is the user's
 from .walk import plan_from_command
 
 OBSERVATION_SIZE = 27
@@ -96,9 +99,10 @@ class AtlasWalkEnv(gym.Env, EzPickle):
     def __init__(self, speed_mps: float | tuple[float, float] = (0.2, 0.5), randomize: bool = True,
                  effects: str = "none", residual: bool = True, episode_s: float = 10.0,
                  policy_rate_hz: float = 25.0, qp_rate_hz: float = 250.0, reward: RewardScales = RewardScales(),
-                 residual_scales: ResidualScales = ResidualScales(), render_mode: str | None = None):
+                 residual_scales: ResidualScales = ResidualScales(), render_mode: str | None = None,
+                 controller_config: ControllerConfigSource = None):
         EzPickle.__init__(self, speed_mps, randomize, effects, residual, episode_s, policy_rate_hz, qp_rate_hz,
-                          reward, residual_scales, render_mode)
+                          reward, residual_scales, render_mode, controller_config)
         low, high = (speed_mps, speed_mps) if np.isscalar(speed_mps) else tuple(speed_mps)
         if not (np.isfinite([low, high]).all() and -0.3 <= low <= high <= 0.6):
             raise ValueError(f"speed_mps must be in [-0.3, 0.6] m/s (or a range within it), got {speed_mps}")
@@ -115,6 +119,8 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         self.policy_ticks = int(round(ticks))
         self.qp_rate_hz, self.reward_scales, self.residual_scales = qp_rate_hz, reward, residual_scales
         self.render_mode = render_mode
+        # The base controller (a dict or a YAML path: a tuned controller shipped beside a policy); read once.
+        self.controller_config = controller_config_from(controller_config)
         self.robot = load_robot_model()
         # float32: what SB3 consumes.
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBSERVATION_SIZE,), dtype=np.float32)
@@ -130,7 +136,7 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         episode_seed = int(rng.integers(2**31 - 1))
         self.speed_mps = float(rng.uniform(*self.speed_range))
         _, self.sim, self.controller = make_run(self.effects, episode_seed, self.qp_rate_hz, self.robot,
-                                                ControllerConfig(), episode_length_s=self.episode_s)
+                                                self.controller_config, episode_length_s=self.episode_s)
         feet = self.controller.walking.feet_from_terms(self.controller.terms)
         steps = int(math.ceil(self.episode_s / (self._nominal.swing_duration_s + self._nominal.transfer_duration_s))) + 4
         self.controller.walk(plan_from_command(self.speed_mps, 0.0, 0.0, steps, feet["l"].position, feet["r"].position))

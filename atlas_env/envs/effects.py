@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from ..controller.estimation import EstimatorConfig
 from ..controller.interfaces import SensorReadings
 from ..controller.sensor_processing import (
     DEFAULT_JOINT_STIFFNESS_NM_PER_RAD, JointGroupValues, SensorProcessingConfig,
@@ -291,6 +292,13 @@ def matching_sensor_processing(config: EffectsConfig,
     if config.imu is None:
         out = replace(out, gyro_break_frequency_hz=None, accelerometer_break_frequency_hz=None)
     return out
+
+
+def matching_estimator(config: EffectsConfig, base: EstimatorConfig = EstimatorConfig()) -> EstimatorConfig:
+    """The controller's estimator for a robot with these effects: ``base``, or with a perfect IMU (no IMU
+    effect) :meth:`EstimatorConfig.for_perfect_imu`. Configuration chosen by the caller, as for
+    :func:`matching_sensor_processing`."""
+    return base.for_perfect_imu() if config.imu is None else base
 
 
 # ---------------------------------------------------------------------------------------------------

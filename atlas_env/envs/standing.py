@@ -7,6 +7,8 @@ Used by ``atlas-env stand``, the tests and the benchmarks. Ground truth is used 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Union
 
 import numpy as np
 import pinocchio as pin
@@ -15,7 +17,7 @@ from ..controller.balance import CONTROLLED_FRAMES, POINT_FRAMES, ChestRotationG
 from ..controller.dynamics import compute_terms
 from ..controller.controller import AtlasController, ControllerConfig
 from ..robot import RobotModel, load_robot_model
-from .effects import EffectsConfig, matching_sensor_processing, parse_effects
+from .effects import EffectsConfig, matching_estimator, matching_sensor_processing, parse_effects
 from .simulation import AtlasSimulation, Push, Truth
 
 # The seed's three whole-body tasks, as goals for a robot standing at the origin in the nominal posture.
@@ -110,7 +112,7 @@ def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Pu
                  qp_rate_hz: float = 250.0, robot: RobotModel | None = None,
                  frame_callback=None, frame_rate_hz: float = 30.0, progress=None,
                  effects: EffectsConfig | str | None = None, seed: int = 0,
-                 config: ControllerConfig | None = None) -> StandResult:
+                 config: ControllerConfigSource = None) -> StandResult:
     """Stand for ``seconds``; optionally run a whole-body task (started at t = 0.5 s) and pushes."""
     import time
 
@@ -198,26 +200,40 @@ def wrapped(angle: np.ndarray) -> np.ndarray:
 
 
 def make_run(effects: "EffectsConfig | str | None", seed: int, qp_rate_hz: float, robot: RobotModel | None,
-             config: ControllerConfig | None = None, episode_length_s: float | None = None):
-    """A simulation with ``effects`` and a controller configured for that robot, both reset."""
+             config: ControllerConfigSource = None, episode_length_s: float | None = None):
+    """A simulation with ``effects`` and a controller configured for that robot, both reset.
+
+    ``config`` is the base controller configuration (see :func:`controller_config`); the sensor processing and
+    the estimator are then matched to the effects, and the rates to the simulation and ``qp_rate_hz``."""
     if isinstance(effects, str):
         effects = parse_effects(effects)
     effects = effects or EffectsConfig()
     robot = robot or load_robot_model()
     sim = AtlasSimulation(effects=effects)
-    base = config or ControllerConfig()
-    processing = matching_sensor_processing(effects)
-    estimator = base.estimator
-    if effects.imu is None:
-        # A perfect IMU has no drift or bias to learn, and dead reckoning on it is exact (the leg kinematics
-        # would only add the soft contact's sinking and creep): the estimate then equals the truth.
-        estimator = replace(estimator, yaw_drift_compensation=False, bias_learning=False,
-                            velocity_break_frequency_hz=0.0, position_break_frequency_hz=0.0)
+    base = controller_config(config)
     controller = AtlasController(robot, replace(base, qp_rate_hz=qp_rate_hz, physics_dt_s=sim.dt,
-                                                sensor_processing=processing, estimator=estimator))
+                                                sensor_processing=matching_sensor_processing(effects),
+                                                estimator=matching_estimator(effects, base.estimator)))
     sim.reset(robot.q_nominal, rng=np.random.default_rng(seed), episode_length_s=episode_length_s)
     controller.reset(sim.readings(), base_xy=robot.q_nominal[:2])
     return robot, sim, controller
+
+
+ControllerConfigSource = Union[ControllerConfig, dict, str, Path, None]
+
+
+def controller_config(source: ControllerConfigSource) -> ControllerConfig:
+    """A controller configuration from a :class:`ControllerConfig`, a dict (``ControllerConfig.to_dict()``'s
+    form; missing keys keep their defaults), a YAML file's path, or ``None`` (the defaults)."""
+    if source is None:
+        return ControllerConfig()
+    if isinstance(source, ControllerConfig):
+        return source
+    if isinstance(source, dict):
+        return ControllerConfig.from_dict(source)
+    if isinstance(source, (str, Path)):
+        return ControllerConfig.from_yaml(source)
+    raise TypeError(f"controller config must be a ControllerConfig, a dict or a YAML path, got {type(source).__name__}")
 
 
 def _task_error(controller: AtlasController, goal, truth, truth_data) -> tuple[float, float]:

@@ -7,12 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..controller.controller import ControllerConfig
 from ..controller.footsteps import Footstep, FootstepLimits, footsteps_from_velocity, load_footsteps_file
 from ..robot import SIDES, RobotModel
 from .simulation import Push
 from .effects import EffectsConfig, PushSchedule
-from .standing import RunLog, make_run, record_tick, yaw_of_quat_xyzw
+from .standing import ControllerConfigSource, RunLog, make_run, record_tick, yaw_of_quat_xyzw
 
 
 @dataclass(frozen=True)
@@ -55,7 +54,7 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
                 footsteps_file: str | None = None, footsteps: list[Footstep] | None = None,
                 pushes: tuple[Push, ...] = (), qp_rate_hz: float = 250.0, robot: RobotModel | None = None,
                 settle_s: float = 0.5, after_s: float = 1.5, frame_callback=None, frame_rate_hz: float = 30.0,
-                progress=None, config: ControllerConfig | None = None,
+                progress=None, config: ControllerConfigSource = None,
                 effects: EffectsConfig | str | None = None, seed: int = 0) -> WalkResult:
     """Stand ``settle_s``, walk the plan, then stand ``after_s`` more."""
     robot, sim, controller = make_run(effects, seed, qp_rate_hz, robot, config)
