@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .constants import FALL_COM_HEIGHT_M, PHYSICS_DT_S
+
 STAGES = ("estimator", "kinematics", "tasks", "qp_assembly", "qp_solve", "inverse_dynamics", "total")
 
 
@@ -120,7 +122,8 @@ def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.
     robot, sim, controller = make_run(None, 0, qp_rate_hz, None)
     feet = controller.walking.feet_from_terms(controller.terms)
     controller.walk(plan_from_command(speed_mps, 0.0, 0.0, steps, feet["l"].position, feet["r"].position))
-    n = int(round((steps + 1) * 0.85 / sim.dt))
+    knobs = controller.walking.knobs
+    n = int(round((steps + 1) * (knobs.swing_duration_s + knobs.transfer_duration_s) / sim.dt))
     step_s = readings_s = tick_s = qp_tick_s = solver_s = 0.0
     clock = time.perf_counter
     wall0 = clock()
@@ -141,7 +144,7 @@ def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.
             qp_tick_s += timings["total"] - timings["estimator"]
             solver_s += timings["qp_solve"]
     wall = clock() - wall0
-    fell = bool(sim.truth().com[2] < 0.6)
+    fell = bool(sim.truth().com[2] < FALL_COM_HEIGHT_M)
     simulated = n * sim.dt
     per_ms = 1e6 / n  # seconds summed over the run -> µs per physics step
     return RealtimeReport(qp_rate_hz, simulated, simulated / wall, simulated / step_s, fell,
@@ -178,7 +181,7 @@ def env_throughput_benchmark(env_steps: int = 250, seed: int = 0) -> EnvThroughp
             env.reset()
     wall = time.perf_counter() - t0
     env.close()
-    policy_dt_s = env.policy_ticks * 1e-3  # the env's physics runs at 1 kHz
+    policy_dt_s = env.policy_ticks * PHYSICS_DT_S
     return EnvThroughputReport(env_steps, env_steps / wall, env_steps * policy_dt_s / wall, policy_dt_s)
 
 
@@ -212,13 +215,14 @@ def walking_push_survived(direction_y: float, force_n: float, step_adjustment: b
     from dataclasses import replace
 
     from .controller.controller import ControllerConfig
-    from .controller.walking import WalkingConfig
+    from .controller.walking import WalkingConfig, WalkingKnobs
     from .envs.simulation import Push
     from .envs.walk import run_walking
 
     config = ControllerConfig(walking=replace(WalkingConfig(), step_adjust_threshold_m=(
         WalkingConfig().step_adjust_threshold_m if step_adjustment else np.inf)))
-    t_push = 0.5 + 0.25 + 4 * 0.85 + 0.3
+    knobs = WalkingKnobs()  # settle 0.5 s (run_walking's default), the first transfer, four steps, 0.3 s of swing
+    t_push = 0.5 + knobs.transfer_duration_s + 4 * (knobs.swing_duration_s + knobs.transfer_duration_s) + 0.3
     push = Push((0.0, direction_y * force_n, 0.0), t_push, 0.1)
     return not run_walking(speed_mps=0.4, steps=8, pushes=(push,), config=config).fell
 
@@ -285,4 +289,4 @@ def stiction_tracking(hybrid: bool, task: str = "chest", effects: str = "stictio
         sim.step(torque)
     errors = np.asarray(errors)
     return {"hybrid": hybrid, "task": task, "tracking_rms_rad": float(np.sqrt(np.mean(errors ** 2))),
-            "final_error_rad": float(np.abs(errors[-1]).max()), "fell": bool(sim.truth().com[2] < 0.6)}
+            "final_error_rad": float(np.abs(errors[-1]).max()), "fell": bool(sim.truth().com[2] < FALL_COM_HEIGHT_M)}

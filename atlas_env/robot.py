@@ -23,6 +23,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
+# The robot's names, re-exported: users of the model read them from here.
+from .constants import (ANKLE_FT_SITES, CHEST_FRAME, CONTACT_POINT_NAMES, FOOT_FRAMES, HAND_FRAMES,  # noqa: F401
+                        HEAD_FRAME, JOINT_NAMES, NUM_JOINTS, PELVIS_FRAME, SIDES, SOLE_FRAMES)
+
 if TYPE_CHECKING:  # pragma: no cover
     import mujoco
 
@@ -30,16 +34,6 @@ ASSETS_DIR = Path(__file__).resolve().parent / "assets"
 ATLAS_MJCF = ASSETS_DIR / "atlas.xml"
 SCENE_MJCF = ASSETS_DIR / "scene.xml"
 
-GRAVITY = 9.81
-
-JOINT_NAMES: tuple[str, ...] = (
-    "back_bkz", "back_bky", "back_bkx", "neck_ay",
-    "l_arm_shz", "l_arm_shx", "l_arm_ely", "l_arm_elx", "l_arm_uwy", "l_arm_mwx", "l_arm_lwy",
-    "r_arm_shz", "r_arm_shx", "r_arm_ely", "r_arm_elx", "r_arm_uwy", "r_arm_mwx", "r_arm_lwy",
-    "l_leg_hpz", "l_leg_hpx", "l_leg_hpy", "l_leg_kny", "l_leg_aky", "l_leg_akx",
-    "r_leg_hpz", "r_leg_hpx", "r_leg_hpy", "r_leg_kny", "r_leg_aky", "r_leg_akx",
-)
-NUM_JOINTS = len(JOINT_NAMES)
 NQ = 7 + NUM_JOINTS
 NV = 6 + NUM_JOINTS
 
@@ -59,16 +53,6 @@ NOMINAL_JOINTS: dict[str, float] = {
     "l_arm_ely": 1.0, "r_arm_ely": 1.0,
     "l_arm_elx": 0.5, "r_arm_elx": -0.5,
 }
-
-SIDES = ("l", "r")
-FOOT_FRAMES = {"l": "l_foot", "r": "r_foot"}
-SOLE_FRAMES = {"l": "l_sole", "r": "r_sole"}
-HAND_FRAMES = {"l": "l_palm", "r": "r_palm"}
-ANKLE_FT_SITES = {"l": "l_ankle_ft", "r": "r_ankle_ft"}
-CONTACT_POINT_NAMES = ("toe_out", "toe_in", "heel_in", "heel_out")
-PELVIS_FRAME = "pelvis"
-CHEST_FRAME = "utorso"
-HEAD_FRAME = "head"
 
 
 def _velocity_limit(name: str) -> float:

@@ -12,7 +12,8 @@ from atlas_env.controller.dynamics import compute_terms, gravity_wrench, inverse
 from atlas_env.controller.qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
 from atlas_env.controller.tasks import AccelerationLimiter, joint_task
 from atlas_env.envs.simulation import AtlasSimulation
-from atlas_env.robot import GRAVITY, SIDES
+from atlas_env.constants import GRAVITY_MPS2
+from atlas_env.robot import SIDES
 
 
 @pytest.mark.parametrize("mu", [0.3, 0.7, 1.2])
@@ -78,9 +79,9 @@ def test_qp_solution_is_newton_euler_consistent(robot, standing_tick):
     com = data.com[0]
     wrench = np.concatenate([forces.sum(0), np.cross(points - com, forces).sum(0)])
     total = wrench + gravity_wrench(robot.total_mass)
-    assert np.linalg.norm(hdot - total) < 1e-4 * robot.total_mass * GRAVITY
+    assert np.linalg.norm(hdot - total) < 1e-4 * robot.total_mass * GRAVITY_MPS2
     # Standing still: the feet carry the weight.
-    assert forces[:, 2].sum() == pytest.approx(robot.total_mass * GRAVITY, rel=0.02)
+    assert forces[:, 2].sum() == pytest.approx(robot.total_mass * GRAVITY_MPS2, rel=0.02)
 
 
 def test_qp_contact_forces_in_friction_cone_and_rho_nonnegative(standing_tick):
@@ -148,7 +149,7 @@ def test_qp_without_contact_gives_free_fall(robot, standing_tick):
     assert sol.solved
     assert np.allclose(sol.rho, 0.0)
     com_acc = (terms.centroidal_map @ sol.vdot + terms.centroidal_drift)[:3] / robot.total_mass
-    assert np.allclose(com_acc, [0, 0, -GRAVITY], atol=1e-4)
+    assert np.allclose(com_acc, [0, 0, -GRAVITY_MPS2], atol=1e-4)
 
 
 def test_qp_falls_back_safely_on_nan_input(robot, standing_tick):

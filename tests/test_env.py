@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import atlas_env  # noqa: F401  (registers AtlasWalk-v0)
-from atlas_env.envs.atlas_walk import ACTION_SIZE, OBSERVATION_SIZE, AtlasWalkEnv
+from atlas_env.controller.walking import WalkingKnobs
+from atlas_env.envs.atlas_walk import ACTION_SIZE, OBSERVATION_SIZE, AtlasWalkEnv, ResidualScales
 
 
 def test_env_checker_passes():
@@ -65,9 +66,11 @@ def test_residual_changes_the_knobs():
     env.reset(seed=0)
     env.step(np.array([1.0, -1.0, 0.5, 1.0, -1.0, 0.0]))
     knobs = env.controller.walking.knobs
-    assert knobs.icp_gains.kp_parallel == pytest.approx(7.5 * 1.5)
-    assert knobs.icp_gains.kp_perpendicular == pytest.approx(5.0 * 0.5)
-    assert knobs.swing_duration_s == pytest.approx(0.75) and knobs.transfer_duration_s == pytest.approx(0.15)
+    nominal, scales = WalkingKnobs(), ResidualScales()
+    assert knobs.icp_gains.kp_parallel == pytest.approx(nominal.icp_gains.kp_parallel * (1 + scales.kp_fraction))
+    assert knobs.icp_gains.kp_perpendicular == pytest.approx(nominal.icp_gains.kp_perpendicular * (1 - scales.kp_fraction))
+    assert knobs.swing_duration_s == pytest.approx(nominal.swing_duration_s + scales.swing_duration_s)
+    assert knobs.transfer_duration_s == pytest.approx(nominal.transfer_duration_s - scales.transfer_duration_s)
 
 
 def test_deterministic_under_a_seed():

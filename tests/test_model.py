@@ -16,6 +16,7 @@ import pinocchio as pin
 import pytest
 
 from atlas_env import robot
+from atlas_env.constants import GRAVITY_MPS2
 
 N_STATES = 20
 TOL = 1e-8
@@ -92,7 +93,7 @@ def _mj_forward(mjm, qpos, qvel) -> mujoco.MjData:
 
 def test_gravity_and_total_mass_agree(rm, mjm):
     assert _close(rm.model.gravity.linear, mjm.opt.gravity, 1e-12)
-    assert _close(mjm.opt.gravity, [0.0, 0.0, -robot.GRAVITY], 1e-12)
+    assert _close(mjm.opt.gravity, [0.0, 0.0, -GRAVITY_MPS2], 1e-12)
     pin_mass = sum(inertia.mass for inertia in rm.model.inertias)
     mj_mass = float(mjm.body_subtreemass[0])
     assert abs(pin_mass - mj_mass) <= TOL * mj_mass

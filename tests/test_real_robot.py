@@ -12,7 +12,7 @@ from atlas_env.controller.interfaces import SensorReadings
 from atlas_env.controller.joint_servo import JointServo, JointServoGains, ServoMode
 from atlas_env.envs.standing import make_run, run_standing, wrapped, yaw_of_quat_xyzw
 from atlas_env.envs.walk import run_walking
-from atlas_env.robot import GRAVITY
+from atlas_env.constants import GRAVITY_MPS2
 
 
 def test_with_every_effect_off_the_estimate_equals_the_truth():
@@ -44,9 +44,9 @@ def test_estimator_dead_reckons_with_the_imu_when_no_foot_is_trusted(robot):
     n = robot.model.nv - 6
     quat = np.array([1.0, 0.0, 0.0, 0.0])
     loaded = SensorReadings(0.0, robot.q_nominal[7:], np.zeros(n), np.zeros(n), quat, np.zeros(3),
-                            np.array([0.0, 0.0, GRAVITY]), np.array([[0, 0, 900.0]] * 2), np.zeros((2, 3)))
+                            np.array([0.0, 0.0, GRAVITY_MPS2]), np.array([[0, 0, 900.0]] * 2), np.zeros((2, 3)))
     est.reset(loaded)
-    acc = np.array([0.3, -0.2, GRAVITY + 0.5])  # specific force: 0.3, -0.2, 0.5 m/s^2 of acceleration
+    acc = np.array([0.3, -0.2, GRAVITY_MPS2 + 0.5])  # specific force: 0.3, -0.2, 0.5 m/s^2 of acceleration
     flying = SensorReadings(**{**vars(loaded), "imu_linear_acceleration": acc, "foot_force": np.zeros((2, 3))})
     v = np.zeros(3)
     for k in range(1, 11):

@@ -6,11 +6,12 @@ import pytest
 from atlas_env.controller.interfaces import SensorReadings
 from atlas_env.controller.sensor_processing import (
     DEFAULT_JOINT_STIFFNESS_NM_PER_RAD, BacklashFilter, JointGroupValues, LowPassFilter, SensorProcessingConfig,
-    SensorProcessor, elasticity_compensation, joint_group, low_pass_alpha,
+    SensorProcessor, elasticity_compensation, low_pass_alpha,
 )
+from atlas_env.constants import GRAVITY_MPS2, PHYSICS_DT_S, joint_group
 from atlas_env.robot import JOINT_NAMES, NUM_JOINTS
 
-DT = 0.001
+DT = PHYSICS_DT_S
 
 
 def make_readings(t: float = 0.0, seed: int = 0, qd=None) -> SensorReadings:
@@ -22,7 +23,7 @@ def make_readings(t: float = 0.0, seed: int = 0, qd=None) -> SensorReadings:
         joint_torque=rng.uniform(-200, 200, NUM_JOINTS),
         imu_orientation_wxyz=np.array([1.0, 0.0, 0.0, 0.0]),
         imu_angular_velocity=rng.uniform(-1, 1, 3),
-        imu_linear_acceleration=rng.uniform(-1, 1, 3) + np.array([0, 0, 9.81]),
+        imu_linear_acceleration=rng.uniform(-1, 1, 3) + np.array([0, 0, GRAVITY_MPS2]),
         foot_force=rng.uniform(0, 800, (2, 3)),
         foot_torque=rng.uniform(-20, 20, (2, 3)),
     )

@@ -14,7 +14,7 @@ from atlas_env.controller.walking import WalkingKnobs, WalkingState
 from atlas_env.envs.simulation import AtlasSimulation, Push
 from atlas_env.envs.walk import run_walking
 
-STEP_S = 0.85  # default swing 0.6 s + transfer 0.25 s
+STEP_S = WalkingKnobs().swing_duration_s + WalkingKnobs().transfer_duration_s
 SETTLE_S = 0.5
 
 
@@ -78,7 +78,7 @@ def test_explicit_footsteps_are_placed_within_2_cm():
 @pytest.mark.parametrize("fy", [150.0, -150.0], ids=["left", "right"])
 def test_survives_sideways_push_at_mid_swing(fy):
     # Swing k starts at settle + transfer + k * step; push in the middle of the 5th swing.
-    t_push = SETTLE_S + 0.25 + 4 * STEP_S + 0.3
+    t_push = SETTLE_S + WalkingKnobs().transfer_duration_s + 4 * STEP_S + 0.3
     r = run_walking(speed_mps=0.4, steps=10, pushes=(Push((0.0, fy, 0.0), t_push, 0.1),))
     assert not r.fell and r.ended_standing
 
@@ -90,7 +90,7 @@ def test_bigger_push_needs_the_step_adjustment():
     from atlas_env.controller.controller import ControllerConfig
     from atlas_env.controller.walking import WalkingConfig
 
-    t_push = SETTLE_S + 0.25 + 4 * STEP_S + 0.3
+    t_push = SETTLE_S + WalkingKnobs().transfer_duration_s + 4 * STEP_S + 0.3
     push = (Push((0.0, -500.0, 0.0), t_push, 0.1),)
     seed_like = ControllerConfig(walking=replace(WalkingConfig(), step_adjust_threshold_m=np.inf))
     assert run_walking(speed_mps=0.4, steps=8, pushes=push, config=seed_like).fell

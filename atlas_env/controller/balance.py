@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..robot import CHEST_FRAME, HAND_FRAMES, HEAD_FRAME, PELVIS_FRAME, SIDES, RobotModel
+from ..constants import GRAVITY_MPS2
+from ..robot import CHEST_FRAME, FOOT_FRAMES, HAND_FRAMES, HEAD_FRAME, PELVIS_FRAME, SIDES, RobotModel
 from .dynamics import WholeBodyTerms
 from .icp import IcpFeedback, IcpFeedbackGains, SupportPolygon, _icp, _momentum_rate
 from .tasks import (AccelerationLimiter, MotionTask, PDGains, ScalarAccelerationLimiter, constant_weights, joint_task,
@@ -30,8 +31,8 @@ CHEST_ROWS = slice(3, 6)  # orientation
 POSITION_ROWS = slice(0, 3)
 
 # Frames the controller can control; balance needs only the first four, goals add the others.
-BALANCE_FRAMES = (PELVIS_FRAME, CHEST_FRAME, "l_foot", "r_foot")
-CONTROLLED_FRAMES = BALANCE_FRAMES + (HEAD_FRAME, "l_palm", "r_palm")
+BALANCE_FRAMES = (PELVIS_FRAME, CHEST_FRAME, FOOT_FRAMES["l"], FOOT_FRAMES["r"])
+CONTROLLED_FRAMES = BALANCE_FRAMES + (HEAD_FRAME, HAND_FRAMES["l"], HAND_FRAMES["r"])
 
 # A hand can reach about this far from its shoulder (sum of the v5 arm links to the palm, with margin).
 ARM_REACH_M = 0.72
@@ -179,14 +180,14 @@ class StandingBalance:
         feet = np.concatenate([terms.contact_points[s] for s in SIDES])
         self.com_setpoint_xy = feet[:, :2].mean(axis=0)
         self.com_height = float(terms.com[2] - feet[:, 2].mean())
-        self.omega0 = float(np.sqrt(9.81 / self.com_height))
+        self.omega0 = float(np.sqrt(GRAVITY_MPS2 / self.com_height))
         self.icp_gains = IcpFeedbackGains.from_dimensionless(
             c.icp_gain, c.icp_gain, self.omega0, ki=c.icp_integral_gain, integral_cap_m=c.icp_integral_cap_m)
         pelvis = terms.frames[PELVIS_FRAME]
         self.pelvis_height = float(pelvis.position[2])
         self.standing_pelvis_height = self.pelvis_height
         self._height_move = (self.pelvis_height, self.pelvis_height, 1.0, 0.0)  # start, goal, duration, t0
-        yaw = _yaw_of(terms.frames["l_foot"].rotation, terms.frames["r_foot"].rotation)
+        yaw = _yaw_of(terms.frames[FOOT_FRAMES["l"]].rotation, terms.frames[FOOT_FRAMES["r"]].rotation)
         self.pelvis_rotation_ref = rot_z(yaw)
         self.chest_rotation_ref = rot_z(yaw)
         q = terms.q[7:]
@@ -332,8 +333,8 @@ class StandingBalance:
         tasks += self._chest_tasks(terms, time_s, dt_s)
         for k, side in enumerate(SIDES):
             if feet_in_contact[k]:
-                foot = terms.frames[f"{side}_foot"]
-                tasks.append(spatial_task(f"{side}_foot", foot.jacobian, foot.drift, -c.foot_hold_kd * foot.velocity,
+                foot = terms.frames[FOOT_FRAMES[side]]
+                tasks.append(spatial_task(FOOT_FRAMES[side], foot.jacobian, foot.drift, -c.foot_hold_kd * foot.velocity,
                                           self._foot_weight))
         q, v = terms.q[7:], terms.v[6:]
         posture_ref = self.posture_ref.copy()
@@ -383,7 +384,7 @@ class StandingBalance:
         z = self._limiters["pelvis_height"](z, dt_s)
         self._last_pelvis_z_acc = z
         acc = np.array([0.0, 0.0, z, ang[0], ang[1], ang[2]])
-        return [spatial_task("pelvis", pelvis.jacobian, pelvis.drift, acc, self._pelvis_weight, rows=PELVIS_ROWS)]
+        return [spatial_task(PELVIS_FRAME, pelvis.jacobian, pelvis.drift, acc, self._pelvis_weight, rows=PELVIS_ROWS)]
 
     def _chest_tasks(self, terms: WholeBodyTerms, time_s: float, dt_s: float) -> list[MotionTask]:
         c = self.config

@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..robot import SIDES, RobotModel
+from ..constants import PHYSICS_DT_S
+from ..robot import FOOT_FRAMES, SIDES, RobotModel
 from .balance import CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, ChestRotationGoal, HandGoal, StandingBalance
 from .contacts import BASIS_PER_POINT, contact_wrench_matrix, friction_pyramid_basis, point_forces
 from .dynamics import compute_terms, gravity_wrench, inverse_dynamics
@@ -36,7 +37,7 @@ class ControllerConfig(ConfigIO):
     """Rates and the configuration of every layer. Rates are configuration, not constants."""
 
     qp_rate_hz: float = 250.0
-    physics_dt_s: float = 0.001
+    physics_dt_s: float = PHYSICS_DT_S
     qp: QPSettings = QPSettings()
     balance: BalanceConfig = BalanceConfig()
     servo: JointServoGains = JointServoGains()
@@ -204,7 +205,7 @@ class AtlasController:
         t_qp = time.perf_counter()
         forces = point_forces(sol.rho, self._basis)
         # J^T f through each foot's (6, nv) Jacobian and the wrench of its four point forces
-        foot_jacobians = [terms.frames[f"{s}_foot"].jacobian for s in SIDES]
+        foot_jacobians = [terms.frames[FOOT_FRAMES[s]].jacobian for s in SIDES]
         tau, base = inverse_dynamics(self.robot, self._data, terms.q, terms.v, sol.vdot, foot_jacobians,
                                      terms.foot_wrenches(forces))
         t_id = time.perf_counter()

@@ -13,7 +13,8 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ..robot import GRAVITY, SIDES, RobotModel
+from ..constants import GRAVITY_MPS2
+from ..robot import FOOT_FRAMES, SIDES, RobotModel
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -45,7 +46,7 @@ class WholeBodyTerms:
 
     def contact_point_jacobians(self, side: str) -> np.ndarray:
         """(4, 3, nv) linear Jacobians of a foot's contact points."""
-        foot = self.frames[f"{side}_foot"]
+        foot = self.frames[FOOT_FRAMES[side]]
         r = self.contact_points[side] - foot.position  # (4, 3)
         j_lin, j_ang = foot.jacobian[:3], foot.jacobian[3:]
         # v_point = v_foot + omega x r = J_lin v - [r]x J_ang v
@@ -63,7 +64,7 @@ class WholeBodyTerms:
         point Jacobians give, from one (6, nv) Jacobian instead of four (3, nv) ones.
         """
         per_point = forces.tolist()  # plain floats: 3-vectors, where numpy's per-call cost would dominate
-        return [_wrench_about(self.frames[f"{side}_foot"].position.tolist(), self.contact_points[side].tolist(),
+        return [_wrench_about(self.frames[FOOT_FRAMES[side]].position.tolist(), self.contact_points[side].tolist(),
                               per_point[4 * k:4 * k + 4]) for k, side in enumerate(SIDES)]
 
 
@@ -110,7 +111,7 @@ def compute_terms(robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarra
     points = {name: oMf[frame_ids[name]].translation.copy() for name in point_names}
     contact_points = {}
     for side in SIDES:
-        foot = frames[f"{side}_foot"]
+        foot = frames[FOOT_FRAMES[side]]
         contact_points[side] = robot.contact_points_foot[side] @ foot.rotation.T + foot.position
     momentum = data.hg.vector.copy()
     mass = robot.total_mass
@@ -131,7 +132,7 @@ def _zeros(n: int) -> np.ndarray:
 
 def gravity_wrench(mass: float) -> np.ndarray:
     """[linear; angular] wrench of gravity about the CoM."""
-    return np.array([0.0, 0.0, -mass * GRAVITY, 0.0, 0.0, 0.0])
+    return np.array([0.0, 0.0, -mass * GRAVITY_MPS2, 0.0, 0.0, 0.0])
 
 
 def inverse_dynamics(robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarray, vdot: np.ndarray,

@@ -26,7 +26,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
-from ..robot import GRAVITY, SIDES, SOLE_FRAMES, RobotModel
+from ..constants import GRAVITY_MPS2
+from ..robot import SIDES, SOLE_FRAMES, RobotModel
 from .interfaces import EstimatedState, SensorReadings
 from .footsteps import wrap_angle
 from .sensor_processing import low_pass_alpha
@@ -134,7 +135,7 @@ class StateEstimator:
             self._alpha_v != 1.0 or self._alpha_x != 1.0 or config.yaw_drift_compensation
             or (config.bias_learning and config.accelerometer_bias_gain_per_s2 > 0.0))
         self._sole_ids = [robot.frame_ids[SOLE_FRAMES[s]] for s in SIDES]
-        self._weight = robot.total_mass * GRAVITY
+        self._weight = robot.total_mass * GRAVITY_MPS2
         self._q = np.zeros(robot.nq)  # scratch: the base at the origin, corrected orientation, joints
         self._v = np.zeros(robot.nv)
         self.reset_called = False
@@ -226,14 +227,14 @@ class StateEstimator:
         if cfg.bias_learning and self._trusted[0] and self._trusted[1] and self._is_still(readings):
             a = self._alpha_bias
             self.gyro_bias = _blend(a, self.gyro_bias, tuple(readings.imu_angular_velocity.tolist()))
-            still_specific_force = _scale(GRAVITY, rot[2])  # rot.T @ (0, 0, g)
+            still_specific_force = _scale(GRAVITY_MPS2, rot[2])  # rot.T @ (0, 0, g)
             self.accelerometer_bias = _blend(a, self.accelerometer_bias, _sub(acc, still_specific_force))
         # The accelerometer reports the step just taken (see AtlasSimulation.ideal_readings): rotate it with
         # the orientation of that step.
         ax, ay, az = _mat_vec(self._previous_rotation, _sub(acc, self.accelerometer_bias))
         self._rotation = self._previous_rotation = rot
         self._load = load
-        acc_world = (ax, ay, az - GRAVITY)
+        acc_world = (ax, ay, az - GRAVITY_MPS2)
         # Integrate over the time since the last readings: none at the first tick after reset, where no
         # step has been taken yet and the accelerometer's value is not of this run.
         dt = readings.time_s - self._last_time

@@ -39,6 +39,8 @@ from itertools import combinations
 from typing import NamedTuple
 
 import numpy as np
+
+from ..constants import GRAVITY_MPS2
 from .validation import finite_float, frozen_copy
 from .config_io import ConfigIO
 
@@ -60,7 +62,6 @@ __all__ = [
     "plan_icp_with_double_support",
 ]
 
-GRAVITY_MPS2 = 9.81
 # Geometric tolerance (m): points this close to an edge count as on it.
 _GEOM_TOL_M = 1e-12
 

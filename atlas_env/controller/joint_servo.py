@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..robot import JOINT_NAMES
+from ..constants import JOINT_NAMES, joint_group
 from .config_io import ConfigIO
 
 
@@ -68,11 +68,7 @@ class JointServoGains(ConfigIO):
         return out
 
     def group_of(self, name: str) -> GroupGains:
-        if name.startswith("neck") or name.endswith(("uwy", "mwx", "lwy")):
-            return self.wrists_neck
-        if "_arm_" in name:
-            return self.arms
-        return self.legs_back
+        return getattr(self, joint_group(name))
 
 
 def default_modes() -> np.ndarray:

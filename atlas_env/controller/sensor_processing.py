@@ -18,21 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..robot import JOINT_NAMES
+from ..constants import JOINT_NAMES, joint_group
 from .interfaces import SensorReadings
 from .config_io import ConfigIO
-
-JOINT_GROUPS = ("legs_back", "arms", "wrists_neck")
-
-
-def joint_group(name: str) -> str:
-    """The stiffness / friction group of a joint (the grouping of :class:`JointServoGains`)."""
-    if name.startswith("neck") or name.endswith(("uwy", "mwx", "lwy")):
-        return "wrists_neck"
-    if "_arm_" in name:
-        return "arms"
-    return "legs_back"
-
 
 @dataclass(frozen=True)
 class JointGroupValues(ConfigIO):

@@ -29,7 +29,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..robot import GRAVITY, SIDES, RobotModel
+from ..constants import GRAVITY_MPS2
+from ..robot import FOOT_FRAMES, SIDES, RobotModel
 from .balance import StandingBalance
 from .dynamics import WholeBodyTerms
 from .footsteps import Footstep, FootstepLimits, FootstepPlan, other_side
@@ -54,10 +55,9 @@ class WalkingKnobs(ConfigIO):
     until changed (new durations apply from the next step).
     """
 
-    icp_gains: IcpFeedbackGains = IcpFeedbackGains(kp_parallel=7.5, kp_perpendicular=5.0, ki=2.0,
-                                                   integral_cap_m=0.03)
-    swing_duration_s: float = 0.6
-    transfer_duration_s: float = 0.25
+    icp_gains: IcpFeedbackGains = IcpFeedbackGains(integral_cap_m=0.03)
+    swing_duration_s: float = FootstepLimits.swing_duration_s
+    transfer_duration_s: float = FootstepLimits.transfer_duration_s
     swing_remaining_s: float | None = None
 
     def __post_init__(self) -> None:
@@ -120,7 +120,7 @@ class WalkingController:
         self.knobs = WalkingKnobs()
         self.plan = FootstepPlan()
         self._swing_limiter = AccelerationLimiter(6, config.swing_foot.max_acceleration, config.swing_foot.max_jerk)
-        self._weight = robot.total_mass * GRAVITY
+        self._weight = robot.total_mass * GRAVITY_MPS2
         self._swing_weight = constant_weights([config.weight_swing_linear] * 3 + [config.weight_swing_angular] * 3, 6)
         self.reset_state()
 
@@ -141,7 +141,7 @@ class WalkingController:
     def feet_from_terms(self, terms: WholeBodyTerms) -> dict[str, Footstep]:
         feet = {}
         for side in SIDES:
-            foot = terms.frames[f"{side}_foot"]
+            foot = terms.frames[FOOT_FRAMES[side]]
             sole = foot.position + foot.rotation @ self.robot.sole_in_foot[side]
             feet[side] = Footstep(side=side, position=np.array([sole[0], sole[1], 0.0]), yaw_rad=yaw_of(foot.rotation))
         return feet
@@ -181,7 +181,7 @@ class WalkingController:
 
     def _begin_swing(self, terms: WholeBodyTerms, time_s: float) -> None:
         step = self.plan.pop()
-        foot = terms.frames[f"{step.side}_foot"]
+        foot = terms.frames[FOOT_FRAMES[step.side]]
         goal_pos, goal_rot = _sole_to_foot(self.robot, step)
         start_pos = foot.position.copy()
         duration = self.knobs.swing_duration_s
@@ -357,7 +357,7 @@ class WalkingController:
             return None
         c, swing = self.config, self.swing
         ref = swing.trajectory.evaluate(time_s - swing.start_time)
-        foot = terms.frames[f"{swing.side}_foot"]
+        foot = terms.frames[FOOT_FRAMES[swing.side]]
         lin = pd_acceleration(c.swing_foot, ref.pos - foot.position, ref.vel - foot.velocity[:3], ref.acc)
         ang = pd_acceleration(c.swing_foot, rotation_error(ref.rot, foot.rotation), ref.omega - foot.velocity[3:],
                               ref.omegadot)

@@ -55,6 +55,7 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from ..controller.walking import WalkingKnobs, WalkingState
+from ..constants import FALL_COM_HEIGHT_M, FOOT_FRAMES, PELVIS_FRAME, PHYSICS_RATE_HZ
 from ..robot import load_robot_model
 from .effects import (ActuatorEffect, EffectsConfig, EncoderEffect, FootSlipEffect, ImuEffect, JointFrictionEffect,
                       ModelErrorEffect, PushEffect, parse_effects)
@@ -108,7 +109,7 @@ class AtlasWalkEnv(gym.Env, EzPickle):
             raise ValueError(f"speed_mps must be in [-0.3, 0.6] m/s (or a range within it), got {speed_mps}")
         if not (np.isfinite(episode_s) and episode_s > 0):
             raise ValueError(f"episode_s must be positive, got {episode_s}")
-        ticks = 1000.0 / policy_rate_hz
+        ticks = PHYSICS_RATE_HZ / policy_rate_hz
         if not (np.isfinite(ticks) and ticks >= 1 and abs(ticks - round(ticks)) < 1e-9):
             raise ValueError(f"policy_rate_hz must divide the 1 kHz physics rate, got {policy_rate_hz}")
         if render_mode not in (None, "rgb_array"):
@@ -163,7 +164,7 @@ class AtlasWalkEnv(gym.Env, EzPickle):
                 icp = com[:2] + com_velocity[:2] / ctrl.balance.omega0
                 icp_errors.append(float(np.linalg.norm(icp - ctrl.diagnostics.icp_des)))
                 speeds.append(self._forward_speed(com_velocity))
-                if com[2] < 0.6 or sim.robot_touches_floor_with_other_than_feet():
+                if com[2] < FALL_COM_HEIGHT_M or sim.robot_touches_floor_with_other_than_feet():
                     self._fell = True
                     break
         s = self.reward_scales
@@ -227,7 +228,7 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         terms, d = ctrl.terms, ctrl.diagnostics
         heading = self._heading()
         to_heading = heading.T
-        pelvis = terms.frames["pelvis"]
+        pelvis = terms.frames[PELVIS_FRAME]
         roll = math.atan2(pelvis.rotation[2, 1], pelvis.rotation[2, 2])
         pitch = -math.asin(max(-1.0, min(1.0, pelvis.rotation[2, 0])))
         state = np.zeros(3)
@@ -239,7 +240,7 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         phase = min((ctrl.time_s - w.state_start_time) / duration, 2.0) if w.walking else 0.0
         swing_offset = np.zeros(3)
         if w.swing is not None:
-            foot = terms.frames[f"{w.swing.side}_foot"]
+            foot = terms.frames[FOOT_FRAMES[w.swing.side]]
             sole = foot.position + foot.rotation @ self.robot.sole_in_foot[w.swing.side]
             swing_offset = np.asarray(w.swing.step.position) - sole
             swing_offset[:2] = to_heading @ swing_offset[:2]

@@ -28,6 +28,7 @@ from ..controller.interfaces import SensorReadings
 from ..controller.sensor_processing import (
     DEFAULT_JOINT_STIFFNESS_NM_PER_RAD, JointGroupValues, SensorProcessingConfig,
 )
+from ..constants import CHEST_FRAME, FLOOR_GEOM, PELVIS_FRAME, SOLE_FRAMES
 from ..robot import JOINT_NAMES, NUM_JOINTS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -200,7 +201,7 @@ class ModelErrorEffect:
 
     chest_mass_fraction: float = 0.05
     chest_mass_spread_kg: float = 0.0
-    body: str = "utorso"
+    body: str = CHEST_FRAME
 
     def __post_init__(self) -> None:
         _require(np.isfinite(self.chest_mass_fraction) and self.chest_mass_fraction > -1.0,
@@ -218,7 +219,7 @@ class PushEffect:
     interval_s: tuple[float, float] = (5.0, 15.0)
     velocity_change_m_s: tuple[float, float] = (0.1, 0.5)
     duration_s: float = 0.1
-    body: str = "pelvis"
+    body: str = PELVIS_FRAME
 
     def __post_init__(self) -> None:
         _check_range(self, "interval_s", strict=True)
@@ -451,7 +452,7 @@ def apply_model_effects(model: mujoco.MjModel, config: EffectsConfig, rng: np.ra
         mu = config.slip.friction if config.slip.friction_range is None else rng.uniform(*config.slip.friction_range)
         # The soles have contact priority, so their friction is the contact's; the floor's is set too so
         # that no other pairing gives the feet more grip.
-        for name in ("l_sole", "r_sole", "floor"):
+        for name in (SOLE_FRAMES["l"], SOLE_FRAMES["r"], FLOOR_GEOM):
             model.geom_friction[model.geom(name).id, 0] = mu
     if config.model_error is not None:
         e = config.model_error

@@ -13,6 +13,8 @@ import mujoco
 import numpy as np
 
 from ..controller.interfaces import SensorReadings
+from ..constants import (ANKLE_FORCE_SENSORS, ANKLE_TORQUE_SENSORS, FLOOR_GEOM, IMU_ACCELEROMETER_SENSOR,
+                         IMU_GYRO_SENSOR, IMU_ORIENTATION_SENSOR, PELVIS_FRAME, PHYSICS_DT_S, SOLE_FRAMES)
 from ..robot import NUM_JOINTS, load_mujoco, mj_qvel_to_pin_v, mj_qpos_to_pin_q, pin_q_to_mj_qpos
 from .effects import ActuatorModel, EffectsConfig, ModelSnapshot, PushSchedule, SensorEffects, apply_model_effects
 
@@ -24,7 +26,7 @@ class Push:
     force_n: tuple[float, float, float]
     start_s: float
     duration_s: float
-    body: str = "pelvis"
+    body: str = PELVIS_FRAME
 
     def active(self, t: float) -> bool:
         return self.start_s <= t < self.start_s + self.duration_s
@@ -41,7 +43,7 @@ class Truth:
 class AtlasSimulation:
     """Atlas in MuJoCo with the real-robot effects of ``effects`` (none by default)."""
 
-    def __init__(self, physics_dt_s: float = 0.001, effects: EffectsConfig = EffectsConfig()):
+    def __init__(self, physics_dt_s: float = PHYSICS_DT_S, effects: EffectsConfig = EffectsConfig()):
         if not (np.isfinite(physics_dt_s) and 0.0 < physics_dt_s <= 0.002):
             raise ValueError(f"physics_dt_s must be in (0, 0.002], got {physics_dt_s}")
         if not isinstance(effects, EffectsConfig):
@@ -57,8 +59,8 @@ class AtlasSimulation:
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._sensor = {name: (m.sensor(name).adr[0], m.sensor(name).dim[0]) for name in (
-            "imu_orientation", "imu_gyro", "imu_accelerometer",
-            "l_ankle_force", "l_ankle_torque", "r_ankle_force", "r_ankle_torque")}
+            IMU_ORIENTATION_SENSOR, IMU_GYRO_SENSOR, IMU_ACCELEROMETER_SENSOR,
+            ANKLE_FORCE_SENSORS["l"], ANKLE_TORQUE_SENSORS["l"], ANKLE_FORCE_SENSORS["r"], ANKLE_TORQUE_SENSORS["r"])}
         def index(name):
             adr, dim = self._sensor[name]
             return np.arange(adr, adr + dim)
@@ -70,15 +72,16 @@ class AtlasSimulation:
         # ankle force-torque sensors (l force, l torque, r force, r torque).
         self._qpos_gather = np.concatenate([self._jnt_qpos, np.arange(3, 7)])
         self._qvel_gather = np.concatenate([self._jnt_dof, np.arange(3, 6)])
-        self._sensor_gather = np.concatenate([index(n) for n in ("imu_accelerometer", "l_ankle_force", "l_ankle_torque",
-                                                                 "r_ankle_force", "r_ankle_torque")])
+        self._sensor_gather = np.concatenate([index(n) for n in (
+            IMU_ACCELEROMETER_SENSOR, ANKLE_FORCE_SENSORS["l"], ANKLE_TORQUE_SENSORS["l"], ANKLE_FORCE_SENSORS["r"],
+            ANKLE_TORQUE_SENSORS["r"])])
         self._act_joint = np.array([m.actuator(i).trnid[0] for i in range(m.nu)])
         if not np.array_equal(self._act_joint, np.arange(1, m.njnt)):
             raise RuntimeError("actuators must drive the hinge joints in joint order")
-        self._pelvis = m.body("pelvis").id
-        self._root_id = int(m.body("pelvis").rootid[0])
-        self._sole_geoms = np.array([m.geom("l_sole").id, m.geom("r_sole").id])
-        self._floor = m.geom("floor").id
+        self._pelvis = m.body(PELVIS_FRAME).id
+        self._root_id = int(m.body(PELVIS_FRAME).rootid[0])
+        self._sole_geoms = np.array([m.geom(SOLE_FRAMES[s]).id for s in ("l", "r")])
+        self._floor = m.geom(FLOOR_GEOM).id
         self.pushes: list[Push] = []
         self._body_ids: dict[str, int] = {}  # push bodies, by name
         self._pushing = False  # some force is in xfrc_applied

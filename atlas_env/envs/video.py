@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..constants import PELVIS_FRAME
+
 
 def tracking_camera(model):
     """A camera that follows the pelvis from behind and to the side."""
@@ -14,7 +16,7 @@ def tracking_camera(model):
 
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-    camera.trackbodyid = model.body("pelvis").id
+    camera.trackbodyid = model.body(PELVIS_FRAME).id
     camera.distance, camera.azimuth, camera.elevation = 3.5, 150.0, -15.0
     return camera
 
