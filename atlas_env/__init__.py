@@ -1,11 +1,11 @@
 """atlas_env: Atlas in MuJoCo under a momentum-based whole-body QP and capture-point walking controller."""
 
-from gymnasium.envs.registration import register
+import sys
 
 __version__ = "0.1.0"
 
-register(
-    id="AtlasWalk-v0",
-    entry_point="atlas_env.envs.atlas_walk:AtlasWalkEnv",
-    max_episode_steps=250,  # 10 s at 25 Hz, the defaults
-)
+# With Gymnasium imported (``import gymnasium as gym; import atlas_env``), register AtlasWalk-v0. Without it,
+# nothing: ``import atlas_env.controller`` must not pull in Gymnasium or MuJoCo. ``import atlas_env.envs``
+# (or the id "atlas_env.envs:AtlasWalk-v0") registers in any order.
+if "gymnasium" in sys.modules:
+    from . import envs as _envs  # noqa: F401  (registers on import)

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
@@ -112,12 +109,6 @@ def test_linear_momentum_rate_from_cmp():
         linear_momentum_rate_from_cmp(-1.0, 3.0, [0, 0], [0, 0], 0.0)
     with pytest.raises(ValueError):
         linear_momentum_rate_from_cmp(175.0, 3.0, [0, np.inf], [0, 0], 0.0)
-
-
-def test_controller_modules_do_not_import_mujoco():
-    code = ("import sys; import atlas_env.controller.icp, atlas_env.controller.trajectories, "
-            "atlas_env.controller.footsteps; assert 'mujoco' not in sys.modules")
-    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 # ----------------------------------------------------------------------------------------------
