@@ -179,13 +179,24 @@ def test_acceleration_limiter_bounds_norm_and_jerk():
     assert np.linalg.norm(b - a) == pytest.approx(4.0)
 
 
-def test_controller_never_sends_nan(robot, standing_tick):
-    """A NaN from anywhere inside becomes the last good command; NaN sensor readings are refused."""
-    ctrl, sim = standing_tick
-    readings = sim.readings()
+def test_controller_never_sends_nan(robot):
+    """A NaN from inside the controller becomes the last good command; NaN sensor readings are refused.
+
+    The NaN goes into the servo's feed-forward between QP ticks (at 250 Hz three ticks in four), where no
+    QP solution overwrites it before the servo turns it into torque: only the guard stands in its way."""
+    sim = AtlasSimulation()
+    sim.reset(robot.q_nominal)
+    ctrl = AtlasController(robot, ControllerConfig(qp_rate_hz=250.0))
+    assert ctrl.config.qp_period_ticks > 1
+    ctrl.reset(sim.readings())
+    last = ctrl.tick(sim.readings()).torque
+    assert ctrl.qp_ticked  # the first tick solves the QP: the next one only servos
+    sim.step(last)
     ctrl.servo.tau_ff = np.full(30, np.nan)
+    readings = sim.readings()
     cmd = ctrl.tick(readings)
-    assert np.isfinite(cmd.torque).all()
+    assert not ctrl.qp_ticked  # the NaN reached the servo's output
+    np.testing.assert_array_equal(cmd.torque, last)
     assert (np.abs(cmd.torque) <= robot.effort_limit).all()
     bad = readings.__class__(**{**vars(readings), "joint_position": np.full(30, np.nan)})
     with pytest.raises(ValueError, match="not finite"):
