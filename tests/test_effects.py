@@ -160,17 +160,28 @@ def test_orientation_yaw_drift_is_the_integral_of_the_z_bias():
 
 
 def test_uncompensated_yaw_drift_over_60_s_is_visible():
-    """The random-walk rate gives std(int b_z dt) = sigma sqrt(T^3/3) = 0.08 rad at 60 s (the bias alone,
-    simulated at 10 ms: its integral's statistics do not depend on the step)."""
+    """The default IMU effect's yaw drift over 60 s, across episodes: its std is that of the integrated
+    bias, sqrt((sigma_0 T)^2 + sigma^2 dt^3 n (n + 1) (2 n + 1) / 6) for n steps of dt (-> sigma sqrt(T^3 / 3)
+    = 0.08 rad for small dt), large enough that an estimator without yaw compensation would show it. Run at
+    0.2 s steps: the effect integrates with the step it is given, so the sum is exact at any step."""
     imu = ImuEffect()
-    sigma, t_end, dt = imu.gyro_bias_random_walk_rad_s_per_sqrt_s, 60.0, 0.01
-    n = int(t_end / dt)
-    rng = np.random.default_rng(0)
-    bias = np.cumsum(sigma * np.sqrt(dt) * rng.normal(size=(2000, n)), axis=1)
-    drift = bias.sum(axis=1) * dt
-    expected = sigma * np.sqrt(t_end**3 / 3)
+    sigma, sigma0, t_end, dt = imu.gyro_bias_random_walk_rad_s_per_sqrt_s, imu.gyro_bias_initial_std_rad_s, 60.0, 0.2
+    n = int(round(t_end / dt))
+    r = make_readings()
+    drift = []
+    for seed in range(200):
+        effects = started(EffectsConfig(imu=imu), seed=seed)
+        for _ in range(n):
+            out = effects.apply(r, dt)
+        drift.append(effects.yaw_drift_rad)
+        # and the orientation reading carries it
+        np.testing.assert_allclose(out.imu_orientation_wxyz,
+                                   quat_mul_wxyz(yaw_quat_wxyz(effects.yaw_drift_rad), r.imu_orientation_wxyz),
+                                   atol=1e-12)
+    expected = np.sqrt((sigma0 * t_end) ** 2 + sigma**2 * dt**3 * n * (n + 1) * (2 * n + 1) / 6)
     assert 0.05 < expected < 0.1
-    assert abs(drift.std() / expected - 1.0) < 0.1
+    assert abs(np.std(drift) / expected - 1.0) < 0.2  # 200 episodes: the std's own error is ~5 %
+    assert abs(np.mean(drift)) < 4 * expected / np.sqrt(len(drift))
 
 
 # --- encoders ---------------------------------------------------------------------------------------
