@@ -10,7 +10,7 @@ import pytest
 
 import atlas_env  # noqa: F401  (registers AtlasWalk-v0)
 from atlas_env.controller.walking import WalkingKnobs
-from atlas_env.envs.atlas_walk import ACTION_SIZE, OBSERVATION_SIZE, AtlasWalkEnv, ResidualScales
+from atlas_env.envs.atlas_walk import ACTION_SIZE, OBSERVATION_SIZE, AtlasWalkEnv, ResidualScales, RewardScales
 
 
 def test_env_checker_passes():
@@ -40,12 +40,19 @@ def test_spaces_and_reward_terms():
     obs, info = env.reset(seed=1)
     assert obs.shape == (OBSERVATION_SIZE,) and env.action_space.shape == (ACTION_SIZE,)
     assert env.spec.max_episode_steps == 250
-    done = False
+    scales, previous, done = RewardScales(), np.zeros(ACTION_SIZE), False
     while not done:
-        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-        assert np.isfinite(obs).all()
-        assert reward == pytest.approx(sum(info["reward_terms"].values()), rel=1e-6)
-        done = terminated or truncated
+        action = env.action_space.sample()
+        obs, reward, terminated, truncated, info = env.step(action)
+        terms = info["reward_terms"]
+        assert np.isfinite(obs).all() and np.isfinite(reward)
+        # Each term against its definition, from what the test itself knows: the actions it sent, no fall,
+        # and the sign and size of the tracking errors (walking at 0.3 m/s, ICP within 10 cm).
+        assert terms["alive"] == scales.alive and terms["fall"] == 0.0
+        assert terms["action_rate"] == pytest.approx(scales.action_rate * np.sum((action - previous) ** 2))
+        assert scales.velocity_tracking * 0.5 < terms["velocity_tracking"] <= 0.0
+        assert scales.icp_error * 0.1 < terms["icp_error"] <= 0.0
+        previous, done = action, terminated or truncated
     assert truncated and not info["fell"]
     assert "slip" in info["effects"] and "pushes" in info["effects"]  # the randomized training condition
 

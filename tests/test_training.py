@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import yaml
@@ -11,6 +12,8 @@ pytest.importorskip("stable_baselines3")
 
 from atlas_env.cli import main  # noqa: E402
 from training.train import TrainConfig  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_train_save_load_and_evaluate(tmp_path):
@@ -42,7 +45,7 @@ def test_missing_policy_and_bad_config_give_clear_errors(tmp_path, capsys):
 
 def _tiny_config(tmp_path, total_timesteps: int = 32):
     """The real config, shrunk: one env, 0.4 s episodes, 32-step rollouts."""
-    config = yaml.safe_load(open("training/configs/ppo_residual.yaml"))
+    config = yaml.safe_load((ROOT / "training" / "configs" / "ppo_residual.yaml").read_text())
     config.update(total_timesteps=total_timesteps, n_envs=1, checkpoint_every_steps=32)
     config["env"]["episode_s"] = 0.4
     config["ppo"].update(n_steps=32, batch_size=32, n_epochs=1)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from atlas_env.cli import main
+from atlas_env.constants import SOLE_FRAMES
 from atlas_env.controller.controller import AtlasController
 from atlas_env.controller.footsteps import Footstep
 from atlas_env.controller.walking import WalkingKnobs, WalkingState
@@ -243,5 +244,8 @@ def test_plan_can_be_replaced_while_walking():
     assert replaced and not w.walking
     assert sim.truth().com[2] > 0.9  # standing, not fallen
     assert w.steps_taken == taken_before + 1 + len(final)  # the swing in progress, then the new plan
+    # The true soles (MuJoCo's sites, not the controller's record) stand where the new plan put them.
     last = {s.side: s for s in final}
-    assert np.linalg.norm(w.stance_feet["l"].position - last["l"].position) < 1e-9
+    for side, step in last.items():
+        true_sole = sim.data.site(SOLE_FRAMES[side]).xpos
+        assert np.linalg.norm(true_sole[:2] - step.position[:2]) < 0.02, side
