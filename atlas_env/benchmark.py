@@ -266,7 +266,7 @@ def stiction_tracking(hybrid: bool, task: str = "chest", effects: str = "stictio
     from .envs.standing import make_run, task_goal
 
     config = ControllerConfig(servo=replace(JointServoGains(), hybrid=hybrid))
-    robot, sim, controller = make_run(effects, 0, 250.0, None, config)
+    robot, sim, controller = make_run(effects, 0, config.qp_rate_hz, None, config)
     goal = task_goal(task)
     errors = []
     start_s, seconds = 0.5, 3.0

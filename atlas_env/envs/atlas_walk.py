@@ -54,8 +54,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import EzPickle
 
-from ..controller.walking import WalkingKnobs, WalkingState
 from ..constants import FALL_COM_HEIGHT_M, FOOT_FRAMES, PELVIS_FRAME, PHYSICS_RATE_HZ
+from ..controller.controller import ControllerConfig
+from ..controller.walking import WalkingKnobs, WalkingState
 from ..robot import load_robot_model
 from .effects import (ActuatorEffect, EffectsConfig, EncoderEffect, FootSlipEffect, ImuEffect, JointFrictionEffect,
                       ModelErrorEffect, PushEffect, parse_effects)
@@ -99,7 +100,7 @@ class AtlasWalkEnv(gym.Env, EzPickle):
 
     def __init__(self, speed_mps: float | tuple[float, float] = (0.2, 0.5), randomize: bool = True,
                  effects: str = "none", residual: bool = True, episode_s: float = 10.0,
-                 policy_rate_hz: float = 25.0, qp_rate_hz: float = 250.0, reward: RewardScales = RewardScales(),
+                 policy_rate_hz: float = 25.0, qp_rate_hz: float = ControllerConfig.qp_rate_hz, reward: RewardScales = RewardScales(),
                  residual_scales: ResidualScales = ResidualScales(), render_mode: str | None = None,
                  controller_config: ControllerConfigSource = None):
         EzPickle.__init__(self, speed_mps, randomize, effects, residual, episode_s, policy_rate_hz, qp_rate_hz,

@@ -110,7 +110,7 @@ def parse_push(text: str, start_s: float) -> Push:
 
 
 def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Push, ...] = (),
-                 qp_rate_hz: float = 250.0, robot: RobotModel | None = None,
+                 qp_rate_hz: float = ControllerConfig.qp_rate_hz, robot: RobotModel | None = None,
                  frame_callback=None, frame_rate_hz: float = 30.0, progress=None,
                  effects: EffectsConfig | str | None = None, seed: int = 0,
                  config: ControllerConfigSource = None) -> StandResult:

@@ -7,8 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..controller.footsteps import Footstep, FootstepLimits, footsteps_from_velocity, load_footsteps_file
 from ..constants import FALL_COM_HEIGHT_M
+from ..controller.controller import ControllerConfig
+from ..controller.footsteps import Footstep, FootstepLimits, footsteps_from_velocity, load_footsteps_file
 from ..robot import SIDES, RobotModel
 from .simulation import Push
 from .effects import EffectsConfig, PushSchedule
@@ -53,7 +54,7 @@ def plan_from_command(speed_mps: float, lateral_mps: float, yaw_rate_radps: floa
 
 def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps: float = 0.0, steps: int = 10,
                 footsteps_file: str | None = None, footsteps: list[Footstep] | None = None,
-                pushes: tuple[Push, ...] = (), qp_rate_hz: float = 250.0, robot: RobotModel | None = None,
+                pushes: tuple[Push, ...] = (), qp_rate_hz: float = ControllerConfig.qp_rate_hz, robot: RobotModel | None = None,
                 settle_s: float = 0.5, after_s: float = 1.5, frame_callback=None, frame_rate_hz: float = 30.0,
                 progress=None, config: ControllerConfigSource = None,
                 effects: EffectsConfig | str | None = None, seed: int = 0) -> WalkResult:
