@@ -13,7 +13,8 @@ from atlas_env.controller.qp import MomentumQP, QPFailure, QPSettings, joint_lim
 from atlas_env.controller.whole_body import WholeBodyQP
 from atlas_env.controller.tasks import AccelerationLimiter, joint_task, stack_tasks
 from atlas_env.envs.simulation import AtlasSimulation
-from atlas_env.robot import GRAVITY, SIDES
+from atlas_env.constants import GRAVITY_MPS2
+from atlas_env.robot import SIDES
 
 
 @pytest.mark.parametrize("mu", [0.3, 0.7, 1.2])
@@ -79,9 +80,9 @@ def test_qp_solution_is_newton_euler_consistent(robot, standing_tick):
     com = data.com[0]
     wrench = np.concatenate([forces.sum(0), np.cross(points - com, forces).sum(0)])
     total = wrench + gravity_wrench(robot.total_mass)
-    assert np.linalg.norm(hdot - total) < 1e-4 * robot.total_mass * GRAVITY
+    assert np.linalg.norm(hdot - total) < 1e-4 * robot.total_mass * GRAVITY_MPS2
     # Standing still: the feet carry the weight.
-    assert forces[:, 2].sum() == pytest.approx(robot.total_mass * GRAVITY, rel=0.02)
+    assert forces[:, 2].sum() == pytest.approx(robot.total_mass * GRAVITY_MPS2, rel=0.02)
 
 
 def test_qp_contact_forces_in_friction_cone_and_rho_nonnegative(standing_tick):
@@ -149,7 +150,7 @@ def test_qp_without_contact_gives_free_fall(robot, standing_tick):
     assert sol.solved
     assert np.allclose(sol.rho, 0.0)
     com_acc = (terms.centroidal_map @ sol.vdot + terms.centroidal_drift)[:3] / robot.total_mass
-    assert np.allclose(com_acc, [0, 0, -GRAVITY], atol=1e-4)
+    assert np.allclose(com_acc, [0, 0, -GRAVITY_MPS2], atol=1e-4)
 
 
 def test_qp_falls_back_safely_on_nan_input(robot, standing_tick):
@@ -179,13 +180,24 @@ def test_acceleration_limiter_bounds_norm_and_jerk():
     assert np.linalg.norm(b - a) == pytest.approx(4.0)
 
 
-def test_controller_never_sends_nan(robot, standing_tick):
-    """A NaN from anywhere inside becomes the last good command; NaN sensor readings are refused."""
-    ctrl, sim = standing_tick
-    readings = sim.readings()
+def test_controller_never_sends_nan(robot):
+    """A NaN from inside the controller becomes the last good command; NaN sensor readings are refused.
+
+    The NaN goes into the servo's feed-forward between QP ticks (at 250 Hz three ticks in four), where no
+    QP solution overwrites it before the servo turns it into torque: only the guard stands in its way."""
+    sim = AtlasSimulation()
+    sim.reset(robot.q_nominal)
+    ctrl = AtlasController(robot, ControllerConfig(qp_rate_hz=250.0))
+    assert ctrl.config.qp_period_ticks > 1
+    ctrl.reset(sim.readings())
+    last = ctrl.tick(sim.readings()).torque
+    assert ctrl.qp_ticked  # the first tick solves the QP: the next one only servos
+    sim.step(last)
     ctrl.servo.tau_ff = np.full(30, np.nan)
+    readings = sim.readings()
     cmd = ctrl.tick(readings)
-    assert np.isfinite(cmd.torque).all()
+    assert not ctrl.qp_ticked  # the NaN reached the servo's output
+    np.testing.assert_array_equal(cmd.torque, last)
     assert (np.abs(cmd.torque) <= robot.effort_limit).all()
     bad = readings.__class__(**{**vars(readings), "joint_position": np.full(30, np.nan)})
     with pytest.raises(ValueError, match="not finite"):

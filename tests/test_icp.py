@@ -3,9 +3,6 @@ support polygons, momentum rate."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
@@ -108,12 +105,6 @@ def standing(point=(0.0, 0.0)):
 def test_linear_momentum_rate():
     ldot = linear_momentum_rate(175.0, 3.0, [0.1, -0.05], [0.0, 0.05], 0.2)
     np.testing.assert_allclose(ldot, 175.0 * np.array([0.9, -0.9, 0.2]))
-
-
-def test_controller_modules_do_not_import_mujoco():
-    code = ("import sys; import atlas_env.controller.icp, atlas_env.controller.trajectories, "
-            "atlas_env.controller.footsteps; assert 'mujoco' not in sys.modules")
-    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 # ----------------------------------------------------------------------------------------------

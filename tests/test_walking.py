@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from atlas_env.cli import main
+from atlas_env.constants import SOLE_FRAMES
 from atlas_env.controller.controller import AtlasController
 from atlas_env.controller.footsteps import Footstep
 from atlas_env.controller.walking import WalkingInput, WalkingKnobs, WalkingState
 from atlas_env.envs.simulation import AtlasSimulation, Push
 from atlas_env.envs.walk import run_walking
 
-STEP_S = 0.85  # default swing 0.6 s + transfer 0.25 s
+STEP_S = WalkingKnobs().swing_duration_s + WalkingKnobs().transfer_duration_s
 SETTLE_S = 0.5
 
 
@@ -78,7 +79,7 @@ def test_explicit_footsteps_are_placed_within_2_cm():
 @pytest.mark.parametrize("fy", [150.0, -150.0], ids=["left", "right"])
 def test_survives_sideways_push_at_mid_swing(fy):
     # Swing k starts at settle + transfer + k * step; push in the middle of the 5th swing.
-    t_push = SETTLE_S + 0.25 + 4 * STEP_S + 0.3
+    t_push = SETTLE_S + WalkingKnobs().transfer_duration_s + 4 * STEP_S + 0.3
     r = run_walking(speed_mps=0.4, steps=10, pushes=(Push((0.0, fy, 0.0), t_push, 0.1),))
     assert not r.fell and r.ended_standing
 
@@ -90,7 +91,7 @@ def test_bigger_push_needs_the_step_adjustment():
     from atlas_env.controller.controller import ControllerConfig
     from atlas_env.controller.walking import WalkingConfig
 
-    t_push = SETTLE_S + 0.25 + 4 * STEP_S + 0.3
+    t_push = SETTLE_S + WalkingKnobs().transfer_duration_s + 4 * STEP_S + 0.3
     push = (Push((0.0, -500.0, 0.0), t_push, 0.1),)
     seed_like = ControllerConfig(walking=replace(WalkingConfig(), step_adjust_threshold_m=np.inf))
     assert run_walking(speed_mps=0.4, steps=8, pushes=push, config=seed_like).fell
@@ -249,5 +250,8 @@ def test_plan_can_be_replaced_while_walking():
     assert replaced and not w.walking
     assert sim.truth().com[2] > 0.9  # standing, not fallen
     assert w.steps_taken == taken_before + 1 + len(final)  # the swing in progress, then the new plan
+    # The true soles (MuJoCo's sites, not the controller's record) stand where the new plan put them.
     last = {s.side: s for s in final}
-    assert np.linalg.norm(w.stance_feet["l"].position - last["l"].position) < 1e-9
+    for side, step in last.items():
+        true_sole = sim.data.site(SOLE_FRAMES[side]).xpos
+        assert np.linalg.norm(true_sole[:2] - step.position[:2]) < 0.02, side

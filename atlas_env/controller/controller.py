@@ -23,13 +23,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..robot import SIDES, RobotModel
+from ..constants import PHYSICS_DT_S
+from ..robot import FOOT_FRAMES, SIDES, RobotModel
 from .balance import (CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, BalanceInput, BalanceOutput, ChestRotationGoal,
                       HandGoal, StandingBalance)
 from .dynamics import WholeBodyTerms, compute_terms
 from .estimation import EstimatorConfig, StateEstimator
 from .interfaces import ActuatorCommand, EstimatedState, SensorReadings
 from .joint_servo import JointServo, JointServoGains
+from .config_io import ConfigIO
 from .contacts import center_of_pressure
 from .qp import QPFailure, QPSettings
 from .sensor_processing import SensorProcessingConfig, SensorProcessor
@@ -39,11 +41,11 @@ from .whole_body import WholeBodyQP, WholeBodySolution
 
 
 @dataclass(frozen=True)
-class ControllerConfig:
+class ControllerConfig(ConfigIO):
     """Rates and the configuration of every layer. Rates are configuration, not constants."""
 
     qp_rate_hz: float = 250.0
-    physics_dt_s: float = 0.001
+    physics_dt_s: float = PHYSICS_DT_S
     qp: QPSettings = QPSettings()
     balance: BalanceConfig = BalanceConfig()
     servo: JointServoGains = JointServoGains()
@@ -222,8 +224,8 @@ class AtlasController:
         sol = self.whole_body.solve(
             terms.q, terms.v, inp.task_jacobian, inp.task_target, inp.task_weight, terms.centroidal_map,
             terms.centroidal_drift, np.concatenate([terms.contact_points[s] for s in SIDES]), terms.com,
-            inp.in_contact, [terms.frames[f"{s}_foot"].jacobian for s in SIDES],
-            [terms.frames[f"{s}_foot"].position for s in SIDES])
+            inp.in_contact, [terms.frames[FOOT_FRAMES[s]].jacobian for s in SIDES],
+            [terms.frames[FOOT_FRAMES[s]].position for s in SIDES])
         t_id = time.perf_counter()
         self._actuate(readings, inp.in_contact, sol)
         out = QPTickOutput(sol, walking, balance)

@@ -21,22 +21,24 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 
-from ..robot import GRAVITY, SIDES, SOLE_FRAMES, RobotModel
+from ..constants import GRAVITY_MPS2
+from ..robot import SIDES, SOLE_FRAMES, RobotModel
 from .interfaces import EstimatedState, SensorReadings
 from .footsteps import wrap_angle
 from .sensor_processing import low_pass_alpha
 from .trajectories import yaw_of
+from .config_io import ConfigIO
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 @dataclass(frozen=True)
-class EstimatorConfig:
+class EstimatorConfig(ConfigIO):
     velocity_break_frequency_hz: float = 0.4261  # the reference's values
     position_break_frequency_hz: float = 11.79
     trust_load_fraction: float = 0.3
@@ -50,6 +52,13 @@ class EstimatorConfig:
     # While walking, the accelerometer bias is learned from the kinematic velocity: the fused velocity
     # lags a biased accelerometer by b / (2 pi f_v), and integrating (v_kin - v) into the bias removes it.
     accelerometer_bias_gain_per_s2: float = 0.5
+
+    def for_perfect_imu(self) -> "EstimatorConfig":
+        """This configuration for a perfect IMU: it has no drift or bias to learn, and dead reckoning on it is
+        exact (the leg kinematics would only add the soft contact's sinking and creep), so the filters hold
+        the integrated IMU alone and the estimate equals the truth."""
+        return replace(self, yaw_drift_compensation=False, bias_learning=False,
+                       velocity_break_frequency_hz=0.0, position_break_frequency_hz=0.0)
 
 
 Vec3 = tuple[float, float, float]
@@ -126,7 +135,7 @@ class StateEstimator:
             self._alpha_v != 1.0 or self._alpha_x != 1.0 or config.yaw_drift_compensation
             or (config.bias_learning and config.accelerometer_bias_gain_per_s2 > 0.0))
         self._sole_ids = [robot.frame_ids[SOLE_FRAMES[s]] for s in SIDES]
-        self._weight = robot.total_mass * GRAVITY
+        self._weight = robot.total_mass * GRAVITY_MPS2
         self._q = np.zeros(robot.nq)  # scratch: the base at the origin, corrected orientation, joints
         self._v = np.zeros(robot.nv)
         self.reset_called = False
@@ -218,14 +227,14 @@ class StateEstimator:
         if cfg.bias_learning and self._trusted[0] and self._trusted[1] and self._is_still(readings):
             a = self._alpha_bias
             self.gyro_bias = _blend(a, self.gyro_bias, tuple(readings.imu_angular_velocity.tolist()))
-            still_specific_force = _scale(GRAVITY, rot[2])  # rot.T @ (0, 0, g)
+            still_specific_force = _scale(GRAVITY_MPS2, rot[2])  # rot.T @ (0, 0, g)
             self.accelerometer_bias = _blend(a, self.accelerometer_bias, _sub(acc, still_specific_force))
         # The accelerometer reports the step just taken (see AtlasSimulation.ideal_readings): rotate it with
         # the orientation of that step.
         ax, ay, az = _mat_vec(self._previous_rotation, _sub(acc, self.accelerometer_bias))
         self._rotation = self._previous_rotation = rot
         self._load = load
-        acc_world = (ax, ay, az - GRAVITY)
+        acc_world = (ax, ay, az - GRAVITY_MPS2)
         # Integrate over the time since the last readings: none at the first tick after reset, where no
         # step has been taken yet and the accelerometer's value is not of this run.
         dt = readings.time_s - self._last_time

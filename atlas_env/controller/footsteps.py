@@ -27,6 +27,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 from .trajectories import rot_z
+from .config_io import ConfigIO
 from .validation import finite_float, finite_vector3
 
 __all__ = [
@@ -112,7 +113,7 @@ class Footstep:
 
 
 @dataclass(frozen=True)
-class FootstepLimits:
+class FootstepLimits(ConfigIO):
     """Step limits and timing: the reference controller's numbers for the simulated Atlas.
 
     All lengths are between sole centres, measured in the frame of the stance foot (x forward,

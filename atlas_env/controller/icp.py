@@ -34,6 +34,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from .config_io import ConfigIO
 from .support_polygon import SupportPolygon
 from .validation import non_negative_float, positive_float
 
@@ -140,7 +141,7 @@ def cubic_hermite(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray
 
 
 @dataclass(frozen=True)
-class IcpFeedbackGains:
+class IcpFeedbackGains(ConfigIO):
     """ICP feedback gains, in SI time units (the residual policy's knobs).
 
     The reference controller's dimensionless gains ``K = Kp / omega0`` are parallel 2.5 and

@@ -18,23 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..robot import JOINT_NAMES
+from ..constants import JOINT_NAMES, joint_group
 from .interfaces import SensorReadings
-
-JOINT_GROUPS = ("legs_back", "arms", "wrists_neck")
-
-
-def joint_group(name: str) -> str:
-    """The stiffness / friction group of a joint (the grouping of :class:`JointServoGains`)."""
-    if name.startswith("neck") or name.endswith(("uwy", "mwx", "lwy")):
-        return "wrists_neck"
-    if "_arm_" in name:
-        return "arms"
-    return "legs_back"
-
+from .config_io import ConfigIO
 
 @dataclass(frozen=True)
-class JointGroupValues:
+class JointGroupValues(ConfigIO):
     """One value per joint group, expanded to the 30 joints in :data:`JOINT_NAMES` order by :meth:`per_joint`."""
 
     legs_back: float
@@ -132,7 +121,7 @@ class BacklashFilter:
 
 
 @dataclass(frozen=True)
-class SensorProcessingConfig:
+class SensorProcessingConfig(ConfigIO):
     """What the controller does to the raw readings. ``None`` switches a stage off.
 
     Defaults: elasticity compensated with the simulated default stiffness; joint velocity through the

@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from .config_io import ConfigIO
+
 
 @dataclass(frozen=True)
 class MotionTask:
@@ -35,7 +37,7 @@ def stack_tasks(tasks: list[MotionTask]) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 @dataclass(frozen=True)
-class PDGains:
+class PDGains(ConfigIO):
     """PD gains with an acceleration and jerk limit (inf: none)."""
 
     kp: float

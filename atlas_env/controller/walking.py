@@ -28,12 +28,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..robot import GRAVITY, SIDES, RobotModel
+from ..constants import GRAVITY_MPS2
+from ..robot import FOOT_FRAMES, SIDES, RobotModel
 from .dynamics import WholeBodyTerms
 from .footsteps import Footstep, FootstepLimits, FootstepPlan, other_side
 from .icp import IcpFeedbackGains, SwingPhase, TransferPhase, plan_icp
 from .tasks import AccelerationLimiter, MotionTask, PDGains, constant_weights, pd_acceleration, spatial_task
 from .trajectories import SwingTrajectory, plan_swing, replan_swing, rot_z, rotation_error, yaw_of
+from .config_io import ConfigIO
 
 
 class WalkingState(enum.Enum):
@@ -43,7 +45,7 @@ class WalkingState(enum.Enum):
 
 
 @dataclass(frozen=True)
-class WalkingKnobs:
+class WalkingKnobs(ConfigIO):
     """What the residual policy turns: the ICP feedback gains and the step timing.
 
     ``swing_remaining_s`` (optional, one-shot) re-times the rest of the current swing once, within
@@ -51,10 +53,9 @@ class WalkingKnobs:
     until changed (new durations apply from the next step).
     """
 
-    icp_gains: IcpFeedbackGains = IcpFeedbackGains(kp_parallel=7.5, kp_perpendicular=5.0, ki=2.0,
-                                                   integral_cap_m=0.03)
-    swing_duration_s: float = 0.6
-    transfer_duration_s: float = 0.25
+    icp_gains: IcpFeedbackGains = IcpFeedbackGains(integral_cap_m=0.03)
+    swing_duration_s: float = FootstepLimits.swing_duration_s
+    transfer_duration_s: float = FootstepLimits.transfer_duration_s
     swing_remaining_s: float | None = None
 
     def __post_init__(self) -> None:
@@ -68,7 +69,7 @@ class WalkingKnobs:
 
 
 @dataclass(frozen=True)
-class WalkingConfig:
+class WalkingConfig(ConfigIO):
     swing_height_m: float = 0.10
     touchdown_velocity_mps: float = -0.3
     pelvis_lowering_m: float = 0.11  # walk lower than standing: 0.5 m steps need bent knees (0.08 fell at 0.6 m/s)
@@ -152,7 +153,7 @@ class WalkingController:
         self.knobs = WalkingKnobs()
         self.plan = FootstepPlan()
         self._swing_limiter = AccelerationLimiter(6, config.swing_foot.max_acceleration, config.swing_foot.max_jerk)
-        self._weight = robot.total_mass * GRAVITY
+        self._weight = robot.total_mass * GRAVITY_MPS2
         self._swing_weight = constant_weights([config.weight_swing_linear] * 3 + [config.weight_swing_angular] * 3, 6)
         self.reset_state()
 
@@ -173,7 +174,7 @@ class WalkingController:
     def feet_from_terms(self, terms: WholeBodyTerms) -> dict[str, Footstep]:
         feet = {}
         for side in SIDES:
-            foot = terms.frames[f"{side}_foot"]
+            foot = terms.frames[FOOT_FRAMES[side]]
             sole = foot.position + foot.rotation @ self.robot.sole_in_foot[side]
             feet[side] = Footstep(side=side, position=np.array([sole[0], sole[1], 0.0]), yaw_rad=yaw_of(foot.rotation))
         return feet
@@ -215,7 +216,7 @@ class WalkingController:
 
     def _begin_swing(self, terms: WholeBodyTerms, time_s: float) -> None:
         step = self.plan.pop()
-        foot = terms.frames[f"{step.side}_foot"]
+        foot = terms.frames[FOOT_FRAMES[step.side]]
         goal_pos, goal_rot = _sole_to_foot(self.robot, step)
         start_pos = foot.position.copy()
         duration = self.knobs.swing_duration_s
@@ -377,7 +378,7 @@ class WalkingController:
             return None
         c, swing = self.config, self.swing
         ref = swing.trajectory.evaluate(time_s - swing.start_time)
-        foot = terms.frames[f"{swing.side}_foot"]
+        foot = terms.frames[FOOT_FRAMES[swing.side]]
         lin = pd_acceleration(c.swing_foot, ref.pos - foot.position, ref.vel - foot.velocity[:3], ref.acc)
         ang = pd_acceleration(c.swing_foot, rotation_error(ref.rot, foot.rotation), ref.omega - foot.velocity[3:],
                               ref.omegadot)

@@ -7,12 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..constants import FALL_COM_HEIGHT_M
 from ..controller.controller import ControllerConfig
 from ..controller.footsteps import Footstep, FootstepLimits, footsteps_from_velocity, load_footsteps_file
 from ..robot import SIDES, RobotModel
 from .simulation import Push
 from .effects import EffectsConfig, PushSchedule
-from .standing import RunLog, make_run, record_tick, yaw_of_quat_xyzw
+from .standing import ControllerConfigSource, RunLog, make_run, record_tick, yaw_of_quat_xyzw
 
 
 @dataclass(frozen=True)
@@ -54,9 +55,9 @@ def plan_from_command(speed_mps: float, lateral_mps: float, yaw_rate_radps: floa
 
 def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps: float = 0.0, steps: int = 10,
                 footsteps_file: str | None = None, footsteps: list[Footstep] | None = None,
-                pushes: tuple[Push, ...] = (), qp_rate_hz: float = 250.0, robot: RobotModel | None = None,
+                pushes: tuple[Push, ...] = (), qp_rate_hz: float = ControllerConfig.qp_rate_hz, robot: RobotModel | None = None,
                 settle_s: float = 0.5, after_s: float = 1.5, frame_callback=None, frame_rate_hz: float = 30.0,
-                progress=None, config: ControllerConfig | None = None,
+                progress=None, config: ControllerConfigSource = None,
                 effects: EffectsConfig | str | None = None, seed: int = 0) -> WalkResult:
     """Stand ``settle_s``, walk the plan, then stand ``after_s`` more."""
     robot, sim, controller = make_run(effects, seed, qp_rate_hz, robot, config)
@@ -97,7 +98,7 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
             if controller.walking.walking:
                 icp_true = truth.com[:2] + truth.com_velocity[:2] / controller.balance.omega0
                 icp_err.append(np.linalg.norm(icp_true - controller.diagnostics.icp_des))
-            if truth.com[2] < 0.6 or sim.robot_touches_floor_with_other_than_feet():
+            if truth.com[2] < FALL_COM_HEIGHT_M or sim.robot_touches_floor_with_other_than_feet():
                 fell = True
                 break
             if started and finished_at is None and not controller.walking.walking:
