@@ -163,7 +163,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     out = train(args.config, out_dir=args.out, total_timesteps=args.timesteps, progress=not args.quiet,
                 resume=args.resume)
     print(f"trained policy: {out / 'model.zip'}")
-    return 0
+    return 0  # also after a stop asked for by SIGINT or SIGTERM: the run is saved
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -221,13 +221,14 @@ def build_parser() -> argparse.ArgumentParser:
     walk.set_defaults(func=cmd_walk)
 
     train = sub.add_parser("train", help="train the residual policy (PPO) from a YAML config")
-    train.add_argument("--config", default="training/configs/ppo_residual.yaml")
+    train.add_argument("--config", metavar="YAML", help="training config (default: the resumed run's own config.yaml, "
+                       "else training/configs/ppo_residual.yaml)")
     train.add_argument("--out", metavar="DIR", help="run folder (default runs/<name>)")
     train.add_argument("--timesteps", type=int, help="override total_timesteps")
     train.add_argument("--resume", metavar="PATH",
-                       help="continue a run or policies/ folder (model.zip, vecnormalize.pkl) or a checkpoint zip "
-                            "for --timesteps more steps")
-    train.add_argument("--quiet", action="store_true")
+                       help="continue a run or policies/ folder (model.zip, vecnormalize.pkl), a checkpoint zip or "
+                            "best_model.zip for --timesteps more steps, with that run's config unless --config is given")
+    train.add_argument("--quiet", action="store_true", help="no progress bar or lines (a stop still says what it saved)")
     train.set_defaults(func=cmd_train)
 
     ev = sub.add_parser("evaluate", help="residual policy vs the controller-only baseline, same seeded episodes")

@@ -1,151 +1,159 @@
-"""Train the residual policy with Stable-Baselines3 PPO from a YAML configuration.
+"""Train the residual policy with Stable-Baselines3 PPO from a YAML configuration (see ``training.config``).
 
 Saves, in the output folder (default ``runs/<name>``): ``model.zip`` (SB3), ``vecnormalize.pkl`` (the
-observation statistics, if normalized), ``config.yaml`` (what was run), ``checkpoints/`` every
-``checkpoint_every_steps``, ``training_curve.json`` and ``.png`` (mean episode return and length against
-steps, rewritten at every checkpoint), and TensorBoard logs in ``tb/``. ``resume`` continues a run or a
-published policy (its ``model.zip`` and ``vecnormalize.pkl``, and its curve if it has one). Copy a
-finished run into ``policies/`` with its evaluation to publish it.
+observation statistics, if normalized), ``config.yaml`` (what was run), ``checkpoints/`` (model and
+statistics every ``checkpoint_every_steps`` steps or ``checkpoint_every_s`` seconds), ``best_model.zip``
+and ``best_model_vecnormalize.pkl`` (the best held-out evaluation, with ``evaluations.npz``),
+``curriculum.json`` (the stages this session trained, with the kwargs the envs were made with),
+``training_curve.json`` and ``.png`` (mean episode return and length against steps, rewritten after every
+rollout), and TensorBoard logs in ``tb/``. SIGINT (Ctrl-C) or SIGTERM stops training at the next env step
+and saves all of it. ``resume`` continues a run, a checkpoint or a published policy, with the run's own
+config unless another is given. Copy a finished run into ``policies/`` with its evaluation to publish it.
 """
 
 from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import dataclass
+import time
 from pathlib import Path
 
-import yaml
-from stable_baselines3.common.callbacks import BaseCallback  # training needs the 'train' extra
+from .callbacks import (Checkpoints, Curriculum, HeldOutEval, InfoMetrics, Progress, Reporter, StopOnRequest,
+                        StopRequest, TrainingCurve, curve_up_to)
+from .config import TrainConfig
+from .envs import make_vec, probe_spaces
+from .policy_files import LoadedPolicy, load_policy, policy_files, save_policy, vecnormalize_path
 
-from .evaluate import policy_files
+DEFAULT_CONFIG = Path(__file__).parent / "configs" / "ppo_residual.yaml"
 
-CURVE_KEYS = ("rollout/ep_rew_mean", "rollout/ep_len_mean")
-
-REQUIRED_KEYS = {"name", "seed", "total_timesteps", "n_envs", "env", "ppo"}
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    name: str
-    seed: int
-    total_timesteps: int
-    n_envs: int
-    env: dict
-    ppo: dict
-    checkpoint_every_steps: int = 20000
-    normalize_observations: bool = True
-    evaluation: dict | None = None
-
-    @staticmethod
-    def load(path: str | Path) -> "TrainConfig":
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"training config {str(path)!r} does not exist")
-        data = yaml.safe_load(path.read_text()) or {}
-        missing = REQUIRED_KEYS - set(data)
-        if missing:
-            raise ValueError(f"training config {path.name} lacks {sorted(missing)}")
-        unknown = set(data) - set(TrainConfig.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"training config {path.name} has unknown keys {sorted(unknown)}")
-        config = TrainConfig(**data)
-        if config.total_timesteps < 1 or config.n_envs < 1:
-            raise ValueError("total_timesteps and n_envs must be >= 1")
-        return config
+__all__ = ["DEFAULT_CONFIG", "TrainConfig", "curve_up_to", "train"]
 
 
-def make_vec_env(config: TrainConfig, seed: int):
-    import gymnasium as gym
-    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
-    import atlas_env  # noqa: F401  (registers the env)
-
-    vec_cls = SubprocVecEnv if config.n_envs > 1 else DummyVecEnv
-    return sb3_make_vec_env(lambda: gym.make("AtlasWalk-v0", **config.env), n_envs=config.n_envs, seed=seed,
-                            vec_env_cls=vec_cls)
-
-
-def train(config_path: str | Path, out_dir: str | Path | None = None, total_timesteps: int | None = None,
-          progress: bool = True, resume: str | Path | None = None) -> Path:
-    """Train (or, with ``resume``, continue training for ``total_timesteps`` more steps) and save the run."""
+def train(config_path: str | Path | None = None, out_dir: str | Path | None = None,
+          total_timesteps: int | None = None, progress: bool = True, resume: str | Path | None = None) -> Path:
+    """Train (or, with ``resume``, continue training for ``total_timesteps`` more steps) and save the run;
+    returns the run folder, also after a stop requested by SIGINT or SIGTERM. ``config_path`` None: the
+    resumed run's own config.yaml, or the default config for a new run. ``progress``: a progress bar on a
+    terminal, plain lines otherwise, and the throughput at the end."""
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecNormalize
 
+    start_files = policy_files(resume) if resume is not None else None
+    if config_path is None:
+        if start_files is not None and start_files.config is None:
+            raise FileNotFoundError(f"{str(start_files.run)!r} has no config.yaml to resume with: pass a config")
+        config_path = start_files.config if start_files is not None else DEFAULT_CONFIG
     config = TrainConfig.load(config_path)
-    start = _resume_files(resume) if resume is not None else None
+    stages = config.stages()
+    evaluation = config.evaluation_config()
+    obs_space, action_space = _check_spaces(config, evaluation)
+    start = load_policy(resume) if resume is not None else None
+    if start is not None:
+        _check_resume(start, config, obs_space.shape, action_space.shape, str(config_path))
+
     out = Path(out_dir or Path("runs") / config.name)
     out.mkdir(parents=True, exist_ok=True)
     if Path(config_path).resolve() != (out / "config.yaml").resolve():
         shutil.copy(config_path, out / "config.yaml")
-    env = make_vec_env(config, config.seed)
-    if start is not None and start["vecnormalize"] is not None:
-        env = VecNormalize.load(str(start["vecnormalize"]), env)
-        env.training = True
-    elif config.normalize_observations:
-        env = VecNormalize(env, norm_obs=True, norm_reward=False)
+    n_envs = config.n_envs_resolved
+    start_step = start.model.num_timesteps if start is not None else 0
+    stage = config.stage_index(start_step)
+
+    def build(k: int):
+        # Stage k's envs get seeds of their own; a resumed run's are shifted by its step so that its
+        # episodes are not the first run's again.
+        return make_vec(config.env_id, stages[k].env, n_envs, config.seed + start_step + k * n_envs).venv
+
+    training_envs = make_vec(config.env_id, stages[stage].env, n_envs, config.seed + start_step + stage * n_envs)
+    env = training_envs
+    if config.normalize_observations:
+        if start is not None and start.vecnormalize is not None:
+            env = start.vecnormalize
+            env.set_venv(training_envs)
+            env.training = True
+        else:
+            env = VecNormalize(training_envs, norm_obs=True, norm_reward=False)
+    tb = str(out / "tb")
     if start is not None:
-        model = PPO.load(start["model"], env=env, device="cpu", tensorboard_log=str(out / "tb"))
+        model = PPO.load(start.files.model, env=env, device="cpu", tensorboard_log=tb, **(config.ppo or {}))
     else:
-        model = PPO("MlpPolicy", env, seed=config.seed, verbose=0, tensorboard_log=str(out / "tb"), **config.ppo)
-    # A published policy may be a checkpoint of a run that went on: its curve is cut at the model's step.
-    curve = TrainingCurve(out, curve_up_to(start["curve"], model.num_timesteps) if start is not None else None)
-    checkpoints = CheckpointCallback(save_freq=max(config.checkpoint_every_steps // config.n_envs, 1),
-                                     save_path=str(out / "checkpoints"), name_prefix="model",
-                                     save_vecnormalize=isinstance(env, VecNormalize))
+        model = PPO("MlpPolicy", env, seed=config.seed, verbose=0, tensorboard_log=tb, **(config.ppo or {}))
+
     steps = total_timesteps or config.total_timesteps
-    model.learn(total_timesteps=steps, callback=CallbackList([checkpoints, curve]), progress_bar=progress,
-                reset_num_timesteps=start is None)
-    model.save(out / "model.zip")
-    if isinstance(env, VecNormalize):
-        env.save(str(out / "vecnormalize.pkl"))
-    curve.save()
-    env.close()
+    reporter = Reporter(progress, start_step + steps, start_step)
+    stop = StopRequest()
+    curve = TrainingCurve(out, curve_up_to(_run_curve(start), start_step) if start is not None else None)
+    callbacks = [StopOnRequest(stop), Progress(reporter, start_step + steps), InfoMetrics(), curve,
+                 Checkpoints(out / "checkpoints", config.checkpoint_every_steps, config.checkpoint_every_s, reporter)]
+    eval_env = None
+    if evaluation is not None:
+        eval_env = make_vec(config.env_id, evaluation.env, 1, evaluation.seed)
+        if isinstance(env, VecNormalize):
+            eval_env = VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False)
+        callbacks.append(HeldOutEval(eval_env, evaluation.seed, evaluation.episodes, evaluation.every_steps, n_envs,
+                                     out, evaluation.deterministic, reporter, stop))
+    callbacks.append(Curriculum(stages, stage, build, training_envs, out / "curriculum.json", reporter))  # last:
+    # the others see a rollout's data before the envs change.
+    began = time.monotonic()
+    try:
+        with stop:
+            model.learn(total_timesteps=steps, callback=CallbackList(callbacks), reset_num_timesteps=start is None,
+                        tb_log_name="PPO")
+            saved = save_policy(model, out / "model.zip")
+            curve.save()
+    finally:
+        reporter.close()
+        env.close()
+        if eval_env is not None:
+            eval_env.close()
+    trained = model.num_timesteps - start_step
+    elapsed = time.monotonic() - began
+    files = [saved.name] + ([vecnormalize_path(saved).name] if isinstance(env, VecNormalize) else []) \
+        + ["training_curve.json"]
+    if stop.requested:
+        print(f"stopped by {stop.signal_name} at step {model.num_timesteps}: saved {', '.join(files)} in {out}",
+              flush=True)
+    elif progress:
+        print(f"trained {trained} steps in {elapsed:.1f} s: {trained / max(elapsed, 1e-9):.1f} steps/s with "
+              f"{n_envs} env{'s' if n_envs > 1 else ''} ({'DummyVecEnv' if n_envs == 1 else 'SubprocVecEnv'})",
+              flush=True)
     return out
 
 
-def _resume_files(resume: str | Path) -> dict:
-    """The model, observation statistics and curve to continue from (see :func:`policy_files`); a
-    checkpoint's curve is its run's."""
-    model, stats = policy_files(resume)
-    run = model.parent if model.name == "model.zip" else model.parent.parent  # <run>/checkpoints/<zip>
-    curve_file = run / "training_curve.json"
-    curve = json.loads(curve_file.read_text()) if curve_file.is_file() else None
-    return {"model": model, "vecnormalize": stats, "curve": curve}
+def _check_spaces(config: TrainConfig, evaluation) -> tuple:
+    """Every stage's (and the eval env's) kwargs make an env with the same spaces; returns them."""
+    named = [(f"curriculum stage {k}" if len(config.stages()) > 1 else "env", s.env)
+             for k, s in enumerate(config.stages())]
+    if evaluation is not None:
+        named.append(("evaluation env", evaluation.env))
+    spaces = [(name, *probe_spaces(config.env_id, kwargs)) for name, kwargs in named]
+    name0, obs0, act0 = spaces[0]
+    for name, obs, act in spaces[1:]:
+        if obs.shape != obs0.shape or act.shape != act0.shape:
+            raise ValueError(f"{name} gives observation {obs.shape} and action {act.shape} spaces but {name0} "
+                             f"gives {obs0.shape} and {act0.shape}")
+    return obs0, act0
 
 
-def curve_up_to(curve: dict | None, step: int) -> dict | None:
-    """The points of a training curve at or before ``step``."""
-    if curve is None:
-        return None
-    return {k: [p for p in curve.get(k, []) if p[0] <= step] for k in CURVE_KEYS}
+def _check_resume(start: LoadedPolicy, config: TrainConfig, obs_shape, action_shape, config_path: str) -> None:
+    if (start.observation_shape, start.action_shape) != (tuple(obs_shape), tuple(action_shape)):
+        raise ValueError(f"cannot resume {str(start.files.model)!r} with {config_path!r}: the model takes observations "
+                         f"of shape {start.observation_shape} and actions of shape {start.action_shape}, the config's "
+                         f"env {config.env_id} ({config.env}) has observations {tuple(obs_shape)} and actions "
+                         f"{tuple(action_shape)}")
+    if start.vecnormalize is not None and not config.normalize_observations:
+        raise ValueError(f"cannot resume {str(start.files.model)!r} with {config_path!r}: the model was trained on "
+                         f"normalized observations ({start.files.vecnormalize.name}) and the config says "
+                         "normalize_observations: false")
+    saved = start.model.policy_kwargs
+    wanted = (config.ppo or {}).get("policy_kwargs")
+    if wanted is not None and wanted != saved:
+        raise ValueError(f"cannot resume {str(start.files.model)!r} with {config_path!r}: its ppo.policy_kwargs "
+                         f"{wanted} differ from the model's {saved} (the network cannot change)")
 
 
-class TrainingCurve(BaseCallback):
-    """Mean episode return and length over SB3's last 100 episodes after each rollout, written to the run
-    folder as training_curve.json and .png (rewritten after every rollout, so a stopped run keeps its curve)."""
-
-    def __init__(self, out: Path, history: dict | None = None):
-        super().__init__()
-        self.out = out
-        self.curve = {k: list((history or {}).get(k, [])) for k in CURVE_KEYS}
-
-    def _on_step(self) -> bool:
-        return True
-
-    def _on_rollout_end(self) -> None:
-        episodes = self.model.ep_info_buffer
-        if not episodes:
-            return
-        step = int(self.num_timesteps)
-        self.curve["rollout/ep_rew_mean"].append([step, float(sum(e["r"] for e in episodes) / len(episodes))])
-        self.curve["rollout/ep_len_mean"].append([step, float(sum(e["l"] for e in episodes) / len(episodes))])
-        self.save()
-
-    def save(self) -> None:
-        from atlas_env.plotting import plot_training_curve
-
-        (self.out / "training_curve.json").write_text(json.dumps(self.curve))
-        plot_training_curve(self.curve, self.out / "training_curve.png")
+def _run_curve(start: LoadedPolicy) -> dict | None:
+    """The training curve of the run a resumed policy comes from (a checkpoint's is its run's)."""
+    curve_file = start.files.run / "training_curve.json"
+    return json.loads(curve_file.read_text()) if curve_file.is_file() else None

@@ -1,0 +1,154 @@
+"""Find and load a trained policy's files, checked: a policy never runs silently on raw observations.
+
+A policy is a run or ``policies/`` folder (``model.zip`` beside ``vecnormalize.pkl``), or a zip in one:
+a checkpoint ``checkpoints/model_<n>_steps.zip`` beside ``model_vecnormalize_<n>_steps.pkl`` (the names
+SB3's CheckpointCallback uses), or ``best_model.zip`` beside ``best_model_vecnormalize.pkl``. Its
+``config.yaml`` is in the run folder (the zip's folder, or its parent for a checkpoint).
+"""
+
+from __future__ import annotations
+
+import pickle
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+CHECKPOINTS_DIR = "checkpoints"
+
+
+@dataclass(frozen=True)
+class PolicyFiles:
+    model: Path
+    vecnormalize: Path  # where the statistics are (or would be)
+    config: Path | None  # the run's config.yaml, None if the folder has none
+
+    @property
+    def run(self) -> Path:
+        return run_folder(self.model)
+
+
+def run_folder(model: Path) -> Path:
+    """The run folder of a model zip (a checkpoint's is the parent of ``checkpoints/``)."""
+    return model.parent.parent if model.parent.name == CHECKPOINTS_DIR else model.parent
+
+
+def vecnormalize_path(model: Path) -> Path:
+    """Where the observation statistics of the model saved at ``model`` go."""
+    stem = model.name.removesuffix(".zip")
+    if stem == "model":
+        return model.with_name("vecnormalize.pkl")
+    if stem.startswith("model_") and stem.endswith("_steps"):
+        return model.with_name(stem.replace("model_", "model_vecnormalize_", 1) + ".pkl")
+    return model.with_name(f"{stem}_vecnormalize.pkl")
+
+
+def policy_files(path: str | Path) -> PolicyFiles:
+    """The files of the policy at ``path`` (a folder or a zip); FileNotFoundError names what is missing."""
+    path = Path(path)
+    model = path / "model.zip" if path.is_dir() else path
+    if not model.is_file():
+        raise FileNotFoundError(f"no policy at {str(model)!r} (expected a run folder with model.zip, a checkpoint "
+                                "zip or best_model.zip from training)")
+    config = run_folder(model) / "config.yaml"
+    return PolicyFiles(model, vecnormalize_path(model), config if config.is_file() else None)
+
+
+def run_config(files: PolicyFiles) -> dict:
+    """The run's saved config as a mapping ({} without one)."""
+    if files.config is None:
+        return {}
+    try:
+        data = yaml.safe_load(files.config.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise ValueError(f"policy config {str(files.config)!r} is not valid YAML: {err}") from err
+    if not isinstance(data, dict):
+        raise ValueError(f"policy config {str(files.config)!r} is not a mapping")
+    return data
+
+
+@dataclass(frozen=True)
+class LoadedPolicy:
+    """A PPO model with the observation statistics it was trained with (None if it was trained on raw ones)."""
+    files: PolicyFiles
+    model: Any  # stable_baselines3.PPO
+    vecnormalize: Any | None  # stable_baselines3.common.vec_env.VecNormalize without a venv
+    config: dict
+
+    @property
+    def observation_shape(self) -> tuple[int, ...]:
+        return tuple(self.model.observation_space.shape)
+
+    @property
+    def action_shape(self) -> tuple[int, ...]:
+        return tuple(self.model.action_space.shape)
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        return obs if self.vecnormalize is None else self.vecnormalize.normalize_obs(obs)
+
+    def __call__(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """The action for a raw observation (normalized here as in training)."""
+        action, _ = self.model.predict(self.normalize(np.asarray(obs)), deterministic=deterministic)
+        return action
+
+
+def load_policy(path: str | Path, device: str = "cpu") -> LoadedPolicy:
+    """Load and check the policy at ``path``. FileNotFoundError: no model, or no VecNormalize file although
+    the run normalized observations; ValueError: a corrupt model, statistics or config file, or statistics
+    whose shape is not the model's observation shape. Every message names the file."""
+    files = policy_files(path)
+    config = run_config(files)
+    model = load_model(files.model, device)
+    vecnormalize = None
+    if files.vecnormalize.is_file():
+        vecnormalize = load_vecnormalize(files.vecnormalize)
+        if vecnormalize.norm_obs:
+            shape = tuple(np.shape(vecnormalize.obs_rms.mean))
+            if shape != tuple(model.observation_space.shape):
+                raise ValueError(f"observation statistics {str(files.vecnormalize)!r} have shape {shape} but model "
+                                 f"{str(files.model)!r} takes observations of shape {model.observation_space.shape}")
+    elif config.get("normalize_observations", True):
+        said = f"its config {str(files.config)!r} says" if files.config else "without a config.yaml, training's default is"
+        raise FileNotFoundError(f"observation statistics {str(files.vecnormalize)!r} are missing: the model "
+                                f"{str(files.model)!r} was trained on normalized observations ({said} "
+                                "normalize_observations: true) and would run on raw ones")
+    return LoadedPolicy(files, model, vecnormalize, config)
+
+
+def load_model(path: Path, device: str = "cpu"):
+    from stable_baselines3 import PPO
+
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"model file {str(path)!r} is corrupt: not a zip archive (an SB3 model.zip)")
+    try:
+        return PPO.load(path, device=device)
+    except Exception as err:  # SB3 raises many kinds (KeyError, zipfile, pickle, torch) on a damaged file
+        raise ValueError(f"model file {str(path)!r} is corrupt or not an SB3 PPO model: "
+                         f"{type(err).__name__}: {err}") from err
+
+
+def load_vecnormalize(path: Path):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    try:
+        with open(path, "rb") as f:
+            stats = pickle.load(f)
+    except Exception as err:  # a truncated or foreign pickle raises any of several errors
+        raise ValueError(f"observation statistics {str(path)!r} are corrupt: {type(err).__name__}: {err}") from err
+    if not isinstance(stats, VecNormalize):
+        raise ValueError(f"observation statistics {str(path)!r} hold a {type(stats).__name__}, not SB3's VecNormalize")
+    return stats
+
+
+def save_policy(model, path: Path) -> Path:
+    """Save ``model`` at ``path`` and, if it trains on normalized observations, their statistics beside it
+    (:func:`vecnormalize_path`), so that :func:`load_policy` finds them."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(path)
+    vecnormalize = model.get_vec_normalize_env()
+    if vecnormalize is not None:
+        vecnormalize.save(str(vecnormalize_path(path)))
+    return path
