@@ -227,8 +227,10 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--timesteps", type=int, help="override total_timesteps")
     train.add_argument("--resume", metavar="PATH",
                        help="continue a run or policies/ folder (model.zip, vecnormalize.pkl), a checkpoint zip or "
-                            "best_model.zip for --timesteps more steps, with that run's config unless --config is given")
-    train.add_argument("--quiet", action="store_true", help="no progress bar or lines (a stop still says what it saved)")
+                            "best_model.zip for --timesteps more steps, with that run's config unless --config "
+                            "is given")
+    train.add_argument("--quiet", action="store_true",
+                       help="no progress bar or lines (a stop still says what it saved)")
     train.set_defaults(func=cmd_train)
 
     ev = sub.add_parser("evaluate", help="residual policy vs the controller-only baseline, same seeded episodes")

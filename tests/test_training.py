@@ -41,9 +41,9 @@ def test_missing_policy_and_bad_config_give_clear_errors(tmp_path, capsys):
 
 
 def _tiny_config(tmp_path, total_timesteps: int = 32):
-    """The real config, shrunk: one env, 0.4 s episodes, 32-step rollouts."""
+    """The real config, shrunk: one env, 0.4 s episodes, 32-step rollouts, no held-out evaluation."""
     config = yaml.safe_load(open("training/configs/ppo_residual.yaml"))
-    config.update(total_timesteps=total_timesteps, n_envs=1, checkpoint_every_steps=32)
+    config.update(total_timesteps=total_timesteps, n_envs=1, checkpoint_every_steps=32, evaluation=None)
     config["env"]["episode_s"] = 0.4
     config["ppo"].update(n_steps=32, batch_size=32, n_epochs=1)
     path = tmp_path / "tiny.yaml"
@@ -82,3 +82,278 @@ def test_a_resumed_curve_is_cut_at_the_models_step():
 def test_resume_from_nothing_is_a_clear_error(tmp_path, capsys):
     assert main(["train", "--config", str(_tiny_config(tmp_path)), "--resume", str(tmp_path / "nope"), "--quiet"]) == 2
     assert "no policy" in capsys.readouterr().err
+
+
+# ---- stopping, checkpoints and progress: one training subprocess, stopped by SIGTERM --------------------
+
+def _write_config(path, **changes):
+    """The tiny config with top-level ``changes`` (None removes a key)."""
+    config = yaml.safe_load(open(_tiny_config(path.parent)))
+    for key, value in changes.items():
+        if value is None:
+            config.pop(key, None)
+        else:
+            config[key] = value
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+@pytest.fixture(scope="module")
+def stopped_run(tmp_path_factory):
+    """`atlas-env train` with two SubprocVecEnv workers, stdout a pipe, wall-time checkpoints every second
+    (none by steps): SIGTERM once a wall-time checkpoint and a progress line have appeared."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    tmp = tmp_path_factory.mktemp("stopped")
+    config = _write_config(tmp / "long.yaml", total_timesteps=10**6, n_envs=2, checkpoint_every_steps=10**6,
+                           checkpoint_every_s=1.0, ppo={"n_steps": 8, "batch_size": 16, "n_epochs": 1})
+    run = tmp / "run"
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    command = [sys.executable, "-m", "atlas_env.cli", "train", "--config", str(config), "--out", str(run)]
+    with open(tmp / "stdout", "w") as out, open(tmp / "stderr", "w") as err:
+        proc = subprocess.Popen(command, stdout=out, stderr=err, cwd=root, env=env)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            lines = (tmp / "stdout").read_text().splitlines()
+            if any(line.startswith("checkpoint (wall time)") for line in lines) \
+                    and any(line.startswith("step ") for line in lines):
+                break
+            time.sleep(0.2)
+        assert proc.poll() is None, f"training ended before the signal: {(tmp / 'stderr').read_text()}"
+        proc.send_signal(signal.SIGTERM)
+        try:
+            code = proc.wait(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    return {"code": code, "stdout": (tmp / "stdout").read_text(), "stderr": (tmp / "stderr").read_text(), "run": run}
+
+
+@pytest.mark.slow
+def test_sigterm_saves_the_model_and_its_statistics_and_exits_cleanly(stopped_run):
+    import numpy as np
+
+    from atlas_env.envs.atlas_walk import ACTION_SIZE, AtlasWalkEnv
+    from training.policy_files import load_policy
+
+    run = stopped_run["run"]
+    assert stopped_run["code"] == 0, stopped_run["stderr"]
+    assert "Traceback" not in stopped_run["stderr"], stopped_run["stderr"]
+    assert f"stopped by SIGTERM at step" in stopped_run["stdout"] and str(run) in stopped_run["stdout"]
+    assert (run / "training_curve.json").is_file()
+    policy = load_policy(run)
+    assert policy.vecnormalize is not None and policy.model.num_timesteps > 0
+    env = AtlasWalkEnv(episode_s=0.4)
+    obs, _ = env.reset(seed=3)
+    action = policy(obs)
+    assert action.shape == (ACTION_SIZE,) and np.isfinite(action).all()
+
+
+@pytest.mark.slow
+def test_checkpoints_come_by_wall_time_with_their_statistics(stopped_run):
+    from training.policy_files import load_policy
+
+    assert "checkpoint (wall time)" in stopped_run["stdout"]
+    checkpoints = sorted((stopped_run["run"] / "checkpoints").glob("model_*_steps.zip"))
+    assert checkpoints  # checkpoint_every_steps is 10**6: only wall time can have made these
+    assert load_policy(checkpoints[0]).vecnormalize is not None
+
+
+@pytest.mark.slow
+def test_progress_is_plain_lines_when_stdout_is_not_a_terminal(stopped_run):
+    import re
+
+    lines = stopped_run["stdout"].splitlines()
+    pattern = re.compile(r"step \d+/1000000  sps [\d.]+  mean_return (-?[\d.]+|n/a)  success_rate ([\d.]+|n/a)  "
+                         r"elapsed \d+:\d\d:\d\d")
+    assert any(pattern.fullmatch(line) for line in lines), stopped_run["stdout"]
+    assert "\r" not in stopped_run["stdout"]  # no progress bar
+
+
+# ---- configs and resuming ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("where, change", [
+    ("top level", {"learnig_rate": 0.1}),
+    ("ppo", {"ppo": {"n_steps": 32, "learnig_rate": 0.1}}),
+    ("evaluation", {"evaluation": {"episodes": 1, "learnig_rate": 0.1}}),
+    ("curriculum[0]", {"curriculum": [{"until_step": 10, "learnig_rate": 0.1}, {"env": {}}]}),
+])
+def test_an_unknown_config_key_is_an_error_naming_it(tmp_path, capsys, where, change):
+    path = _write_config(tmp_path / "typo.yaml", **change)
+    with pytest.raises(ValueError, match="unknown keys \\['learnig_rate'\\]"):
+        TrainConfig.load(path)
+    assert main(["train", "--config", str(path), "--out", str(tmp_path / "run"), "--quiet"]) == 2
+    assert "learnig_rate" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def _pendulum_policy(folder, normalize: bool):
+    """An untrained PPO model of Pendulum-v1 (observation (3,), action (1,)) saved as a run folder."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from training.policy_files import save_policy
+
+    env = DummyVecEnv([lambda: gym.make("Pendulum-v1")])
+    if normalize:
+        env = VecNormalize(env, norm_reward=False)
+    save_policy(PPO("MlpPolicy", env, n_steps=32, batch_size=32, device="cpu"), folder / "model.zip")
+    (folder / "config.yaml").write_text(yaml.safe_dump({"name": "pendulum", "seed": 0, "total_timesteps": 64,
+                                                        "n_envs": 1, "env_id": "Pendulum-v1",
+                                                        "normalize_observations": normalize}))
+    return folder
+
+
+def test_resume_refuses_a_config_whose_spaces_do_not_match_the_model(tmp_path, capsys):
+    run = _pendulum_policy(tmp_path / "pendulum", normalize=False)
+    config = _tiny_config(tmp_path)
+    assert main(["train", "--config", str(config), "--resume", str(run), "--out", str(tmp_path / "more"),
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "(3,)" in err and "(1,)" in err and "(27,)" in err and "(6,)" in err, err
+    # The run's own config has the model's spaces.
+    assert main(["train", "--resume", str(run), "--out", str(tmp_path / "more"), "--timesteps", "32", "--quiet"]) == 0
+
+
+def test_resume_keeps_the_runs_own_config(tmp_path):
+    from stable_baselines3 import PPO
+
+    run = _pendulum_policy(tmp_path / "pendulum", normalize=True)
+    config = yaml.safe_load((run / "config.yaml").read_text())
+    config["ppo"] = {"n_steps": 16, "batch_size": 16, "n_epochs": 1}
+    (run / "config.yaml").write_text(yaml.safe_dump(config))
+    assert main(["train", "--resume", str(run), "--out", str(tmp_path / "more"), "--timesteps", "16", "--quiet"]) == 0
+    assert yaml.safe_load((tmp_path / "more" / "config.yaml").read_text()) == config
+    assert PPO.load(tmp_path / "more" / "model.zip").n_steps == 16  # the run's config, not the default's 512
+
+
+# ---- loading a policy ---------------------------------------------------------------------------------------
+
+def test_a_missing_vecnormalize_file_is_a_clear_error_naming_it(tmp_path):
+    from training.policy_files import load_policy
+
+    run = _pendulum_policy(tmp_path / "normalized", normalize=True)
+    assert load_policy(run).vecnormalize is not None
+    (run / "vecnormalize.pkl").unlink()
+    with pytest.raises(FileNotFoundError, match="vecnormalize.pkl.*normalize_observations: true"):
+        load_policy(run)
+    raw = _pendulum_policy(tmp_path / "raw", normalize=False)
+    assert load_policy(raw).vecnormalize is None  # trained on raw observations, as its config says
+
+
+@pytest.mark.parametrize("damage", ["truncated", "not a zip", "foreign zip"])
+def test_a_corrupt_model_file_is_a_clear_error_naming_it(tmp_path, capsys, damage):
+    import zipfile
+
+    from training.policy_files import load_policy
+
+    run = _pendulum_policy(tmp_path / "run", normalize=True)
+    model = run / "model.zip"
+    if damage == "truncated":
+        model.write_bytes(model.read_bytes()[:200])
+    elif damage == "not a zip":
+        model.write_text("not a model")
+    else:
+        model.unlink()
+        with zipfile.ZipFile(model, "w") as z:
+            z.writestr("notes.txt", "hello")
+    with pytest.raises(ValueError, match=f"model file '{model}' is corrupt"):
+        load_policy(run)
+    assert main(["train", "--resume", str(run), "--out", str(tmp_path / "more"), "--quiet"]) == 2
+    assert str(model) in capsys.readouterr().err
+
+
+def test_corrupt_statistics_are_a_clear_error_naming_them(tmp_path):
+    from training.policy_files import load_policy
+
+    run = _pendulum_policy(tmp_path / "run", normalize=True)
+    (run / "vecnormalize.pkl").write_bytes(b"\x80\x04garbage")
+    with pytest.raises(ValueError, match="vecnormalize.pkl' are corrupt"):
+        load_policy(run)
+
+
+# ---- curriculum, evaluation, metrics --------------------------------------------------------------------------
+
+def test_the_curriculum_recreates_the_envs_with_the_next_stages_kwargs_at_its_boundary(tmp_path):
+    config = tmp_path / "curriculum.yaml"
+    config.write_text(yaml.safe_dump({
+        "name": "curriculum", "seed": 0, "total_timesteps": 96, "n_envs": 1, "env_id": "Pendulum-v1",
+        "env": {"g": 9.81}, "ppo": {"n_steps": 16, "batch_size": 16, "n_epochs": 1},
+        "curriculum": [{"until_step": 48, "env": {"g": 5.0}}, {"env": {"g": 12.0}}]}))
+    run = tmp_path / "run"
+    assert main(["train", "--config", str(config), "--out", str(run), "--quiet"]) == 0
+    stages = json.loads((run / "curriculum.json").read_text())
+    # Read back from the live envs: stage 1 began at the first rollout end at or after step 48.
+    assert [(s["stage"], s["from_step"], s["env_kwargs"]["g"]) for s in stages] == [(0, 0, 5.0), (1, 48, 12.0)]
+
+
+def test_curriculum_stages_override_the_env_kwargs_and_are_checked():
+    base = {"name": "c", "seed": 0, "total_timesteps": 10,
+            "env": {"episode_s": 10.0, "reward": {"alive": 1.0, "fall": -10.0}}}
+    config = TrainConfig.from_dict({**base, "curriculum": [{"until_step": 5, "env": {"reward": {"fall": -50.0}}},
+                                                           {"env": {"episode_s": 5.0}}]})
+    first, last = config.stages()
+    assert first.env == {"episode_s": 10.0, "reward": {"alive": 1.0, "fall": -50.0}}  # nested mappings merged
+    assert last.env == {"episode_s": 5.0, "reward": {"alive": 1.0, "fall": -10.0}}
+    assert [config.stage_index(s) for s in (0, 4, 5, 9)] == [0, 0, 1, 1]
+    assert config.evaluation_config() is None
+    with_eval = TrainConfig.from_dict({**base, "curriculum": config.curriculum,
+                                       "evaluation": {"env": {"episode_s": 2.0}}})
+    assert with_eval.evaluation_config().env["episode_s"] == 2.0  # the last stage's kwargs, overridden
+    with pytest.raises(ValueError, match="until_step must be an integer above the previous stage's \\(5\\)"):
+        TrainConfig.from_dict({**base, "curriculum": [{"until_step": 5}, {"until_step": 5}, {}]})
+    with pytest.raises(ValueError, match="the last stage runs to the end"):
+        TrainConfig.from_dict({**base, "curriculum": [{"until_step": 5}]})
+    with pytest.raises(ValueError, match="evaluation.seed 1 is one of the training envs' seeds"):
+        TrainConfig.from_dict({**base, "n_envs": 2, "evaluation": {"seed": 1}})
+
+
+def test_held_out_evaluation_keeps_the_best_model_with_its_statistics(tmp_path):
+    import numpy as np
+
+    from training.policy_files import load_policy
+
+    config = _write_config(tmp_path / "eval.yaml", total_timesteps=32, ppo={"n_steps": 16, "batch_size": 16},
+                           evaluation={"every_steps": 16, "episodes": 1, "seed": 5000})
+    run = tmp_path / "run"
+    assert main(["train", "--config", str(config), "--out", str(run), "--quiet"]) == 0
+    best = load_policy(run / "best_model.zip")
+    assert best.vecnormalize is not None and best.files.vecnormalize.name == "best_model_vecnormalize.pkl"
+    evaluations = np.load(run / "evaluations.npz")
+    assert list(evaluations["timesteps"]) == [16, 32]
+    # AtlasWalk-v0 reports falls, not success: an episode that ends without a fall counts as one.
+    assert evaluations["successes"].shape == (2, 1)
+
+
+def test_info_metrics_average_reward_terms_per_step_and_randomization_per_episode():
+    from types import SimpleNamespace
+
+    from stable_baselines3.common.logger import Logger
+
+    from training.callbacks import InfoMetrics
+
+    metrics = InfoMetrics()
+    metrics.model = SimpleNamespace(logger=Logger(folder=None, output_formats=[]), num_timesteps=0)
+    steps = [
+        ([{"reward_terms": {"alive": 1.0, "icp_error": -0.2}, "randomization": {"friction": 0.5}, "fell": False,
+           "true_pelvis_xy": [0.1, 0.2]}], [False]),
+        ([{"reward_terms": {"alive": 1.0, "icp_error": -0.4}, "randomization": {"friction": 0.5}, "fell": True,
+           "knobs": {"kp_parallel": [2.0, 4.0]}}], [True]),
+    ]
+    for infos, dones in steps:
+        metrics.locals = {"infos": infos, "dones": dones}
+        metrics.on_step()
+    metrics.on_rollout_end()
+    logged = metrics.model.logger.name_to_value
+    assert logged["reward_terms/alive"] == 1.0 and logged["reward_terms/icp_error"] == pytest.approx(-0.3)
+    assert logged["randomization/friction"] == 0.5 and metrics.counts == {}  # once, at the episode's end
+    assert logged["knobs/kp_parallel/1"] == 4.0
+    assert logged["episodes/falls"] == 1 and logged["episodes/fall_rate"] == 1.0
+    assert not any(k.startswith("info/true_pelvis_xy") for k in logged)  # top-level arrays are state

@@ -111,7 +111,8 @@ def load_policy(path: str | Path, device: str = "cpu") -> LoadedPolicy:
                 raise ValueError(f"observation statistics {str(files.vecnormalize)!r} have shape {shape} but model "
                                  f"{str(files.model)!r} takes observations of shape {model.observation_space.shape}")
     elif config.get("normalize_observations", True):
-        said = f"its config {str(files.config)!r} says" if files.config else "without a config.yaml, training's default is"
+        said = (f"its config {str(files.config)!r} says" if files.config
+                else "without a config.yaml, training's default is")
         raise FileNotFoundError(f"observation statistics {str(files.vecnormalize)!r} are missing: the model "
                                 f"{str(files.model)!r} was trained on normalized observations ({said} "
                                 "normalize_observations: true) and would run on raw ones")
