@@ -193,6 +193,17 @@ def test_an_unknown_config_key_is_an_error_naming_it(tmp_path, capsys, where, ch
     assert not (tmp_path / "run").exists()
 
 
+def test_a_wrong_env_id_or_env_kwarg_is_a_clear_error_before_training(tmp_path, capsys):
+    path = _write_config(tmp_path / "kwarg.yaml", env={"episod_s": 0.4})
+    assert main(["train", "--config", str(path), "--out", str(tmp_path / "run"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "AtlasWalk-v0" in err and "episod_s" in err, err
+    path = _write_config(tmp_path / "id.yaml", env_id="AtlasWalk-v9")
+    assert main(["train", "--config", str(path), "--out", str(tmp_path / "run"), "--quiet"]) == 2
+    assert "AtlasWalk-v9" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
 def _pendulum_policy(folder, normalize: bool):
     """An untrained PPO model of Pendulum-v1 (observation (3,), action (1,)) saved as a run folder."""
     import gymnasium as gym
@@ -292,6 +303,11 @@ def test_the_curriculum_recreates_the_envs_with_the_next_stages_kwargs_at_its_bo
     stages = json.loads((run / "curriculum.json").read_text())
     # Read back from the live envs: stage 1 began at the first rollout end at or after step 48.
     assert [(s["stage"], s["from_step"], s["env_kwargs"]["g"]) for s in stages] == [(0, 0, 5.0), (1, 48, 12.0)]
+    # A resumed run is in the last stage from its first step, after the first run's record.
+    assert main(["train", "--resume", str(run), "--out", str(tmp_path / "more"), "--timesteps", "16", "--quiet"]) == 0
+    resumed = json.loads((tmp_path / "more" / "curriculum.json").read_text())
+    assert [(s["stage"], s["from_step"], s["env_kwargs"]["g"]) for s in resumed] == \
+        [(0, 0, 5.0), (1, 48, 12.0), (1, 96, 12.0)]
 
 
 def test_curriculum_stages_override_the_env_kwargs_and_are_checked():

@@ -228,14 +228,14 @@ class Curriculum(BaseCallback):
     """Moves the training envs to the next stage's kwargs at the first rollout that ends at or after the
     stage's ``until_step``: the envs are re-created (``build(stage)``) under the same VecNormalize, and the
     next rollout starts from fresh episodes. Writes the stages entered, with the kwargs read back from the
-    live envs, to ``curriculum.json``."""
+    live envs, to ``curriculum.json`` (after ``history``, a resumed run's entries before its step)."""
 
     def __init__(self, stages, stage: int, build: Callable[[int], object], swappable, record: Path,
-                 reporter: Reporter):
+                 reporter: Reporter, history: list[dict] | None = None):
         super().__init__()
         self.stages, self.stage, self.build, self.swappable = stages, stage, build, swappable
         self.record, self.reporter = record, reporter
-        self.history: list[dict] = []
+        self.history: list[dict] = list(history or [])
 
     def _on_training_start(self) -> None:
         self._enter(self.stage)

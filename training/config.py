@@ -17,7 +17,7 @@ error that names it):
   checkpoint (model and VecNormalize statistics) whenever either many steps or seconds of wall time have
   passed since the last one.
 * ``evaluation`` (mapping or null): held-out evaluation during training, which keeps the best model:
-  ``every_steps`` (default 10000), ``episodes`` (default 10), ``seed`` (default ``seed + 1000000``: the eval
+  ``every_steps`` (default 20000), ``episodes`` (default 10), ``seed`` (default ``seed + 1000000``: the eval
   env is seeded once with it before every evaluation, so each evaluation sees the same episodes),
   ``deterministic`` (default true) and ``env`` (overrides of the last curriculum stage's env kwargs).
   Null: no evaluation.
@@ -40,7 +40,7 @@ import yaml
 DEFAULT_ENV_ID = "AtlasWalk-v0"
 EVAL_SEED_OFFSET = 1_000_000
 REQUIRED_KEYS = ("name", "seed", "total_timesteps")
-EVALUATION_DEFAULTS = {"every_steps": 10000, "episodes": 10, "seed": None, "deterministic": True, "env": {}}
+EVALUATION_DEFAULTS = {"every_steps": 20000, "episodes": 10, "seed": None, "deterministic": True, "env": {}}
 STAGE_KEYS = ("until_step", "env")
 # PPO arguments the trainer sets itself (from other keys, or by construction).
 PPO_RESERVED = ("self", "policy", "env", "seed", "tensorboard_log", "verbose", "_init_setup_model")

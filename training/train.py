@@ -83,7 +83,8 @@ def train(config_path: str | Path | None = None, out_dir: str | Path | None = No
     steps = total_timesteps or config.total_timesteps
     reporter = Reporter(progress, start_step + steps, start_step)
     stop = StopRequest()
-    curve = TrainingCurve(out, curve_up_to(_run_curve(start), start_step) if start is not None else None)
+    curve = TrainingCurve(out, curve_up_to(_run_history(start, "training_curve.json"), start_step)
+                          if start is not None else None)
     callbacks = [StopOnRequest(stop), Progress(reporter, start_step + steps), InfoMetrics(), curve,
                  Checkpoints(out / "checkpoints", config.checkpoint_every_steps, config.checkpoint_every_s, reporter)]
     eval_env = None
@@ -93,8 +94,9 @@ def train(config_path: str | Path | None = None, out_dir: str | Path | None = No
             eval_env = VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False)
         callbacks.append(HeldOutEval(eval_env, evaluation.seed, evaluation.episodes, evaluation.every_steps, n_envs,
                                      out, evaluation.deterministic, reporter, stop))
-    callbacks.append(Curriculum(stages, stage, build, training_envs, out / "curriculum.json", reporter))  # last:
-    # the others see a rollout's data before the envs change.
+    # Last: the other callbacks see a rollout's data before the envs change.
+    callbacks.append(Curriculum(stages, stage, build, training_envs, out / "curriculum.json", reporter,
+                                _run_history(start, "curriculum.json", start_step)))
     began = time.monotonic()
     try:
         with stop:
@@ -153,7 +155,11 @@ def _check_resume(start: LoadedPolicy, config: TrainConfig, obs_shape, action_sh
                          f"{wanted} differ from the model's {saved} (the network cannot change)")
 
 
-def _run_curve(start: LoadedPolicy) -> dict | None:
-    """The training curve of the run a resumed policy comes from (a checkpoint's is its run's)."""
-    curve_file = start.files.run / "training_curve.json"
-    return json.loads(curve_file.read_text()) if curve_file.is_file() else None
+def _run_history(start: LoadedPolicy | None, name: str, before_step: int | None = None):
+    """A record (training_curve.json, curriculum.json) of the run a resumed policy comes from (a
+    checkpoint's is its run's); for curriculum.json, the stages entered before ``before_step``."""
+    path = start.files.run / name if start is not None else None
+    if path is None or not path.is_file():
+        return None
+    record = json.loads(path.read_text())
+    return record if before_step is None else [s for s in record if s["from_step"] < before_step]

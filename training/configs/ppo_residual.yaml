@@ -27,7 +27,7 @@ ppo:                          # Stable-Baselines3 PPO arguments
     log_std_init: -1.5        # start near the zero residual (the controller-only baseline)
 normalize_observations: true
 evaluation:                   # held-out episodes during training; best_model.zip is the best mean return
-  every_steps: 10000
+  every_steps: 20000          # 10 episodes of 10 s in one process: about 2 min on these machines
   episodes: 10
   seed: 1000000               # far from the training seeds and from `atlas-env evaluate`'s
   env: {}                     # overrides of the (last stage's) env kwargs
