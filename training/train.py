@@ -39,87 +39,88 @@ def train(config_path: str | Path | None = None, out_dir: str | Path | None = No
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecNormalize
 
-    start_files = policy_files(resume) if resume is not None else None
-    if config_path is None:
-        if start_files is not None and start_files.config is None:
-            raise FileNotFoundError(f"{str(start_files.run)!r} has no config.yaml to resume with: pass a config")
-        config_path = start_files.config if start_files is not None else DEFAULT_CONFIG
-    config = TrainConfig.load(config_path)
-    stages = config.stages()
-    evaluation = config.evaluation_config()
-    obs_space, action_space = _check_spaces(config, evaluation)
-    start = load_policy(resume) if resume is not None else None
-    if start is not None:
-        _check_resume(start, config, obs_space.shape, action_space.shape, str(config_path))
+    # From the start: a signal while the envs are being made stops training at its first step.
+    with StopRequest() as stop:
+        start_files = policy_files(resume) if resume is not None else None
+        if config_path is None:
+            if start_files is not None and start_files.config is None:
+                raise FileNotFoundError(f"{str(start_files.run)!r} has no config.yaml to resume with: pass a config")
+            config_path = start_files.config if start_files is not None else DEFAULT_CONFIG
+        config = TrainConfig.load(config_path)
+        stages = config.stages()
+        evaluation = config.evaluation_config()
+        obs_space, action_space = _check_spaces(config, evaluation)
+        start = load_policy(resume) if resume is not None else None
+        if start is not None:
+            _check_resume(start, config, obs_space.shape, action_space.shape, str(config_path))
 
-    out = Path(out_dir or Path("runs") / config.name)
-    out.mkdir(parents=True, exist_ok=True)
-    if Path(config_path).resolve() != (out / "config.yaml").resolve():
-        shutil.copy(config_path, out / "config.yaml")
-    n_envs = config.n_envs_resolved
-    start_step = start.model.num_timesteps if start is not None else 0
-    stage = config.stage_index(start_step)
+        out = Path(out_dir or Path("runs") / config.name)
+        out.mkdir(parents=True, exist_ok=True)
+        if Path(config_path).resolve() != (out / "config.yaml").resolve():
+            shutil.copy(config_path, out / "config.yaml")
+        n_envs = config.n_envs_resolved
+        start_step = start.model.num_timesteps if start is not None else 0
+        stage = config.stage_index(start_step)
 
-    def build(k: int):
-        # Stage k's envs get seeds of their own; a resumed run's are shifted by its step so that its
-        # episodes are not the first run's again.
-        return make_vec(config.env_id, stages[k].env, n_envs, config.seed + start_step + k * n_envs).venv
+        def build(k: int):
+            # Stage k's envs get seeds of their own; a resumed run's are shifted by its step so that its
+            # episodes are not the first run's again.
+            return make_vec(config.env_id, stages[k].env, n_envs, config.seed + start_step + k * n_envs).venv
 
-    training_envs = make_vec(config.env_id, stages[stage].env, n_envs, config.seed + start_step + stage * n_envs)
-    env = training_envs
-    if config.normalize_observations:
-        if start is not None and start.vecnormalize is not None:
-            env = start.vecnormalize
-            env.set_venv(training_envs)
-            env.training = True
+        training_envs = make_vec(config.env_id, stages[stage].env, n_envs, config.seed + start_step + stage * n_envs)
+        env = training_envs
+        if config.normalize_observations:
+            if start is not None and start.vecnormalize is not None:
+                env = start.vecnormalize
+                env.set_venv(training_envs)
+                env.training = True
+            else:
+                env = VecNormalize(training_envs, norm_obs=True, norm_reward=False)
+        tb = str(out / "tb")
+        if start is not None:
+            model = PPO.load(start.files.model, env=env, device="cpu", tensorboard_log=tb, **(config.ppo or {}))
         else:
-            env = VecNormalize(training_envs, norm_obs=True, norm_reward=False)
-    tb = str(out / "tb")
-    if start is not None:
-        model = PPO.load(start.files.model, env=env, device="cpu", tensorboard_log=tb, **(config.ppo or {}))
-    else:
-        model = PPO("MlpPolicy", env, seed=config.seed, verbose=0, tensorboard_log=tb, **(config.ppo or {}))
+            model = PPO("MlpPolicy", env, seed=config.seed, verbose=0, tensorboard_log=tb, **(config.ppo or {}))
 
-    steps = total_timesteps or config.total_timesteps
-    reporter = Reporter(progress, start_step + steps, start_step)
-    stop = StopRequest()
-    curve = TrainingCurve(out, curve_up_to(_run_history(start, "training_curve.json"), start_step)
-                          if start is not None else None)
-    callbacks = [StopOnRequest(stop), Progress(reporter, start_step + steps), InfoMetrics(), curve,
-                 Checkpoints(out / "checkpoints", config.checkpoint_every_steps, config.checkpoint_every_s, reporter)]
-    eval_env = None
-    if evaluation is not None:
-        eval_env = make_vec(config.env_id, evaluation.env, 1, evaluation.seed)
-        if isinstance(env, VecNormalize):
-            eval_env = VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False)
-        callbacks.append(HeldOutEval(eval_env, evaluation.seed, evaluation.episodes, evaluation.every_steps, n_envs,
-                                     out, evaluation.deterministic, reporter, stop))
-    # Last: the other callbacks see a rollout's data before the envs change.
-    callbacks.append(Curriculum(stages, stage, build, training_envs, out / "curriculum.json", reporter,
-                                _run_history(start, "curriculum.json", start_step)))
-    began = time.monotonic()
-    try:
-        with stop:
+        steps = total_timesteps or config.total_timesteps
+        reporter = Reporter(progress, start_step + steps, start_step)
+        curve = TrainingCurve(out, curve_up_to(_run_history(start, "training_curve.json"), start_step)
+                              if start is not None else None)
+        checkpoints = Checkpoints(out / "checkpoints", config.checkpoint_every_steps, config.checkpoint_every_s,
+                                  reporter)
+        callbacks = [StopOnRequest(stop), Progress(reporter, start_step + steps), InfoMetrics(), curve, checkpoints]
+        eval_env = None
+        if evaluation is not None:
+            eval_env = make_vec(config.env_id, evaluation.env, 1, evaluation.seed)
+            if isinstance(env, VecNormalize):
+                eval_env = VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False)
+            callbacks.append(HeldOutEval(eval_env, evaluation.seed, evaluation.episodes, evaluation.every_steps, n_envs,
+                                         out, evaluation.deterministic, reporter, stop))
+        # Last: the other callbacks see a rollout's data before the envs change.
+        callbacks.append(Curriculum(stages, stage, build, training_envs, out / "curriculum.json", reporter,
+                                    _run_history(start, "curriculum.json", start_step)))
+        began = time.monotonic()
+        try:
             model.learn(total_timesteps=steps, callback=CallbackList(callbacks), reset_num_timesteps=start is None,
                         tb_log_name="PPO")
             saved = save_policy(model, out / "model.zip")
             curve.save()
-    finally:
-        reporter.close()
-        env.close()
-        if eval_env is not None:
-            eval_env.close()
-    trained = model.num_timesteps - start_step
-    elapsed = time.monotonic() - began
-    files = [saved.name] + ([vecnormalize_path(saved).name] if isinstance(env, VecNormalize) else []) \
-        + ["training_curve.json"]
-    if stop.requested:
-        print(f"stopped by {stop.signal_name} at step {model.num_timesteps}: saved {', '.join(files)} in {out}",
-              flush=True)
-    elif progress:
-        print(f"trained {trained} steps in {elapsed:.1f} s: {trained / max(elapsed, 1e-9):.1f} steps/s with "
-              f"{n_envs} env{'s' if n_envs > 1 else ''} ({'DummyVecEnv' if n_envs == 1 else 'SubprocVecEnv'})",
-              flush=True)
+        finally:
+            reporter.close()
+            env.close()
+            if eval_env is not None:
+                eval_env.close()
+        trained = model.num_timesteps - start_step
+        elapsed = time.monotonic() - began
+        files = [saved.name] + ([vecnormalize_path(saved).name] if isinstance(env, VecNormalize) else []) \
+            + ["training_curve.json"]
+        if stop.requested:
+            print(f"stopped by {stop.signal_name} at step {model.num_timesteps}: saved {', '.join(files)} in {out}",
+                  flush=True)
+        elif progress:
+            print(f"trained {trained} steps in {elapsed:.1f} s: {trained / max(elapsed, 1e-9):.1f} steps/s with "
+                  f"{n_envs} env{'s' if n_envs > 1 else ''} ({'DummyVecEnv' if n_envs == 1 else 'SubprocVecEnv'})",
+                  flush=True)
     return out
 
 
