@@ -1,0 +1,190 @@
+// Python bindings of the whole-body core (atlas_env.controller._core). Every argument is checked here,
+// before any C++ computation: a wrong shape, a wrong type or a NaN/inf is a ValueError naming it.
+#include "whole_body_core.hpp"
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+#include <nanobind/eigen/dense.h>
+
+#include <cmath>
+#include <initializer_list>
+#include <sstream>
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using atlas_core::WholeBodyCore;
+
+namespace {
+
+using Array = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+
+std::string shape_text(std::initializer_list<long> shape) {
+  std::ostringstream s;
+  s << "(";
+  std::size_t i = 0;
+  for (long d : shape) {
+    if (d < 0) s << "k"; else s << d;
+    if (shape.size() == 1) s << ",";
+    else if (++i < shape.size()) s << ", ";
+  }
+  s << ")";
+  return s.str();
+}
+
+// A C-contiguous float64 view of ``obj`` with the given shape (-1: any length), all finite.
+Array checked(nb::handle obj, const char* name, std::initializer_list<long> shape) {
+  Array a;
+  if (!nb::try_cast(obj, a, false)) {
+    // Not an array of floats (a list, an int array): NumPy converts it once, or it is not an array.
+    try {
+      nb::object np = nb::module_::import_("numpy");
+      a = nb::cast<Array>(np.attr("ascontiguousarray")(obj, "dtype"_a = "float64"));
+    } catch (const std::exception&) {
+      throw nb::value_error((std::string(name) + " must be an array of floats of shape " + shape_text(shape)).c_str());
+    }
+  }
+  bool ok = a.ndim() == shape.size();
+  std::size_t axis = 0;
+  for (long d : shape) {
+    if (!ok) break;
+    ok = d < 0 || a.shape(axis) == static_cast<std::size_t>(d);
+    ++axis;
+  }
+  if (!ok) {
+    std::ostringstream got;
+    got << "(";
+    for (std::size_t i = 0; i < a.ndim(); ++i) got << a.shape(i) << (a.ndim() == 1 ? "," : (i + 1 < a.ndim() ? ", " : ""));
+    got << ")";
+    throw nb::value_error((std::string(name) + " must have shape " + shape_text(shape) + ", got " + got.str()).c_str());
+  }
+  const double* p = a.data();
+  for (std::size_t i = 0, n = a.size(); i < n; ++i) {
+    if (!std::isfinite(p[i])) throw nb::value_error((std::string(name) + " contains NaN or inf").c_str());
+  }
+  return a;
+}
+
+atlas_core::ConstVecMap vec(const Array& a) { return {a.data(), static_cast<Eigen::Index>(a.size())}; }
+
+atlas_core::ConstRowMap mat(const Array& a, long rows, long cols) { return {a.data(), rows, cols}; }
+
+std::pair<bool, bool> checked_contact(nb::handle obj) {
+  nb::object seq;
+  try {
+    seq = nb::tuple(obj);
+  } catch (const std::exception&) {
+    throw nb::value_error("in_contact must be a pair of bools (left, right)");
+  }
+  if (nb::len(seq) != 2) throw nb::value_error("in_contact must be a pair of bools (left, right)");
+  bool flags[2];
+  for (int i = 0; i < 2; ++i) {
+    nb::handle item = seq[i];
+    const bool is_bool = PyBool_Check(item.ptr()) || nb::hasattr(item, "dtype") && nb::str(item.attr("dtype")).equal(nb::str("bool"));
+    if (!is_bool) throw nb::value_error("in_contact must be a pair of bools (left, right)");
+    flags[i] = PyObject_IsTrue(item.ptr()) == 1;
+  }
+  return {flags[0], flags[1]};
+}
+
+atlas_core::QPSettings settings_from(nb::handle s) {
+  atlas_core::QPSettings out;
+  auto number = [&](const char* field) {
+    if (!nb::hasattr(s, field)) throw nb::value_error((std::string("settings has no field ") + field).c_str());
+    double x;
+    try { x = nb::cast<double>(s.attr(field)); } catch (const std::exception&) {
+      throw nb::value_error((std::string("settings.") + field + " must be a number").c_str());
+    }
+    if (!std::isfinite(x)) throw nb::value_error((std::string("settings.") + field + " must be finite").c_str());
+    return x;
+  };
+  out.vdot_weight = number("vdot_weight");
+  out.rho_weight = number("rho_weight");
+  out.rho_rate_weight = number("rho_rate_weight");
+  out.rho_min_n = number("rho_min_n");
+  out.rho_max_n = number("rho_max_n");
+  out.max_joint_acceleration = number("max_joint_acceleration");
+  out.joint_limit_horizon_s = number("joint_limit_horizon_s");
+  out.eps_abs = number("eps_abs");
+  const double max_iter = number("max_iter");
+  if (max_iter < 1 || max_iter != std::floor(max_iter)) throw nb::value_error("settings.max_iter must be a positive integer");
+  out.max_iter = static_cast<int>(max_iter);
+  if (out.joint_limit_horizon_s <= 0) throw nb::value_error("settings.joint_limit_horizon_s must be positive");
+  if (out.rho_min_n < 0 || out.rho_max_n < out.rho_min_n) throw nb::value_error("settings: need 0 <= rho_min_n <= rho_max_n");
+  return out;
+}
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+  m.doc() = "The compiled whole-body core: momentum QP (proxsuite dense) and inverse dynamics of one QP tick.";
+
+  nb::class_<atlas_core::SolveResult>(m, "SolveResult")
+      .def_ro("vdot", &atlas_core::SolveResult::vdot, "(nv,) generalized accelerations")
+      .def_ro("rho", &atlas_core::SolveResult::rho, "(32,) friction-pyramid coefficients, >= 0")
+      .def_ro("contact_forces", &atlas_core::SolveResult::contact_forces, "(8, 3) point forces, world")
+      .def_ro("joint_torque", &atlas_core::SolveResult::joint_torque, "(30,) inverse-dynamics torques, N m")
+      .def_ro("base_residual", &atlas_core::SolveResult::base_residual, "(6,) floating-base rows of the inverse dynamics")
+      .def_ro("solved", &atlas_core::SolveResult::solved, "False: the previous solution was reused")
+      .def_ro("status", &atlas_core::SolveResult::status, "proxsuite's status name")
+      .def_ro("iterations", &atlas_core::SolveResult::iterations)
+      .def_ro("newton_euler_residual", &atlas_core::SolveResult::newton_euler_residual)
+      .def_ro("assembly_s", &atlas_core::SolveResult::assembly_s)
+      .def_ro("solve_s", &atlas_core::SolveResult::solve_s)
+      .def_ro("inverse_dynamics_s", &atlas_core::SolveResult::inverse_dynamics_s);
+
+  nb::class_<WholeBodyCore>(m, "WholeBodyCore")
+      .def("__init__",
+           [](WholeBodyCore* self, const std::string& mjcf_path, nb::handle settings, double friction_coefficient) {
+             if (!std::isfinite(friction_coefficient) || friction_coefficient <= 0.0) {
+               throw nb::value_error("friction_coefficient must be positive and finite");
+             }
+             const atlas_core::QPSettings s = settings_from(settings);
+             try {
+               new (self) WholeBodyCore(mjcf_path, s, friction_coefficient);
+             } catch (const std::exception& e) {
+               throw nb::value_error((std::string("cannot load the robot from mjcf_path ") + mjcf_path + ": " + e.what()).c_str());
+             }
+           },
+           "mjcf_path"_a, "settings"_a, "friction_coefficient"_a,
+           "The robot from its MJCF (free-flyer root), the QP settings (the fields of QPSettings) and the friction "
+           "coefficient of the contact pyramid.")
+      .def("reset", &WholeBodyCore::reset, "Forget the previous solution (the rho rate term's reference and the fallback).")
+      .def(
+          "solve",
+          [](WholeBodyCore& core, nb::handle q, nb::handle v, nb::handle task_jacobian, nb::handle task_target,
+             nb::handle task_weight, nb::handle centroidal_map, nb::handle centroidal_drift, nb::handle contact_points,
+             nb::handle com, nb::handle in_contact, nb::handle foot_jacobians, nb::handle foot_positions) {
+            const long nq = core.nq(), nv = core.nv();
+            const Array a_q = checked(q, "q", {nq});
+            const Array a_v = checked(v, "v", {nv});
+            const Array a_jac = checked(task_jacobian, "task_jacobian", {-1, nv});
+            const long k = static_cast<long>(a_jac.shape(0));
+            const Array a_target = checked(task_target, "task_target", {k});
+            const Array a_weight = checked(task_weight, "task_weight", {k});
+            const Array a_ag = checked(centroidal_map, "centroidal_map", {6, nv});
+            const Array a_drift = checked(centroidal_drift, "centroidal_drift", {6});
+            const Array a_points = checked(contact_points, "contact_points", {atlas_core::kPoints, 3});
+            const Array a_com = checked(com, "com", {3});
+            const auto contact = checked_contact(in_contact);
+            const Array a_foot_jac = checked(foot_jacobians, "foot_jacobians", {atlas_core::kSides, 6, nv});
+            const Array a_foot_pos = checked(foot_positions, "foot_positions", {atlas_core::kSides, 3});
+            const atlas_core::SolveInput input{
+                vec(a_q), vec(a_v), mat(a_jac, k, nv), vec(a_target), vec(a_weight), mat(a_ag, 6, nv), vec(a_drift),
+                mat(a_points, atlas_core::kPoints, 3), vec(a_com), {contact.first, contact.second},
+                mat(a_foot_jac, 6 * atlas_core::kSides, nv), mat(a_foot_pos, atlas_core::kSides, 3)};
+            return core.solve(input);
+          },
+          "q"_a, "v"_a, "task_jacobian"_a, "task_target"_a, "task_weight"_a, "centroidal_map"_a, "centroidal_drift"_a,
+          "contact_points"_a, "com"_a, "in_contact"_a, "foot_jacobians"_a, "foot_positions"_a,
+          "One QP tick: assemble and solve the momentum QP (warm-started), then inverse dynamics.")
+      .def_prop_ro("nq", &WholeBodyCore::nq)
+      .def_prop_ro("nv", &WholeBodyCore::nv)
+      .def_prop_ro("total_mass", &WholeBodyCore::total_mass)
+      .def_prop_ro("joint_names", [](const WholeBodyCore& c) { return c.joint_names(); })
+      .def_prop_ro("position_lower", &WholeBodyCore::position_lower)
+      .def_prop_ro("position_upper", &WholeBodyCore::position_upper)
+      .def_prop_ro("friction_basis", &WholeBodyCore::friction_basis, "(4, 3) unit basis vectors of the friction pyramid")
+      .def_prop_ro("friction_coefficient", &WholeBodyCore::friction_coefficient);
+}

@@ -1,0 +1,303 @@
+// The momentum QP and the inverse dynamics of atlas_env.controller (qp.py, contacts.py, dynamics.py),
+// operation for operation, so that the Python code stays the reference it is tested against.
+#include "whole_body_core.hpp"
+
+#include "model_loader.hpp"
+
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/multibody/data.hpp>
+#include <proxsuite/proxqp/dense/dense.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+namespace atlas_core {
+
+namespace {
+
+namespace dense = proxsuite::proxqp::dense;
+using Solver = dense::QP<double>;
+using Clock = std::chrono::steady_clock;
+
+constexpr double kFreeBound = 1e8;  // the floating base's accelerations: unbounded in practice
+
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+std::string status_name(proxsuite::proxqp::QPSolverOutput status) {
+  using S = proxsuite::proxqp::QPSolverOutput;
+  switch (status) {
+    case S::PROXQP_SOLVED: return "PROXQP_SOLVED";
+    case S::PROXQP_MAX_ITER_REACHED: return "PROXQP_MAX_ITER_REACHED";
+    case S::PROXQP_PRIMAL_INFEASIBLE: return "PROXQP_PRIMAL_INFEASIBLE";
+    case S::PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: return "PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE";
+    case S::PROXQP_DUAL_INFEASIBLE: return "PROXQP_DUAL_INFEASIBLE";
+    case S::PROXQP_NOT_RUN: return "PROXQP_NOT_RUN";
+  }
+  return "UNKNOWN";
+}
+
+// contacts.friction_pyramid_basis for the normal z (flat ground): rows normalize(mu cos t, mu sin t, 1).
+RowMatrix pyramid_basis(double mu) {
+  if (!std::isfinite(mu) || mu <= 0.0) {
+    throw std::invalid_argument("friction coefficient must be positive, got " + std::to_string(mu));
+  }
+  RowMatrix basis(kBasisPerPoint, 3);
+  for (int j = 0; j < kBasisPerPoint; ++j) {
+    const double theta = 2.0 * M_PI * j / kBasisPerPoint;
+    const double x = mu * std::cos(theta), y = mu * std::sin(theta), z = 1.0;
+    const double norm = std::sqrt(x * x + y * y + z * z);
+    basis(j, 0) = x / norm;
+    basis(j, 1) = y / norm;
+    basis(j, 2) = z / norm;
+  }
+  return basis;
+}
+
+}  // namespace
+
+struct WholeBodyCore::Impl {
+  pinocchio::Model model;
+  pinocchio::Data data;
+  QPSettings settings;
+  double mu;
+  RowMatrix basis;  // (4, 3)
+  std::vector<std::string> joint_names;
+  double mass = 0.0;
+  Eigen::Matrix<double, 6, 1> gravity_wrench;
+  int nv, n;
+
+  std::unique_ptr<Solver> qp;
+  bool initialized = false;
+  Eigen::MatrixXd h, a_eq;
+  Eigen::VectorXd g, b_eq, lower, upper;
+  Eigen::VectorXd prev_vdot, prev_rho;
+  bool prev_solved = false;
+  double prev_residual = 0.0;
+
+  // Owned copies of the inputs: every computation reads buffers of the same alignment in every call
+  // and process (a NumPy view may start anywhere), which keeps Eigen's summation order fixed.
+  Eigen::VectorXd q, v, target, weight, drift, vdot_scratch;
+  RowMatrix jac, weighted, ag, wrench_matrix, foot_jac, points, foot_positions;
+  Eigen::Vector3d com;
+
+  Impl(const std::string& path, const QPSettings& s, double friction)
+      : model(load_mjcf_model(path)), data(model), settings(s), mu(friction), basis(pyramid_basis(friction)) {
+    if (s.max_iter < 1) throw std::invalid_argument("max_iter must be at least 1");
+    if (!(s.joint_limit_horizon_s > 0.0)) throw std::invalid_argument("joint_limit_horizon_s must be positive");
+    for (std::size_t i = 2; i < model.names.size(); ++i) joint_names.push_back(model.names[i]);
+    for (const auto& inertia : model.inertias) mass += inertia.mass();
+    // [linear; angular] wrench of gravity about the CoM, from the model's own gravity
+    gravity_wrench.setZero();
+    gravity_wrench.head<3>() = mass * model.gravity.linear();
+    nv = model.nv;
+    n = nv + kRho;
+    h.setZero(n, n);
+    g.setZero(n);
+    a_eq.setZero(6, n);
+    b_eq.setZero(6);
+    lower.resize(n);
+    upper.resize(n);
+    lower.head(6).setConstant(-kFreeBound);
+    upper.head(6).setConstant(kFreeBound);
+    lower.segment(6, nv - 6).setConstant(-s.max_joint_acceleration);
+    upper.segment(6, nv - 6).setConstant(s.max_joint_acceleration);
+    // The rho block of the cost is constant: written once.
+    h.bottomRightCorner(kRho, kRho).diagonal().setConstant(s.rho_weight + s.rho_rate_weight);
+    wrench_matrix.resize(6, kRho);
+    qp = make_solver();
+    reset();
+  }
+
+  std::unique_ptr<Solver> make_solver() const {
+    auto solver = std::make_unique<Solver>(n, 6, 0, true);
+    solver->settings.eps_abs = settings.eps_abs;
+    solver->settings.eps_rel = 0.0;
+    solver->settings.max_iter = settings.max_iter;
+    solver->settings.initial_guess = proxsuite::proxqp::InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
+    solver->settings.verbose = false;
+    solver->settings.compute_timings = false;
+    return solver;
+  }
+
+  void reset() {
+    prev_vdot.setZero(nv);
+    prev_rho.setZero(kRho);
+    prev_solved = false;
+    prev_residual = 0.0;
+  }
+
+  void copy_inputs(const SolveInput& in) {
+    q = in.q;
+    v = in.v;
+    jac = in.task_jacobian;
+    target = in.task_target;
+    weight = in.task_weight;
+    ag = in.centroidal_map;
+    drift = in.centroidal_drift;
+    points = in.contact_points;
+    com = in.com;
+    foot_jac = in.foot_jacobians;
+    foot_positions = in.foot_positions;
+  }
+
+  // contacts.contact_wrench_matrix: column 4 p + j is [beta_j; (p - c) x beta_j].
+  void assemble_wrench_matrix() {
+    for (int p = 0; p < kPoints; ++p) {
+      const Eigen::Vector3d r = points.row(p).transpose() - com;
+      for (int j = 0; j < kBasisPerPoint; ++j) {
+        const int col = kBasisPerPoint * p + j;
+        const auto beta = basis.row(j);
+        wrench_matrix.block<3, 1>(0, col) = beta.transpose();
+        for (int k = 0; k < 3; ++k) {
+          const int k1 = (k + 1) % 3, k2 = (k + 2) % 3;
+          wrench_matrix(3 + k, col) = r(k1) * beta(k2) - r(k2) * beta(k1);
+        }
+      }
+    }
+  }
+
+  // qp.joint_limit_acceleration_bounds, in the same order of operations.
+  void joint_limit_bounds() {
+    const double horizon = settings.joint_limit_horizon_s, a_max = settings.max_joint_acceleration;
+    for (int i = 0; i < nv - 6; ++i) {
+      const double vt = v(6 + i) * horizon;
+      double lo = model.lowerPositionLimit(7 + i) - q(7 + i);
+      double hi = model.upperPositionLimit(7 + i) - q(7 + i);
+      lo = (lo - vt) * 2.0 / (horizon * horizon);
+      hi = (hi - vt) * 2.0 / (horizon * horizon);
+      lo = std::min(std::max(lo, -a_max), a_max);
+      hi = std::min(std::max(hi, -a_max), a_max);
+      lower(6 + i) = std::min(lo, hi);
+      upper(6 + i) = std::max(lo, hi);
+    }
+  }
+
+  SolveResult solve(const SolveInput& in) {
+    const auto t0 = Clock::now();
+    copy_inputs(in);
+    const QPSettings& s = settings;
+    // Cost: sum_i w_i |J_i vdot - p_i|^2 + w_vdot |vdot|^2 + w_rho |rho|^2 + w_drho |rho - rho_prev|^2
+    weighted = jac.array().colwise() * weight.array();
+    auto h_v = h.topLeftCorner(nv, nv);
+    h_v.noalias() = weighted.transpose() * jac;
+    h_v.diagonal().array() += s.vdot_weight;
+    g.head(nv).noalias() = -(weighted.transpose() * target);
+    g.tail(kRho) = prev_rho * -s.rho_rate_weight;
+    // Newton-Euler: A vdot - Q rho = W_g - Adot v
+    assemble_wrench_matrix();
+    a_eq.leftCols(nv) = ag;
+    a_eq.rightCols(kRho) = -wrench_matrix;
+    b_eq = gravity_wrench - drift;
+    joint_limit_bounds();
+    for (int side = 0; side < kSides; ++side) {
+      const int first = side * kPointsPerFoot * kBasisPerPoint, count = kPointsPerFoot * kBasisPerPoint;
+      lower.segment(nv + first, count).setConstant(in.in_contact[side] ? s.rho_min_n : 0.0);
+      upper.segment(nv + first, count).setConstant(in.in_contact[side] ? s.rho_max_n : 0.0);
+    }
+    const auto t1 = Clock::now();
+
+    SolveResult out;
+    out.assembly_s = std::chrono::duration<double>(t1 - t0).count();
+    bool solved = false;
+    // The inputs are finite (checked at the boundary); products of finite numbers may still overflow.
+    if (std::isfinite(h.sum() + g.sum() + a_eq.sum() + b_eq.sum())) {
+      if (!initialized) {
+        qp->init(h, g, a_eq, b_eq, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, lower, upper);
+        initialized = true;
+      } else {
+        qp->update(h, g, a_eq, b_eq, proxsuite::nullopt, proxsuite::nullopt, proxsuite::nullopt, lower, upper,
+                   /*update_preconditioner=*/false);
+      }
+      qp->solve();
+      const auto& info = qp->results.info;
+      out.status = status_name(info.status);
+      solved = info.status == proxsuite::proxqp::QPSolverOutput::PROXQP_SOLVED && std::isfinite(qp->results.x.sum());
+      if (solved) {
+        const auto& x = qp->results.x;
+        prev_vdot = x.head(nv);
+        prev_rho = x.tail(kRho).cwiseMax(0.0);
+        const Eigen::Matrix<double, 6, 1> r = ag * prev_vdot - wrench_matrix * prev_rho - b_eq;
+        prev_residual = std::sqrt(r.dot(r));
+        out.iterations = static_cast<int>(info.iter);
+      }
+    } else {
+      out.status = "NON_FINITE_PROBLEM";
+    }
+    out.solve_s = seconds_since(t1);
+    if (!solved) {
+      // A solver failure invalidates the warm start: start cold next time, reuse the previous solution.
+      initialized = false;
+      qp = make_solver();
+      out.iterations = 0;
+    }
+    out.solved = solved;
+    out.vdot = prev_vdot;
+    out.rho = prev_rho;
+    out.newton_euler_residual = prev_residual;
+
+    const auto t2 = Clock::now();
+    inverse_dynamics(out);
+    out.inverse_dynamics_s = seconds_since(t2);
+    return out;
+  }
+
+  // dynamics.inverse_dynamics with WholeBodyTerms.foot_wrenches: RNEA minus J_foot^T [f; torque about the
+  // foot origin] of each foot's four point forces, plus the joints' viscous damping.
+  void inverse_dynamics(SolveResult& out) {
+    out.contact_forces.resize(kPoints, 3);
+    for (int p = 0; p < kPoints; ++p) {
+      const auto rho_p = out.rho.segment<kBasisPerPoint>(kBasisPerPoint * p);
+      for (int k = 0; k < 3; ++k) {
+        double f = 0.0;
+        for (int j = 0; j < kBasisPerPoint; ++j) f += rho_p(j) * basis(j, k);
+        out.contact_forces(p, k) = f;
+      }
+    }
+    vdot_scratch = out.vdot;
+    Eigen::VectorXd tau = pinocchio::rnea(model, data, q, v, vdot_scratch);
+    for (int side = 0; side < kSides; ++side) {
+      const auto origin = foot_positions.row(side);
+      double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0;
+      for (int c = 0; c < kPointsPerFoot; ++c) {
+        const int p = side * kPointsPerFoot + c;
+        const double rx = points(p, 0) - origin(0), ry = points(p, 1) - origin(1), rz = points(p, 2) - origin(2);
+        const double gx = out.contact_forces(p, 0), gy = out.contact_forces(p, 1), gz = out.contact_forces(p, 2);
+        fx += gx; fy += gy; fz += gz;
+        tx += ry * gz - rz * gy;
+        ty += rz * gx - rx * gz;
+        tz += rx * gy - ry * gx;
+      }
+      Eigen::Matrix<double, 6, 1> wrench;
+      wrench << fx, fy, fz, tx, ty, tz;
+      tau.noalias() -= foot_jac.middleRows<6>(6 * side).transpose() * wrench;
+    }
+    tau.tail(nv - 6).array() += model.damping.tail(nv - 6).array() * v.tail(nv - 6).array();
+    out.joint_torque = tau.tail(nv - 6);
+    out.base_residual = tau.head(6);
+  }
+};
+
+WholeBodyCore::WholeBodyCore(const std::string& mjcf_path, const QPSettings& settings, double friction_coefficient)
+    : impl_(std::make_unique<Impl>(mjcf_path, settings, friction_coefficient)) {}
+
+WholeBodyCore::~WholeBodyCore() = default;
+
+void WholeBodyCore::reset() { impl_->reset(); }
+
+SolveResult WholeBodyCore::solve(const SolveInput& in) { return impl_->solve(in); }
+
+int WholeBodyCore::nq() const { return impl_->model.nq; }
+int WholeBodyCore::nv() const { return impl_->model.nv; }
+double WholeBodyCore::total_mass() const { return impl_->mass; }
+const std::vector<std::string>& WholeBodyCore::joint_names() const { return impl_->joint_names; }
+Eigen::VectorXd WholeBodyCore::position_lower() const { return impl_->model.lowerPositionLimit.tail(impl_->nv - 6); }
+Eigen::VectorXd WholeBodyCore::position_upper() const { return impl_->model.upperPositionLimit.tail(impl_->nv - 6); }
+RowMatrix WholeBodyCore::friction_basis() const { return impl_->basis; }
+const QPSettings& WholeBodyCore::settings() const { return impl_->settings; }
+double WholeBodyCore::friction_coefficient() const { return impl_->mu; }
+
+}  // namespace atlas_core

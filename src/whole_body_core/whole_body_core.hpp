@@ -1,0 +1,89 @@
+// The compiled whole-body core: the momentum QP (assembly, proxsuite dense solve, fallback) and the
+// inverse dynamics of one QP tick. Plain Eigen at this interface, so that the bindings' translation unit
+// compiles neither Pinocchio nor proxsuite.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace atlas_core {
+
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using ConstRowMap = Eigen::Map<const RowMatrix>;
+using ConstVecMap = Eigen::Map<const Eigen::VectorXd>;
+
+// The fields of atlas_env.controller.qp.QPSettings (same names, same meaning).
+struct QPSettings {
+  double vdot_weight = 0.005;
+  double rho_weight = 1e-5;
+  double rho_rate_weight = 1e-4;
+  double rho_min_n = 4.0;
+  double rho_max_n = 3000.0;
+  double max_joint_acceleration = 200.0;
+  double joint_limit_horizon_s = 0.08;
+  double eps_abs = 1e-6;
+  int max_iter = 200;
+};
+
+constexpr int kSides = 2;
+constexpr int kPointsPerFoot = 4;
+constexpr int kPoints = kSides * kPointsPerFoot;
+constexpr int kBasisPerPoint = 4;
+constexpr int kRho = kPoints * kBasisPerPoint;
+
+// One tick's inputs, already checked for shape and finiteness by the bindings (row-major views).
+struct SolveInput {
+  ConstVecMap q, v;
+  ConstRowMap task_jacobian;  // (k, nv)
+  ConstVecMap task_target, task_weight;  // (k,)
+  ConstRowMap centroidal_map;  // (6, nv)
+  ConstVecMap centroidal_drift;  // (6,)
+  ConstRowMap contact_points;  // (8, 3): the left foot's 4 sole corners, then the right's
+  ConstVecMap com;  // (3,)
+  bool in_contact[kSides];
+  ConstRowMap foot_jacobians;  // (2 * 6, nv): the left foot's (6, nv) world-aligned Jacobian, then the right's
+  ConstRowMap foot_positions;  // (2, 3)
+};
+
+struct SolveResult {
+  Eigen::VectorXd vdot;  // (nv,)
+  Eigen::VectorXd rho;  // (32,)
+  RowMatrix contact_forces;  // (8, 3)
+  Eigen::VectorXd joint_torque;  // (nv - 6,)
+  Eigen::VectorXd base_residual;  // (6,) floating-base rows of the inverse dynamics
+  bool solved = false;  // false: the previous solution was reused (the fallback)
+  std::string status;
+  int iterations = 0;
+  double newton_euler_residual = 0.0;
+  double assembly_s = 0.0, solve_s = 0.0, inverse_dynamics_s = 0.0;
+};
+
+class WholeBodyCore {
+ public:
+  WholeBodyCore(const std::string& mjcf_path, const QPSettings& settings, double friction_coefficient);
+  ~WholeBodyCore();
+  WholeBodyCore(const WholeBodyCore&) = delete;
+  WholeBodyCore& operator=(const WholeBodyCore&) = delete;
+
+  void reset();
+  SolveResult solve(const SolveInput& in);
+
+  int nq() const;
+  int nv() const;
+  double total_mass() const;
+  const std::vector<std::string>& joint_names() const;
+  Eigen::VectorXd position_lower() const;  // (nv - 6,)
+  Eigen::VectorXd position_upper() const;
+  RowMatrix friction_basis() const;  // (4, 3)
+  const QPSettings& settings() const;
+  double friction_coefficient() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace atlas_core
