@@ -306,3 +306,37 @@ def test_bad_construction_is_a_value_error():
         WholeBodyCore(str(ATLAS_MJCF), QPSettings(eps_abs=float("nan")), MU)
     with pytest.raises(ValueError, match="mjcf_path"):
         WholeBodyCore("/nonexistent/atlas.xml", QPSettings(), MU)
+
+
+def test_terms_equal_compute_terms(robot, recorded):
+    """Stage 1b: the Pinocchio terms of dynamics.compute_terms, from the core (the same libpinocchio)."""
+    frames = ("l_foot", "r_foot", "pelvis", "utorso", "l_palm", "head")
+    data = robot.model.createData()
+    core = make_core()
+    states = [(t["q"], t["v"]) for t in recorded["walk"][::10]]
+    states += [(t["q"], t["v"]) for t in random_ticks(robot, recorded, 10, seed=5)]
+    for q, v in states:
+        expected, got = compute_terms(robot, data, q, v, frames), core.terms(q, v, frames)
+        for key in ("com", "com_velocity", "momentum", "centroidal_map", "centroidal_drift"):
+            np.testing.assert_allclose(getattr(got, key), getattr(expected, key), rtol=0,
+                                       atol=1e-12 * max(1.0, np.abs(getattr(expected, key)).max()), err_msg=key)
+        for i, name in enumerate(frames):
+            f = expected.frames[name]
+            for key, value in (("frame_positions", f.position), ("frame_rotations", f.rotation),
+                               ("frame_velocities", f.velocity), ("frame_jacobians", f.jacobian),
+                               ("frame_drifts", f.drift)):
+                np.testing.assert_allclose(getattr(got, key)[i], value, rtol=0,
+                                           atol=1e-12 * max(1.0, np.abs(value).max()), err_msg=f"{name} {key}")
+
+
+def test_terms_bad_input_is_a_value_error(recorded):
+    t = recorded["walk"][0]
+    core = make_core()
+    with pytest.raises(ValueError, match="unknown frame 'l_fot'"):
+        core.terms(t["q"], t["v"], ("l_fot",))
+    with pytest.raises(ValueError, match="frame_names"):
+        core.terms(t["q"], t["v"], "l_foot")
+    with pytest.raises(ValueError, match="q contains NaN"):
+        core.terms(np.full(37, np.nan), t["v"], ("l_foot",))
+    with pytest.raises(ValueError, match="v must have shape"):
+        core.terms(t["q"], t["v"][:-1], ("l_foot",))

@@ -115,6 +115,12 @@ atlas_core::QPSettings settings_from(nb::handle s) {
   return out;
 }
 
+// A read-only NumPy view of a result's member, alive as long as the result.
+template <typename Owner>
+nb::ndarray<nb::numpy, const double> view(const Owner& owner, const double* data, std::initializer_list<std::size_t> shape) {
+  return nb::ndarray<nb::numpy, const double>(data, shape.size(), shape.begin(), nb::find(&owner));
+}
+
 }  // namespace
 
 NB_MODULE(_core, m) {
@@ -133,6 +139,24 @@ NB_MODULE(_core, m) {
       .def_ro("assembly_s", &atlas_core::SolveResult::assembly_s)
       .def_ro("solve_s", &atlas_core::SolveResult::solve_s)
       .def_ro("inverse_dynamics_s", &atlas_core::SolveResult::inverse_dynamics_s);
+
+  using atlas_core::TermsResult;
+  auto frames = [](const TermsResult& r) { return static_cast<std::size_t>(r.frame_positions.rows()); };
+  nb::class_<TermsResult>(m, "Terms")
+      .def_ro("com", &TermsResult::com)
+      .def_ro("com_velocity", &TermsResult::com_velocity)
+      .def_ro("momentum", &TermsResult::momentum, "(6,) h = A v, [linear; angular] about the CoM")
+      .def_ro("centroidal_map", &TermsResult::centroidal_map, "(6, nv) A")
+      .def_ro("centroidal_drift", &TermsResult::centroidal_drift, "(6,) Adot v")
+      .def_prop_ro("frame_positions", [=](const TermsResult& r) { return view(r, r.frame_positions.data(), {frames(r), 3}); })
+      .def_prop_ro("frame_rotations", [=](const TermsResult& r) { return view(r, r.frame_rotations.data(), {frames(r), 3, 3}); })
+      .def_prop_ro("frame_velocities", [=](const TermsResult& r) { return view(r, r.frame_velocities.data(), {frames(r), 6}); },
+                   "(F, 6) world-aligned [linear; angular]")
+      .def_prop_ro("frame_jacobians", [=](const TermsResult& r) {
+        return view(r, r.frame_jacobians.data(), {frames(r), 6, static_cast<std::size_t>(r.frame_jacobians.cols())});
+      }, "(F, 6, nv) world-aligned")
+      .def_prop_ro("frame_drifts", [=](const TermsResult& r) { return view(r, r.frame_drifts.data(), {frames(r), 6}); },
+                   "(F, 6) classical accelerations at vdot = 0 (Jdot v), world-aligned");
 
   nb::class_<WholeBodyCore>(m, "WholeBodyCore")
       .def("__init__",
@@ -179,6 +203,30 @@ NB_MODULE(_core, m) {
           "q"_a, "v"_a, "task_jacobian"_a, "task_target"_a, "task_weight"_a, "centroidal_map"_a, "centroidal_drift"_a,
           "contact_points"_a, "com"_a, "in_contact"_a, "foot_jacobians"_a, "foot_positions"_a,
           "One QP tick: assemble and solve the momentum QP (warm-started), then inverse dynamics.")
+      .def(
+          "terms",
+          [](WholeBodyCore& core, nb::handle q, nb::handle v, nb::handle frame_names) {
+            const Array a_q = checked(q, "q", {core.nq()});
+            const Array a_v = checked(v, "v", {core.nv()});
+            std::vector<int> ids;
+            nb::object names;
+            try {
+              if (PyUnicode_Check(frame_names.ptr())) throw std::invalid_argument("a string");
+              names = nb::tuple(frame_names);
+            } catch (const std::exception&) {
+              throw nb::value_error("frame_names must be a sequence of frame names");
+            }
+            for (nb::handle name : names) {
+              if (!PyUnicode_Check(name.ptr())) throw nb::value_error("frame_names must be a sequence of frame names");
+              const std::string text = nb::cast<std::string>(name);
+              const int id = core.frame_id(text);
+              if (id < 0) throw nb::value_error(("frame_names: unknown frame '" + text + "'").c_str());
+              ids.push_back(id);
+            }
+            return core.terms(vec(a_q), vec(a_v), ids);
+          },
+          "q"_a, "v"_a, "frame_names"_a,
+          "Kinematics, world-aligned Jacobians and centroidal terms at (q, v), as dynamics.compute_terms.")
       .def_prop_ro("nq", &WholeBodyCore::nq)
       .def_prop_ro("nv", &WholeBodyCore::nv)
       .def_prop_ro("total_mass", &WholeBodyCore::total_mass)

@@ -4,6 +4,9 @@
 
 #include "model_loader.hpp"
 
+#include <pinocchio/algorithm/centroidal.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/multibody/data.hpp>
 #include <proxsuite/proxqp/dense/dense.hpp>
@@ -12,6 +15,7 @@
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
+#include <unordered_map>
 
 namespace atlas_core {
 
@@ -66,6 +70,7 @@ struct WholeBodyCore::Impl {
   double mu;
   RowMatrix basis;  // (4, 3)
   std::vector<std::string> joint_names;
+  std::unordered_map<std::string, int> frame_ids;
   double mass = 0.0;
   Eigen::Matrix<double, 6, 1> gravity_wrench;
   int nv, n;
@@ -90,6 +95,7 @@ struct WholeBodyCore::Impl {
     if (!(s.joint_limit_horizon_s > 0.0)) throw std::invalid_argument("joint_limit_horizon_s must be positive");
     for (std::size_t i = 2; i < model.names.size(); ++i) joint_names.push_back(model.names[i]);
     for (const auto& inertia : model.inertias) mass += inertia.mass();
+    for (std::size_t i = 0; i < model.frames.size(); ++i) frame_ids.emplace(model.frames[i].name, static_cast<int>(i));
     // [linear; angular] wrench of gravity about the CoM, from the model's own gravity
     gravity_wrench.setZero();
     gravity_wrench.head<3>() = mass * model.gravity.linear();
@@ -280,6 +286,50 @@ struct WholeBodyCore::Impl {
     out.base_residual = tau.head(6);
   }
 };
+
+// The four passes of dynamics.compute_terms, in its order.
+TermsResult WholeBodyCore::terms(const ConstVecMap& q_in, const ConstVecMap& v_in, const std::vector<int>& ids) {
+  Impl& c = *impl_;
+  const auto& model = c.model;
+  auto& data = c.data;
+  c.q = q_in;
+  c.v = v_in;
+  c.vdot_scratch.setZero(c.nv);
+  pinocchio::computeCentroidalMap(model, data, c.q);  // placements, the joint Jacobians data.J and Ag
+  pinocchio::forwardKinematics(model, data, c.q, c.v, c.vdot_scratch);  // velocities; accelerations at vdot = 0
+  pinocchio::updateFramePlacements(model, data);
+  pinocchio::computeCentroidalMomentumTimeVariation(model, data);  // hg, com[0], dhg = Adot v
+  constexpr auto lwa = pinocchio::LOCAL_WORLD_ALIGNED;
+  const auto count = static_cast<Eigen::Index>(ids.size());
+  TermsResult out;
+  out.com = data.com[0];
+  out.momentum = data.hg.toVector();
+  out.com_velocity = out.momentum.head<3>() / c.mass;
+  out.centroidal_map = data.Ag;
+  out.centroidal_drift = data.dhg.toVector();
+  out.frame_positions.resize(count, 3);
+  out.frame_rotations.resize(3 * count, 3);
+  out.frame_velocities.resize(count, 6);
+  out.frame_jacobians.setZero(6 * count, c.nv);
+  out.frame_drifts.resize(count, 6);
+  pinocchio::Data::Matrix6x jacobian(6, c.nv);
+  for (Eigen::Index f = 0; f < count; ++f) {
+    const auto id = static_cast<pinocchio::FrameIndex>(ids[f]);
+    out.frame_positions.row(f) = data.oMf[id].translation().transpose();
+    out.frame_rotations.middleRows<3>(3 * f) = data.oMf[id].rotation();
+    out.frame_velocities.row(f) = pinocchio::getFrameVelocity(model, data, id, lwa).toVector().transpose();
+    jacobian.setZero();
+    pinocchio::getFrameJacobian(model, data, id, lwa, jacobian);
+    out.frame_jacobians.middleRows<6>(6 * f) = jacobian;
+    out.frame_drifts.row(f) = pinocchio::getFrameClassicalAcceleration(model, data, id, lwa).toVector().transpose();
+  }
+  return out;
+}
+
+int WholeBodyCore::frame_id(const std::string& name) const {
+  const auto it = impl_->frame_ids.find(name);
+  return it == impl_->frame_ids.end() ? -1 : it->second;
+}
 
 WholeBodyCore::WholeBodyCore(const std::string& mjcf_path, const QPSettings& settings, double friction_coefficient)
     : impl_(std::make_unique<Impl>(mjcf_path, settings, friction_coefficient)) {}

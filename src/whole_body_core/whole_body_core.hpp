@@ -61,6 +61,20 @@ struct SolveResult {
   double assembly_s = 0.0, solve_s = 0.0, inverse_dynamics_s = 0.0;
 };
 
+// dynamics.compute_terms without the contact points: kinematics, Jacobians and centroidal terms at (q, v),
+// world-aligned and [linear; angular]. Frame arrays are stacked in the order asked for (F frames).
+struct TermsResult {
+  Eigen::Vector3d com, com_velocity;
+  Eigen::Matrix<double, 6, 1> momentum;  // h = A v about the CoM
+  RowMatrix centroidal_map;  // (6, nv)
+  Eigen::Matrix<double, 6, 1> centroidal_drift;  // Adot v
+  RowMatrix frame_positions;  // (F, 3)
+  RowMatrix frame_rotations;  // (3 F, 3): frame f's world-from-frame rotation in rows 3 f .. 3 f + 2
+  RowMatrix frame_velocities;  // (F, 6)
+  RowMatrix frame_jacobians;  // (6 F, nv)
+  RowMatrix frame_drifts;  // (F, 6): classical accelerations at vdot = 0
+};
+
 class WholeBodyCore {
  public:
   WholeBodyCore(const std::string& mjcf_path, const QPSettings& settings, double friction_coefficient);
@@ -70,6 +84,9 @@ class WholeBodyCore {
 
   void reset();
   SolveResult solve(const SolveInput& in);
+  // q (nq,), v (nv,) checked by the caller; frame_ids from frame_id().
+  TermsResult terms(const ConstVecMap& q, const ConstVecMap& v, const std::vector<int>& frame_ids);
+  int frame_id(const std::string& name) const;  // -1: no such frame
 
   int nq() const;
   int nv() const;
