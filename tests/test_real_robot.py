@@ -56,6 +56,7 @@ def test_estimator_dead_reckons_with_the_imu_when_no_foot_is_trusted(robot):
     assert np.allclose(state.v[:3], v, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_stands_30_s_with_default_effects():
     r = run_standing(seconds=30.0, effects="default", seed=1)
     assert not r.fell
@@ -63,6 +64,7 @@ def test_stands_30_s_with_default_effects():
     assert r.yaw_error_max_rad < 0.02
 
 
+@pytest.mark.slow
 def test_walks_20_steps_with_default_effects_and_small_estimator_drift():
     r = run_walking(speed_mps=0.4, steps=20, effects="default", seed=2)
     assert not r.fell and r.ended_standing and r.steps_taken >= 20
@@ -70,12 +72,14 @@ def test_walks_20_steps_with_default_effects_and_small_estimator_drift():
     assert r.estimator_drift_vertical_m_per_step <= 0.005
 
 
+@pytest.mark.slow
 def test_yaw_drift_is_compensated_while_standing_60_s():
     with_comp = yaw_drift(60.0, compensation=True, seed=3)
     assert not with_comp["fell"] and with_comp["seconds"] > 59.9
     assert with_comp["yaw_error_max_rad"] < 0.02
 
 
+@pytest.mark.slow
 def test_hybrid_servo_tracks_better_than_torque_only_under_stiction():
     for task in ("chest", "scratch-head"):
         hybrid = stiction_tracking(True, task)

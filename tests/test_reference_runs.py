@@ -13,6 +13,7 @@ from reference_runs import SCENARIOS, path, record
 RELATIVE_TOLERANCE = 1e-9
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_torques_match_the_recording(scenario):
     expected = np.load(path(scenario))["torques"]

@@ -14,6 +14,7 @@ from atlas_env.envs.simulation import AtlasSimulation, Push
 from atlas_env.envs.standing import WHOLE_BODY_TASKS, parse_push, run_standing
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("qp_rate_hz", [250.0, 1000.0])
 def test_stands_30_seconds(qp_rate_hz):
     result = run_standing(seconds=30.0, qp_rate_hz=qp_rate_hz)
@@ -86,6 +87,7 @@ def test_bad_cli_input_gives_clear_errors(capsys):
         parse_push("1,2,-0.1", 0.0)
 
 
+@pytest.mark.slow
 def test_cli_stand_json_plot_and_video(tmp_path):
     out = tmp_path / "stand.json"
     code = main(["stand", "--seconds", "0.4", "--quiet", "--json", str(out), "--plot", str(tmp_path / "s.png"),

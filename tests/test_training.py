@@ -16,6 +16,7 @@ from training.train import TrainConfig  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_train_save_load_and_evaluate(tmp_path):
     path = _tiny_config(tmp_path, total_timesteps=64)
     run = tmp_path / "run"
@@ -54,6 +55,7 @@ def _tiny_config(tmp_path, total_timesteps: int = 32):
     return path
 
 
+@pytest.mark.slow
 def test_resume_continues_the_step_count_and_the_curve(tmp_path):
     from stable_baselines3 import PPO
 

@@ -24,6 +24,7 @@ def walk_04():
     return run_walking(speed_mps=0.4, steps=20)
 
 
+@pytest.mark.slow
 def test_walks_20_steps_at_0_4_and_ends_standing(walk_04):
     r = walk_04
     assert not r.fell and r.ended_standing
@@ -32,6 +33,7 @@ def test_walks_20_steps_at_0_4_and_ends_standing(walk_04):
     assert r.icp_error_rms_m < 0.02
 
 
+@pytest.mark.slow
 def test_walks_20_steps_at_0_6():
     r = run_walking(speed_mps=0.6, steps=20)
     assert not r.fell and r.ended_standing and r.steps_taken >= 20
@@ -39,12 +41,14 @@ def test_walks_20_steps_at_0_6():
     assert r.distance_m > 0.9 * 0.5 * 20
 
 
+@pytest.mark.slow
 def test_walks_sideways_at_0_2():
     r = run_walking(speed_mps=0.0, lateral_mps=0.2, steps=10)
     assert not r.fell and r.ended_standing
     assert r.log.com[-1, 1] - r.log.com[0, 1] > 0.9 * 0.2 * 10 * STEP_S
 
 
+@pytest.mark.slow
 def test_turns_90_degrees_in_place():
     steps = 8  # the lead foot opens by about 2 x 90 deg / 8 = 0.39 rad, within the 0.4 rad per step limit
     r = run_walking(speed_mps=0.0, yaw_rate_radps=(np.pi / 2) / (steps * STEP_S), steps=steps)
@@ -68,6 +72,7 @@ def _ten_footsteps() -> list[Footstep]:
     return steps
 
 
+@pytest.mark.slow
 def test_explicit_footsteps_are_placed_within_2_cm():
     steps = _ten_footsteps()
     r = run_walking(footsteps=steps)
@@ -76,6 +81,7 @@ def test_explicit_footsteps_are_placed_within_2_cm():
     assert r.final_foot_error_m < 0.02
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fy", [150.0, -150.0], ids=["left", "right"])
 def test_survives_sideways_push_at_mid_swing(fy):
     # Swing k starts at settle + transfer + k * step; push in the middle of the 5th swing.
@@ -84,6 +90,7 @@ def test_survives_sideways_push_at_mid_swing(fy):
     assert not r.fell and r.ended_standing
 
 
+@pytest.mark.slow
 def test_bigger_push_needs_the_step_adjustment():
     """500 N x 0.1 s at mid-swing: the seed's controller (no step adjustment) falls, ours does not."""
     from dataclasses import replace
@@ -195,6 +202,7 @@ def test_desired_icp_is_continuous_through_the_phases(walker):
     assert max(jumps) < 0.01  # m per 4 ms tick: no jumps at transfer, swing or touchdown
 
 
+@pytest.mark.slow
 def test_cli_walk_footsteps_file_and_errors(tmp_path, capsys):
     steps = [s.to_dict() for s in _ten_footsteps()[:3]]
     path = tmp_path / "steps.json"
