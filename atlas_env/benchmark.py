@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .constants import FALL_COM_HEIGHT_M, PHYSICS_DT_S
+from .constants import PHYSICS_DT_S
 
 STAGES = ("estimator", "kinematics", "tasks", "qp_assembly", "qp_solve", "inverse_dynamics", "total")
 
@@ -144,7 +144,7 @@ def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.
             qp_tick_s += timings["total"] - timings["estimator"]
             solver_s += timings["qp_solve"]
     wall = clock() - wall0
-    fell = bool(sim.truth().com[2] < FALL_COM_HEIGHT_M)
+    fell = sim.has_fallen(sim.truth().com[2])
     simulated = n * sim.dt
     per_ms = 1e6 / n  # seconds summed over the run -> µs per physics step
     return RealtimeReport(qp_rate_hz, simulated, simulated / wall, simulated / step_s, fell,
@@ -289,4 +289,4 @@ def stiction_tracking(hybrid: bool, task: str = "chest", effects: str = "stictio
         sim.step(torque)
     errors = np.asarray(errors)
     return {"hybrid": hybrid, "task": task, "tracking_rms_rad": float(np.sqrt(np.mean(errors ** 2))),
-            "final_error_rad": float(np.abs(errors[-1]).max()), "fell": bool(sim.truth().com[2] < FALL_COM_HEIGHT_M)}
+            "final_error_rad": float(np.abs(errors[-1]).max()), "fell": sim.has_fallen(sim.truth().com[2])}

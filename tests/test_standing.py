@@ -98,3 +98,20 @@ def test_cli_stand_json_plot_and_video(tmp_path):
     assert isinstance(metrics["com_xy_max_dev_m"], float)
     assert (tmp_path / "s.png").stat().st_size > 10_000
     assert (tmp_path / "s.mp4").stat().st_size > 1_000
+
+
+def test_the_fall_rule(robot):
+    """Fallen: the true CoM below the fall height, or a body other than the feet on the floor."""
+    from atlas_env.constants import FALL_COM_HEIGHT_M
+    from atlas_env.envs.simulation import AtlasSimulation
+
+    sim = AtlasSimulation()
+    sim.reset(robot.q_nominal)
+    sim.step(np.zeros(30))
+    assert not sim.has_fallen(sim.truth().com[2])
+    assert sim.has_fallen(FALL_COM_HEIGHT_M - 1e-3) and not sim.has_fallen(FALL_COM_HEIGHT_M + 1e-3)
+    lying = robot.q_nominal.copy()
+    lying[2] = 0.1  # the pelvis at 10 cm: the body is on the floor
+    sim.reset(lying)
+    sim.step(np.zeros(30))
+    assert sim.has_fallen(FALL_COM_HEIGHT_M + 1.0)

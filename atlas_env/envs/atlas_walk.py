@@ -54,7 +54,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import EzPickle
 
-from ..constants import FALL_COM_HEIGHT_M, FOOT_FRAMES, PELVIS_FRAME, PHYSICS_RATE_HZ
+from ..constants import FOOT_FRAMES, PELVIS_FRAME, PHYSICS_RATE_HZ
 from ..controller.controller import ControllerConfig
 from ..controller.walking import WalkingKnobs, WalkingState
 from ..robot import load_robot_model
@@ -165,7 +165,7 @@ class AtlasWalkEnv(gym.Env, EzPickle):
                 icp = com[:2] + com_velocity[:2] / ctrl.balance.omega0
                 icp_errors.append(float(np.linalg.norm(icp - ctrl.diagnostics.icp_des)))
                 speeds.append(self._forward_speed(com_velocity))
-                if com[2] < FALL_COM_HEIGHT_M or sim.robot_touches_floor_with_other_than_feet():
+                if sim.has_fallen(com[2]):
                     self._fell = True
                     break
         s = self.reward_scales

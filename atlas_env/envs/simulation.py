@@ -13,8 +13,9 @@ import mujoco
 import numpy as np
 
 from ..controller.interfaces import SensorReadings
-from ..constants import (ANKLE_FORCE_SENSORS, ANKLE_TORQUE_SENSORS, FLOOR_GEOM, IMU_ACCELEROMETER_SENSOR,
-                         IMU_GYRO_SENSOR, IMU_ORIENTATION_SENSOR, PELVIS_FRAME, PHYSICS_DT_S, SOLE_FRAMES)
+from ..constants import (ANKLE_FORCE_SENSORS, ANKLE_TORQUE_SENSORS, FALL_COM_HEIGHT_M, FLOOR_GEOM,
+                         IMU_ACCELEROMETER_SENSOR, IMU_GYRO_SENSOR, IMU_ORIENTATION_SENSOR, PELVIS_FRAME, PHYSICS_DT_S,
+                         SOLE_FRAMES)
 from ..robot import NUM_JOINTS, load_mujoco, mj_qvel_to_pin_v, mj_qpos_to_pin_q, pin_q_to_mj_qpos
 from .effects import ActuatorModel, EffectsConfig, ModelSnapshot, PushSchedule, SensorEffects, apply_model_effects
 
@@ -197,6 +198,11 @@ class AtlasSimulation:
                     mujoco.mj_contactForce(self.model, self.data, i, wrench)
                     forces[k] += wrench[0]
         return forces
+
+    def has_fallen(self, com_z_m: float) -> bool:
+        """The fall rule of every run: the true CoM (``com_z_m``, m) below :data:`FALL_COM_HEIGHT_M`, or a body
+        other than the feet on the floor."""
+        return com_z_m < FALL_COM_HEIGHT_M or self.robot_touches_floor_with_other_than_feet()
 
     def robot_touches_floor_with_other_than_feet(self) -> bool:
         """A fall: some geom other than the soles touches the floor."""

@@ -16,7 +16,6 @@ import pinocchio as pin
 from ..controller.balance import CONTROLLED_FRAMES, POINT_FRAMES, ChestRotationGoal, HandGoal
 from ..controller.dynamics import compute_terms
 from ..controller.controller import AtlasController, ControllerConfig
-from ..constants import FALL_COM_HEIGHT_M
 from ..robot import RobotModel, load_robot_model
 from .effects import EffectsConfig, matching_estimator, matching_sensor_processing, parse_effects
 from .simulation import AtlasSimulation, Push, Truth
@@ -141,7 +140,7 @@ def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Pu
                               else (np.nan, np.nan))
             log.task_error_m.append(err_m)
             log.task_error_rad.append(err_rad)
-            if truth.com[2] < FALL_COM_HEIGHT_M or sim.robot_touches_floor_with_other_than_feet():
+            if sim.has_fallen(truth.com[2]):
                 fell = True
                 break
         sim.step(command.torque)

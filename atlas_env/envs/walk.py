@@ -7,7 +7,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import FALL_COM_HEIGHT_M
 from ..controller.controller import ControllerConfig
 from ..controller.footsteps import Footstep, FootstepLimits, footsteps_from_velocity, load_footsteps_file
 from ..robot import SIDES, RobotModel
@@ -97,7 +96,7 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
             if controller.walking.walking:
                 icp_true = truth.com[:2] + truth.com_velocity[:2] / controller.balance.omega0
                 icp_err.append(np.linalg.norm(icp_true - controller.diagnostics.icp_des))
-            if truth.com[2] < FALL_COM_HEIGHT_M or sim.robot_touches_floor_with_other_than_feet():
+            if sim.has_fallen(truth.com[2]):
                 fell = True
                 break
             if started and finished_at is None and not controller.walking.walking:
