@@ -80,6 +80,7 @@ def test_the_env_and_the_cli_take_a_controller_config(tmp_path):
     env = AtlasWalkEnv(randomize=False, episode_s=0.2, controller_config=str(path))
     env.reset(seed=0)
     assert env.controller.config.balance.icp_gain == 2.5  # the controller the env runs
+    assert env.controller.config.qp_rate_hz == 500.0  # the file's rate: the env's qp_rate_hz was not given
     assert AtlasWalkEnv(randomize=False, controller_config={"balance": {"icp_gain": 3.0}}) \
         .controller_config.balance.icp_gain == 3.0
     with pytest.raises(ConfigError, match=r"balance\.icp_gian"):

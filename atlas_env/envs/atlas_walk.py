@@ -37,12 +37,13 @@ Keyword arguments:
 * ``residual`` (bool, default True): False ignores the action (the controller-only baseline).
 * ``episode_s`` (float, default 10): episode length (the env truncates itself there; the registered
   ``max_episode_steps`` = 250 matches the defaults).
-* ``policy_rate_hz`` (float, default 25) and ``qp_rate_hz`` (float, default 250).
+* ``policy_rate_hz`` (float, default 25) and ``qp_rate_hz`` (float, default None: the controller config's,
+  250 Hz unless ``controller_config`` says otherwise).
 * ``reward`` (:class:`RewardScales`), ``residual_scales`` (:class:`ResidualScales`).
 * ``render_mode`` (None or "rgb_array").
 * ``controller_config`` (``ControllerConfig``, dict or YAML path, default None: the defaults): the base
   controller, e.g. a tuned one shipped beside a policy. Sensor processing and estimator are still matched
-  to the effects, and the rates to the simulation and ``qp_rate_hz``.
+  to the effects and the physics step to the simulation's.
 """
 
 from __future__ import annotations
@@ -55,7 +56,6 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from ..constants import FOOT_FRAMES, PELVIS_FRAME, PHYSICS_RATE_HZ
-from ..controller.controller import ControllerConfig
 from ..controller.walking import WalkingKnobs, WalkingState
 from ..robot import load_robot_model
 from .effects import (ActuatorEffect, EffectsConfig, EncoderEffect, FootSlipEffect, ImuEffect, JointFrictionEffect,
@@ -100,7 +100,7 @@ class AtlasWalkEnv(gym.Env, EzPickle):
 
     def __init__(self, speed_mps: float | tuple[float, float] = (0.2, 0.5), randomize: bool = True,
                  effects: str = "none", residual: bool = True, episode_s: float = 10.0,
-                 policy_rate_hz: float = 25.0, qp_rate_hz: float = ControllerConfig.qp_rate_hz, reward: RewardScales = RewardScales(),
+                 policy_rate_hz: float = 25.0, qp_rate_hz: float | None = None, reward: RewardScales = RewardScales(),
                  residual_scales: ResidualScales = ResidualScales(), render_mode: str | None = None,
                  controller_config: ControllerConfigSource = None):
         EzPickle.__init__(self, speed_mps, randomize, effects, residual, episode_s, policy_rate_hz, qp_rate_hz,
@@ -119,10 +119,11 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         self.effects = training_effects() if randomize else parse_effects(effects)
         self.residual, self.episode_s = residual, float(episode_s)
         self.policy_ticks = int(round(ticks))
-        self.qp_rate_hz, self.reward_scales, self.residual_scales = qp_rate_hz, reward, residual_scales
+        self.reward_scales, self.residual_scales = reward, residual_scales
         self.render_mode = render_mode
         # The base controller (a dict or a YAML path: a tuned controller shipped beside a policy); read once.
         self.controller_config = controller_config_from(controller_config)
+        self.qp_rate_hz = self.controller_config.qp_rate_hz if qp_rate_hz is None else float(qp_rate_hz)
         self.robot = load_robot_model()
         # float32: what SB3 consumes.
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBSERVATION_SIZE,), dtype=np.float32)

@@ -109,11 +109,12 @@ def parse_push(text: str, start_s: float) -> Push:
 
 
 def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Push, ...] = (),
-                 qp_rate_hz: float = ControllerConfig.qp_rate_hz, robot: RobotModel | None = None,
+                 qp_rate_hz: float | None = None, robot: RobotModel | None = None,
                  frame_callback=None, frame_rate_hz: float = 30.0, progress=None,
                  effects: EffectsConfig | str | None = None, seed: int = 0,
                  config: ControllerConfigSource = None) -> StandResult:
-    """Stand for ``seconds``; optionally run a whole-body task (started at t = 0.5 s) and pushes."""
+    """Stand for ``seconds``; optionally run a whole-body task (started at t = 0.5 s) and pushes. ``qp_rate_hz``
+    None: the controller config's."""
     import time
 
     if not (np.isfinite(seconds) and seconds > 0):
@@ -166,7 +167,7 @@ def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Pu
         task=task,
         task_error_m=float(log.task_error_m[-1]) if goal is not None else None,
         task_error_rad=float(log.task_error_rad[-1]) if goal is not None else None,
-        task_converged_s=converged, qp_rate_hz=qp_rate_hz,
+        task_converged_s=converged, qp_rate_hz=controller.config.qp_rate_hz,
         realtime_factor=float(len(log.time_s) and (k + 1) * sim.dt / wall),
         yaw_error_max_rad=float(np.abs(wrapped(log.yaw_est - log.yaw)).max()), log=log,
     )
@@ -199,18 +200,20 @@ def wrapped(angle: np.ndarray) -> np.ndarray:
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
-def make_run(effects: "EffectsConfig | str | None", seed: int, qp_rate_hz: float, robot: RobotModel | None,
+def make_run(effects: "EffectsConfig | str | None", seed: int, qp_rate_hz: float | None, robot: RobotModel | None,
              config: ControllerConfigSource = None, episode_length_s: float | None = None):
     """A simulation with ``effects`` and a controller configured for that robot, both reset.
 
     ``config`` is the base controller configuration (see :func:`controller_config`); the sensor processing and
-    the estimator are then matched to the effects, and the rates to the simulation and ``qp_rate_hz``."""
+    the estimator are then matched to the effects, the physics step to the simulation's, and the QP rate is
+    ``qp_rate_hz`` (None: the config's)."""
     if isinstance(effects, str):
         effects = parse_effects(effects)
     effects = effects or EffectsConfig()
     robot = robot or load_robot_model()
     sim = AtlasSimulation(effects=effects)
     base = controller_config(config)
+    qp_rate_hz = base.qp_rate_hz if qp_rate_hz is None else qp_rate_hz
     controller = AtlasController(robot, replace(base, qp_rate_hz=qp_rate_hz, physics_dt_s=sim.dt,
                                                 sensor_processing=matching_sensor_processing(effects),
                                                 estimator=matching_estimator(effects, base.estimator)))

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..controller.controller import ControllerConfig
 from ..controller.footsteps import Footstep, FootstepLimits, footsteps_from_velocity, load_footsteps_file
 from ..robot import SIDES, RobotModel
 from .simulation import Push
@@ -53,7 +52,7 @@ def plan_from_command(speed_mps: float, lateral_mps: float, yaw_rate_radps: floa
 
 def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps: float = 0.0, steps: int = 10,
                 footsteps_file: str | None = None, footsteps: list[Footstep] | None = None,
-                pushes: tuple[Push, ...] = (), qp_rate_hz: float = ControllerConfig.qp_rate_hz, robot: RobotModel | None = None,
+                pushes: tuple[Push, ...] = (), qp_rate_hz: float | None = None, robot: RobotModel | None = None,
                 settle_s: float = 0.5, after_s: float = 1.5, frame_callback=None, frame_rate_hz: float = 30.0,
                 progress=None, config: ControllerConfigSource = None,
                 effects: EffectsConfig | str | None = None, seed: int = 0) -> WalkResult:
@@ -133,7 +132,7 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
         icp_error_rms_m=float(np.sqrt(np.mean(np.square(icp_err)))) if icp_err else float("nan"),
         realtime_factor=float(sim_time / wall), ended_standing=(not fell and finished_at is not None),
         final_foot_error_m=float(foot_err), final_yaw_rad=yaw_of_quat_xyzw(truth.q[3:7]),
-        touchdowns=kinds, step_adjustments=len(w.step_adjustments), qp_rate_hz=qp_rate_hz,
+        touchdowns=kinds, step_adjustments=len(w.step_adjustments), qp_rate_hz=controller.config.qp_rate_hz,
         estimator_drift_horizontal_m_per_step=drift_h, estimator_drift_vertical_m_per_step=drift_v, log=log,
         footprints=[f.to_dict() for f in w.footprints],
     )
