@@ -7,8 +7,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..constants import FALL_COM_HEIGHT_M
-from ..controller.controller import ControllerConfig
 from ..controller.footsteps import Footstep, FootstepLimits, footsteps_from_velocity, load_footsteps_file
 from ..robot import SIDES, RobotModel
 from .simulation import Push
@@ -55,7 +53,7 @@ def plan_from_command(speed_mps: float, lateral_mps: float, yaw_rate_radps: floa
 
 def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps: float = 0.0, steps: int = 10,
                 footsteps_file: str | None = None, footsteps: list[Footstep] | None = None,
-                pushes: tuple[Push, ...] = (), qp_rate_hz: float = ControllerConfig.qp_rate_hz, robot: RobotModel | None = None,
+                pushes: tuple[Push, ...] = (), qp_rate_hz: float | None = None, robot: RobotModel | None = None,
                 settle_s: float = 0.5, after_s: float = 1.5, frame_callback=None, frame_rate_hz: float = 30.0,
                 progress=None, config: ControllerConfigSource = None,
                 effects: EffectsConfig | str | None = None, seed: int = 0) -> WalkResult:
@@ -98,7 +96,7 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
             if controller.walking.walking:
                 icp_true = truth.com[:2] + truth.com_velocity[:2] / controller.balance.omega0
                 icp_err.append(np.linalg.norm(icp_true - controller.diagnostics.icp_des))
-            if truth.com[2] < FALL_COM_HEIGHT_M or sim.robot_touches_floor_with_other_than_feet():
+            if sim.has_fallen(truth.com[2]):
                 fell = True
                 break
             if started and finished_at is None and not controller.walking.walking:
@@ -135,7 +133,7 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
         icp_error_rms_m=float(np.sqrt(np.mean(np.square(icp_err)))) if icp_err else float("nan"),
         realtime_factor=float(sim_time / wall), ended_standing=(not fell and finished_at is not None),
         final_foot_error_m=float(foot_err), final_yaw_rad=yaw_of_quat_xyzw(truth.q[3:7]),
-        touchdowns=kinds, step_adjustments=len(w.step_adjustments), qp_rate_hz=qp_rate_hz,
+        touchdowns=kinds, step_adjustments=len(w.step_adjustments), qp_rate_hz=controller.config.qp_rate_hz,
         estimator_drift_horizontal_m_per_step=drift_h, estimator_drift_vertical_m_per_step=drift_v,
         qp_failures=controller.diagnostics.qp_failures, log=log,
         footprints=[f.to_dict() for f in w.footprints],
