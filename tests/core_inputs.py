@@ -21,42 +21,34 @@ FIELDS = ("q", "v", "centroidal_map", "centroidal_drift", "contact_points", "com
 
 def record(scenario: str) -> dict[str, np.ndarray]:
     """The QP inputs of one run's window, stacked (tasks concatenated over ticks with ``task_rows``)."""
-    from atlas_env.controller.controller import AtlasController
-    from atlas_env.controller.qp import MomentumQP
+    from atlas_env.controller.controller import ControllerConfig
+    from atlas_env.controller.whole_body import WholeBodyQP
     from atlas_env.envs.standing import run_standing
     from atlas_env.envs.walk import run_walking
-    from atlas_env.robot import SIDES
 
     first, count = WINDOWS[scenario]
     records: list[dict[str, np.ndarray]] = []
-    pending: dict[str, np.ndarray] = {}
-    original_solve, original_tick = MomentumQP.solve, AtlasController._qp_tick
+    original_solve = WholeBodyQP.solve
 
-    def solve(qp, tasks, *args, **kwargs):
-        pending["task_jacobian"] = np.concatenate([t.jacobian for t in tasks])
-        pending["task_target"] = np.concatenate([t.target for t in tasks])
-        pending["task_weight"] = np.concatenate([t.weight for t in tasks])
-        return original_solve(qp, tasks, *args, **kwargs)
+    def solve(qp, q, v, task_jacobian, task_target, task_weight, centroidal_map, centroidal_drift, contact_points,
+              com, in_contact, foot_jacobians, foot_positions):
+        records.append(dict(q=q.copy(), v=v.copy(), task_jacobian=task_jacobian.copy(),
+                            task_target=task_target.copy(), task_weight=task_weight.copy(),
+                            centroidal_map=centroidal_map.copy(), centroidal_drift=centroidal_drift.copy(),
+                            contact_points=contact_points.copy(), com=com.copy(), in_contact=np.array(in_contact),
+                            foot_jacobians=np.stack(foot_jacobians), foot_positions=np.stack(foot_positions)))
+        return original_solve(qp, q, v, task_jacobian, task_target, task_weight, centroidal_map, centroidal_drift,
+                              contact_points, com, in_contact, foot_jacobians, foot_positions)
 
-    def qp_tick(controller, *args, **kwargs):
-        original_tick(controller, *args, **kwargs)
-        terms = controller.terms
-        feet = [terms.frames[f"{s}_foot"] for s in SIDES]
-        records.append(dict(
-            pending, q=terms.q.copy(), v=terms.v.copy(), centroidal_map=terms.centroidal_map,
-            centroidal_drift=terms.centroidal_drift,
-            contact_points=np.concatenate([terms.contact_points[s] for s in SIDES]), com=terms.com,
-            in_contact=np.array(controller.walking.feet_in_contact),
-            foot_jacobians=np.stack([f.jacobian for f in feet]), foot_positions=np.stack([f.position for f in feet])))
-
-    MomentumQP.solve, AtlasController._qp_tick = solve, qp_tick
+    WholeBodyQP.solve = solve
+    config = ControllerConfig(core="python")  # the reference core: its inputs are the ones recorded
     try:
         if scenario == "stand":
-            run_standing(seconds=(first + count) / 250.0 + 0.01, effects="default", seed=1)
+            run_standing(seconds=(first + count) / 250.0 + 0.01, effects="default", seed=1, config=config)
         else:
-            run_walking(speed_mps=0.4, steps=4, effects="none", seed=0)
+            run_walking(speed_mps=0.4, steps=4, effects="none", seed=0, config=config)
     finally:
-        MomentumQP.solve, AtlasController._qp_tick = original_solve, original_tick
+        WholeBodyQP.solve = original_solve
     kept = records[first:first + count]
     if len(kept) != count:
         raise RuntimeError(f"{scenario}: {len(records)} QP ticks, fewer than the window needs")

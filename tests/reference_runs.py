@@ -1,8 +1,9 @@
 """The two recorded runs that pin the controller's behaviour across refactors.
 
 ``walk``: 20 steps at 0.4 m/s with every effect off; ``stand``: 10 s with the default effects, seed 1.
-Each returns the torque commands the controller sent, every ``EVERY`` physics ticks. Regenerate the
-recordings only for an intended change of behaviour: ``python tests/reference_runs.py``.
+Each returns the torque commands the controller sent, every ``EVERY`` physics ticks. The recordings are
+made with the compiled core (the default), which gives bit-identical runs in any process. Regenerate them
+only for an intended change of behaviour: ``python tests/reference_runs.py``.
 """
 
 from __future__ import annotations
@@ -16,8 +17,9 @@ EVERY = 5  # physics ticks between recorded commands (every tick would be 5x the
 SCENARIOS = ("walk", "stand")
 
 
-def record(scenario: str) -> np.ndarray:
-    """(n, 30) torque commands of ``scenario``, as sent to the simulation."""
+def record(scenario: str, core: str = "compiled") -> np.ndarray:
+    """(n, 30) torque commands of ``scenario`` with the controller ``core``, as sent to the simulation."""
+    from atlas_env.controller.controller import ControllerConfig
     from atlas_env.envs.simulation import AtlasSimulation
     from atlas_env.envs.standing import run_standing
     from atlas_env.envs.walk import run_walking
@@ -35,9 +37,9 @@ def record(scenario: str) -> np.ndarray:
     AtlasSimulation.step = step
     try:
         if scenario == "walk":
-            result = run_walking(speed_mps=0.4, steps=20, effects="none", seed=0)
+            result = run_walking(speed_mps=0.4, steps=20, effects="none", seed=0, config=ControllerConfig(core=core))
         elif scenario == "stand":
-            result = run_standing(seconds=10.0, effects="default", seed=1)
+            result = run_standing(seconds=10.0, effects="default", seed=1, config=ControllerConfig(core=core))
         else:
             raise ValueError(f"unknown scenario {scenario!r}; scenarios are {SCENARIOS}")
     finally:

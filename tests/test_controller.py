@@ -10,7 +10,7 @@ from atlas_env.controller.contacts import contact_wrench_matrix, friction_pyrami
 from atlas_env.controller.controller import AtlasController, ControllerConfig
 from atlas_env.controller.dynamics import compute_terms, gravity_wrench, inverse_dynamics
 from atlas_env.controller.qp import MomentumQP, QPFailure, QPSettings, joint_limit_acceleration_bounds
-from atlas_env.controller.whole_body import WholeBodyQP
+from atlas_env.controller.whole_body import make_whole_body_qp
 from atlas_env.controller.tasks import AccelerationLimiter, joint_task, stack_tasks
 from atlas_env.envs.simulation import AtlasSimulation
 from atlas_env.constants import GRAVITY_MPS2
@@ -54,12 +54,12 @@ def test_wrench_matrix_is_force_and_moment_about_com():
     assert np.allclose(q @ rho, np.concatenate([expected_force, expected_moment]))
 
 
-@pytest.fixture(scope="module")
-def standing_tick(robot):
-    """A controller after one QP tick on the simulated robot at rest, and the sim."""
+@pytest.fixture(scope="module", params=["compiled", "python"])
+def standing_tick(robot, request):
+    """A controller (each core) after 20 QP ticks on the simulated robot at rest, and the sim."""
     sim = AtlasSimulation()
     sim.reset(robot.q_nominal)
-    ctrl = AtlasController(robot, ControllerConfig(qp_rate_hz=1000.0))
+    ctrl = AtlasController(robot, ControllerConfig(qp_rate_hz=1000.0, core=request.param))
     ctrl.reset(sim.readings())
     for _ in range(20):
         sim.step(ctrl.tick(sim.readings()).torque)
@@ -71,7 +71,7 @@ def test_qp_solution_is_newton_euler_consistent(robot, standing_tick):
     centroidal momentum derivative (not the QP's matrices)."""
     ctrl, _ = standing_tick
     terms = ctrl.terms
-    sol = ctrl.whole_body.qp.previous
+    sol = ctrl.last_qp_tick.solution
     data = robot.model.createData()
     pin.computeCentroidalMomentumTimeVariation(robot.model, data, terms.q, terms.v, sol.vdot)
     hdot = data.dhg.vector.copy()
@@ -87,7 +87,7 @@ def test_qp_solution_is_newton_euler_consistent(robot, standing_tick):
 
 def test_qp_contact_forces_in_friction_cone_and_rho_nonnegative(standing_tick):
     ctrl, _ = standing_tick
-    sol = ctrl.whole_body.qp.previous
+    sol = ctrl.last_qp_tick.solution
     assert sol.solved
     assert (sol.rho >= 0).all()
     forces = point_forces(sol.rho, ctrl.whole_body.basis)
@@ -98,7 +98,7 @@ def test_qp_contact_forces_in_friction_cone_and_rho_nonnegative(standing_tick):
 def test_inverse_dynamics_base_rows_vanish_and_reproduce_vdot(robot, standing_tick):
     """Forward dynamics of the torques and contact forces gives back the QP's acceleration."""
     ctrl, _ = standing_tick
-    terms, sol = ctrl.terms, ctrl.whole_body.qp.previous
+    terms, sol = ctrl.terms, ctrl.last_qp_tick.solution
     data = robot.model.createData()
     forces = point_forces(sol.rho, ctrl.whole_body.basis)
     jac = np.concatenate([terms.contact_point_jacobians(s) for s in SIDES])
@@ -215,7 +215,7 @@ def test_whole_body_qp_takes_plain_arrays(robot, standing_tick):
     """The seam: arrays in, a consistent solution out (forces from rho, base rows of the dynamics ~0)."""
     ctrl, _ = standing_tick
     terms = ctrl.terms
-    wb = WholeBodyQP(robot, QPSettings(), ctrl.config.balance.friction_coefficient)
+    wb = make_whole_body_qp(ctrl.config.core, robot, QPSettings(), ctrl.config.balance.friction_coefficient)
     hold = joint_task("hold", robot.nv, np.arange(6, robot.nv), np.zeros(robot.nv - 6), 1.0)
     jacobians = np.stack([terms.frames[f"{s}_foot"].jacobian for s in SIDES])
     positions = np.stack([terms.frames[f"{s}_foot"].position for s in SIDES])
@@ -224,7 +224,7 @@ def test_whole_body_qp_takes_plain_arrays(robot, standing_tick):
                    terms.com, (True, True), jacobians, positions)
     assert sol.solved and sol.status == "PROXQP_SOLVED"
     assert sol.vdot.shape == (36,) and sol.rho.shape == (32,) and sol.joint_torque.shape == (30,)
-    np.testing.assert_allclose(sol.contact_forces, point_forces(sol.rho, wb.basis))
+    np.testing.assert_allclose(sol.contact_forces, point_forces(sol.rho, wb.basis), rtol=1e-12, atol=1e-9)
     assert np.linalg.norm(sol.base_residual) < 1e-3
     assert sol.rho.min() >= QPSettings().rho_min_n - 1e-6  # every corner in contact pushes
     # one foot lifted: its four corners carry nothing
@@ -263,7 +263,7 @@ def test_a_solved_qp_resets_the_consecutive_count(robot):
     ctrl.tick(sim.readings())
     assert ctrl.diagnostics.qp_consecutive_failures == 1
     # a QP that may iterate again: the next tick solves
-    ctrl.whole_body = WholeBodyQP(robot, QPSettings(), ctrl.config.balance.friction_coefficient)
+    ctrl.whole_body = make_whole_body_qp(ctrl.config.core, robot, QPSettings(), ctrl.config.balance.friction_coefficient)
     ctrl.tick(sim.readings())
     d = ctrl.diagnostics
     assert d.qp_solved and d.qp_failures == 1 and d.qp_consecutive_failures == 0

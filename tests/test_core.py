@@ -1,8 +1,8 @@
 """The compiled whole-body core (atlas_env.controller._core) against the Python reference.
 
-The Python pieces (MomentumQP, joint_limit_acceleration_bounds, contact_wrench_matrix, point_forces,
-inverse_dynamics with the feet's wrenches) are fed the same arrays as ``WholeBodyCore.solve``, tick after
-tick, each keeping its own warm start. Both run proxsuite's dense solver with the same settings, the
+The Python reference of the seam (``whole_body.WholeBodyQP``: MomentumQP, the joint-limit bounds, the contact
+wrench matrix, inverse dynamics with the feet's wrenches) is fed the same arrays as ``WholeBodyCore.solve``,
+tick after tick, each keeping its own warm start. Both run proxsuite's dense solver with the same settings, the
 Python one through proxsuite's module and the compiled one built into the core; they agree to about
 1e-13 relative on these problems, and the tests hold them to 1e-9.
 """
@@ -21,9 +21,9 @@ import pytest
 from atlas_env.controller._core import WholeBodyCore
 from atlas_env.controller.balance import BalanceConfig
 from atlas_env.controller.contacts import contact_wrench_matrix, friction_pyramid_basis, point_forces
-from atlas_env.controller.dynamics import _wrench_about, compute_terms, gravity_wrench, inverse_dynamics
-from atlas_env.controller.qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
-from atlas_env.controller.tasks import MotionTask
+from atlas_env.controller.dynamics import compute_terms, gravity_wrench
+from atlas_env.controller.qp import QPSettings, joint_limit_acceleration_bounds
+from atlas_env.controller.whole_body import WholeBodyQP
 from atlas_env.robot import ATLAS_MJCF, FOOT_FRAMES, JOINT_NAMES, SIDES
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -44,29 +44,17 @@ def make_core(settings: QPSettings = QPSettings()) -> WholeBodyCore:
 
 
 class PythonReference:
-    """Today's Python QP tick (controller._qp_tick's wiring) over the same inputs as the core."""
+    """The readable reference of the seam (``WholeBodyQP``) over the same inputs as the core."""
 
     def __init__(self, robot, settings: QPSettings = QPSettings()):
-        self.robot, self.settings = robot, settings
-        self.data = robot.model.createData()
-        self.qp = MomentumQP(robot.nv, N_RHO, settings)
-        self.basis = friction_pyramid_basis(MU)
-        self.gravity = gravity_wrench(robot.total_mass)
+        self.whole_body = WholeBodyQP(robot, settings, MU)
+        self.qp = self.whole_body.qp
 
     def solve(self, t: dict) -> dict:
-        task = MotionTask("stacked", t["task_jacobian"], t["task_target"], t["task_weight"])
-        wrench = contact_wrench_matrix(t["contact_points"], t["com"], self.basis)
-        active = np.repeat(np.array(t["in_contact"]), 16)
-        bounds = joint_limit_acceleration_bounds(t["q"][7:], t["v"][6:], self.robot.position_lower,
-                                                 self.robot.position_upper, self.settings)
-        sol = self.qp.solve([task], t["centroidal_map"], t["centroidal_drift"], self.gravity, wrench, active, bounds)
-        forces = point_forces(sol.rho, self.basis)
-        wrenches = [_wrench_about(t["foot_positions"][k].tolist(), t["contact_points"][4 * k:4 * k + 4].tolist(),
-                                  forces[4 * k:4 * k + 4].tolist()) for k in range(2)]
-        tau, base = inverse_dynamics(self.robot, self.data, t["q"], t["v"], sol.vdot, list(t["foot_jacobians"]),
-                                     wrenches)
-        return dict(vdot=sol.vdot, rho=sol.rho, contact_forces=forces, joint_torque=tau, base_residual=base,
-                    solved=sol.solved, iterations=sol.iterations, newton_euler_residual=sol.newton_euler_residual)
+        sol = self.whole_body.solve(**t)
+        return dict(vdot=sol.vdot, rho=sol.rho, contact_forces=sol.contact_forces, joint_torque=sol.joint_torque,
+                    base_residual=sol.base_residual, solved=sol.solved, iterations=sol.iterations,
+                    newton_euler_residual=sol.newton_euler_residual)
 
 
 def relative_difference(a: np.ndarray, b: np.ndarray) -> float:

@@ -31,9 +31,13 @@ def _run(code: str) -> str:
     return result.stdout
 
 
+# Compiled submodules (built by the install, so not beside the sources in an editable install).
+COMPILED = {"_core"}
+
+
 def test_no_controller_module_imports_mujoco_or_gymnasium():
     report = json.loads(_run(_IMPORT_ALL))
-    on_disk = {p.stem for p in (ROOT / "atlas_env" / "controller").glob("*.py") if p.stem != "__init__"}
+    on_disk = {p.stem for p in (ROOT / "atlas_env" / "controller").glob("*.py") if p.stem != "__init__"} | COMPILED
     assert {n.rsplit(".", 1)[1] for n in report["modules"]} == on_disk  # the walk saw every module
     assert report["forbidden"] == []
 

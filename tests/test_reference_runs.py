@@ -1,8 +1,12 @@
 """Behaviour is pinned: the controller's torques on two recorded runs match the recordings.
 
-The recordings were made before the refactor of the controller's data flow; a change that means to keep
-behaviour must keep these within 1e-9 of the run's largest torque. Regenerate them (``python
-tests/reference_runs.py``) only for an intended change of behaviour, and say so in the commit.
+A change that means to keep behaviour must keep these within 1e-9 of the run's largest torque. Regenerate
+them (``python tests/reference_runs.py``) only for an intended change of behaviour, and say so in the commit.
+
+The recordings are the compiled core's. The Python reference core computes the same tick to about 1e-13
+(tests/test_core.py) and so the same stand to 1e-9; the walk amplifies rounding at contact events (a
+touchdown detected one tick apart), and the Python core's proxsuite module (AVX-512) rounds differently with
+its buffers' alignment from one process to the next, so its walk is compared tick by tick, not closed loop.
 """
 
 import numpy as np
@@ -14,10 +18,10 @@ RELATIVE_TOLERANCE = 1e-9
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", SCENARIOS)
-def test_torques_match_the_recording(scenario):
+@pytest.mark.parametrize("scenario, core", [("walk", "compiled"), ("stand", "compiled"), ("stand", "python")])
+def test_torques_match_the_recording(scenario, core):
     expected = np.load(path(scenario))["torques"]
-    actual = record(scenario)
+    actual = record(scenario, core)
     assert actual.shape == expected.shape, "the run took a different number of ticks"
     scale = np.abs(expected).max()
     worst = np.abs(actual - expected).max() / scale

@@ -37,7 +37,7 @@ from .qp import QPFailure, QPSettings
 from .sensor_processing import SensorProcessingConfig, SensorProcessor
 from .tasks import stack_tasks
 from .walking import WalkingConfig, WalkingController, WalkingInput, WalkingKnobs, WalkingOutput
-from .whole_body import WholeBodyQP, WholeBodySolution
+from .whole_body import CORES, WholeBodySolution, make_whole_body_qp
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,9 @@ class ControllerConfig(ConfigIO):
     # After this many failed QP ticks in a row (0.1 s at 250 Hz) the controller raises QPFailure; a single
     # failure reuses the previous solution (and is counted in the diagnostics).
     max_consecutive_qp_failures: int = 25
+    # Who computes the QP tick: "compiled" (the C++ core built with the package: fast, bit-reproducible
+    # across processes) or "python" (the readable reference: change a behaviour there and run it, slower).
+    core: str = "compiled"
 
     @property
     def qp_period_ticks(self) -> int:
@@ -118,11 +121,13 @@ class AtlasController:
         if not (isinstance(config.max_consecutive_qp_failures, int) and config.max_consecutive_qp_failures >= 1):
             raise ValueError(f"max_consecutive_qp_failures must be an integer >= 1, "
                              f"got {config.max_consecutive_qp_failures!r}")
+        if config.core not in CORES:
+            raise ValueError(f"unknown controller core {config.core!r}; cores are {sorted(CORES)}")
         self._data = robot.model.createData()
         self.estimator = StateEstimator(robot, config.physics_dt_s, config.estimator)
         self.balance = StandingBalance(robot, config.balance)
         self.walking = WalkingController(robot, config.walking)
-        self.whole_body = WholeBodyQP(robot, config.qp, config.balance.friction_coefficient)
+        self.whole_body = make_whole_body_qp(config.core, robot, config.qp, config.balance.friction_coefficient)
         self.servo = JointServo(config.servo)
         self.sensor_processor = SensorProcessor(config.sensor_processing)
         self.diagnostics = TickDiagnostics()
@@ -187,7 +192,7 @@ class AtlasController:
 
     def _compute_terms(self, state: EstimatedState):
         # Without the position-only frames: they serve set_goal's reach check, which computes its own terms.
-        return compute_terms(self.robot, self._data, state.q, state.v, self.balance.required_frames())
+        return self.whole_body.terms(state.q, state.v, self.balance.required_frames())
 
     def tick(self, readings: SensorReadings) -> ActuatorCommand:
         """One physics tick. Raises :class:`~atlas_env.controller.qp.QPFailure` when the QP has failed
@@ -280,8 +285,8 @@ class AtlasController:
         d.icp, d.icp_des, d.cmp_des = balance.icp_xy, balance.icp_des_xy, balance.cmp_des_xy
         d.cop = center_of_pressure(np.concatenate([terms.contact_points[s] for s in SIDES]), sol.contact_forces,
                                    terms.com[:2])
-        qp = self.whole_body.qp
+        assembly_s, solve_s = self.whole_body.last_timings_s
         d.timings_s = {"estimator": t_est - t0, "kinematics": t_kin - t_est, "tasks": t_tasks - t_kin,
-                       "qp_assembly": qp.last_assembly_s, "qp_solve": qp.last_solve_s,
-                       "inverse_dynamics": t_id - t_tasks - qp.last_assembly_s - qp.last_solve_s,
+                       "qp_assembly": assembly_s, "qp_solve": solve_s,
+                       "inverse_dynamics": t_id - t_tasks - assembly_s - solve_s,
                        "total": t_id - t0}

@@ -98,16 +98,24 @@ def compute_terms(robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarra
             pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector,
         )
     points = {name: oMf[frame_ids[name]].translation.copy() for name in point_names}
+    return assemble_terms(robot, q, v, data.com[0].copy(), data.hg.vector.copy(), data.Ag.copy(),
+                          data.dhg.vector.copy(), frames, points)
+
+
+def assemble_terms(robot: RobotModel, q: np.ndarray, v: np.ndarray, com: np.ndarray, momentum: np.ndarray,
+                   centroidal_map: np.ndarray, centroidal_drift: np.ndarray, frames: dict[str, FrameState],
+                   points: dict[str, np.ndarray]) -> WholeBodyTerms:
+    """:class:`WholeBodyTerms` from the Pinocchio quantities (computed here or by the compiled core): the
+    feet's sole corners in the world and the CoM velocity ``h_lin / m`` are derived here, for both."""
     contact_points = {}
     for side in SIDES:
         foot = frames[FOOT_FRAMES[side]]
         contact_points[side] = robot.contact_points_foot[side] @ foot.rotation.T + foot.position
-    momentum = data.hg.vector.copy()
     mass = robot.total_mass
     return WholeBodyTerms(
-        q=q, v=v, com=data.com[0].copy(), com_velocity=momentum[:3] / mass, centroidal_map=data.Ag.copy(),
-        centroidal_drift=data.dhg.vector.copy(), momentum=momentum, frames=frames,
-        contact_points=contact_points, points=points, mass=mass,
+        q=q, v=v, com=com, com_velocity=momentum[:3] / mass, centroidal_map=centroidal_map,
+        centroidal_drift=centroidal_drift, momentum=momentum, frames=frames, contact_points=contact_points,
+        points=points, mass=mass,
     )
 
 

@@ -11,7 +11,10 @@ accelerations, contact forces and joint torques that realize them:
 4. inverse dynamics ``tau = RNEA(q, v, vdot) - sum_feet J_foot^T w_foot + damping v`` with each foot's
    wrench of its four point forces about the foot origin.
 
-This is the seam a compiled core implements: nothing here reads the controller's objects.
+This is the seam the compiled core implements (:class:`CompiledWholeBodyQP`, C++ over the same Pinocchio
+and a proxsuite dense solver built into the package's own module): nothing here reads the controller's
+objects. :class:`WholeBodyQP` is the readable reference and the test oracle; both have the same interface
+and agree to about 1e-13 relative on the controller's problems (``tests/test_core.py``).
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ import numpy as np
 
 from ..robot import SIDES, RobotModel
 from .contacts import BASIS_PER_POINT, contact_wrench_matrix, friction_pyramid_basis, point_forces
-from .dynamics import gravity_wrench, inverse_dynamics, wrench_about
+from .dynamics import (FrameState, WholeBodyTerms, assemble_terms, compute_terms, gravity_wrench,
+                       inverse_dynamics, wrench_about)
 from .qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
 
 POINTS_PER_FOOT = 4
@@ -57,14 +61,21 @@ class WholeBodyQP:
         self._basis = friction_pyramid_basis(friction_coefficient)
         self._gravity = gravity_wrench(robot.total_mass)
         self.qp = MomentumQP(robot.nv, N_RHO, settings)
-        # QP mask of the basis vectors that may push, for each (left, right) contact combination
-        self._active_masks = {c: _read_only(np.repeat(np.repeat(np.array(c), POINTS_PER_FOOT), BASIS_PER_POINT))
-                              for c in ((True, True), (True, False), (False, True), (False, False))}
+        self._active_masks = _active_masks()
 
     @property
     def basis(self) -> np.ndarray:
         """(4, 3) world friction-pyramid basis shared by every contact point (flat ground)."""
         return self._basis
+
+    @property
+    def last_timings_s(self) -> tuple[float, float]:
+        """(assembly, solve) of the last call, in seconds."""
+        return self.qp.last_assembly_s, self.qp.last_solve_s
+
+    def terms(self, q: np.ndarray, v: np.ndarray, frame_names: tuple[str, ...]) -> WholeBodyTerms:
+        """The whole-body terms of (q, v) for ``frame_names`` (:func:`~atlas_env.controller.dynamics.compute_terms`)."""
+        return compute_terms(self.robot, self._data, q, v, frame_names)
 
     def reset(self) -> None:
         self.qp.reset()
@@ -96,6 +107,97 @@ class WholeBodyQP:
         tau, base = inverse_dynamics(self.robot, self._data, q, v, sol.vdot, foot_jacobians, wrenches)
         return WholeBodySolution(sol.vdot, sol.rho, forces, tau, base, sol.solved, sol.status, sol.iterations,
                                  sol.newton_euler_residual)
+
+
+class CompiledWholeBodyQP:
+    """:class:`WholeBodyQP` computed by the compiled core (``atlas_env.controller._core``): the same
+    formulation, solver settings and fallback, with the arithmetic in C++.
+
+    The core checks every argument's shape and finiteness and raises ValueError for a bad one. A non-finite
+    state is not a programming error but a failed tick, as in the reference: it returns the previous
+    solution with ``solved=False`` (status "non-finite input") without calling the solver.
+    """
+
+    def __init__(self, robot: RobotModel, settings: QPSettings, friction_coefficient: float):
+        from ._core import WholeBodyCore  # the compiled module: built by the package's install
+
+        self.robot, self.settings = robot, settings
+        self.nv = robot.nv
+        self._core = WholeBodyCore(str(robot.mjcf_path), settings, friction_coefficient)
+        if self._core.nv != robot.nv or tuple(self._core.joint_names) != tuple(robot.joint_names):
+            raise ValueError("the compiled core's model does not match the robot model (nv or joint order)")
+        self._basis = np.array(self._core.friction_basis)
+        self._basis.setflags(write=False)
+        self._active_masks = _active_masks()
+        self.reset()
+
+    @property
+    def basis(self) -> np.ndarray:
+        return self._basis
+
+    @property
+    def last_timings_s(self) -> tuple[float, float]:
+        """(assembly, solve) of the last call, in seconds."""
+        return self._timings
+
+    def terms(self, q: np.ndarray, v: np.ndarray, frame_names: tuple[str, ...]) -> WholeBodyTerms:
+        """As :meth:`WholeBodyQP.terms`, from the compiled core (the same libpinocchio: equal bit for bit)."""
+        t = self._core.terms(q, v, frame_names)
+        positions, rotations, velocities = t.frame_positions, t.frame_rotations, t.frame_velocities
+        jacobians, drifts = t.frame_jacobians, t.frame_drifts
+        frames = {name: FrameState(positions[i], rotations[i], velocities[i], jacobians[i], drifts[i])
+                  for i, name in enumerate(frame_names)}
+        return assemble_terms(self.robot, q, v, t.com, t.momentum, t.centroidal_map, t.centroidal_drift, frames, {})
+
+    def reset(self) -> None:
+        self._core.reset()
+        self._timings = (0.0, 0.0)
+        n_joints = self.nv - 6
+        self._previous = WholeBodySolution(np.zeros(self.nv), np.zeros(N_RHO), np.zeros((N_CONTACT_POINTS, 3)),
+                                           np.zeros(n_joints), np.zeros(6), False, "not solved yet", 0, 0.0)
+
+    def active_mask(self, in_contact: tuple[bool, bool]) -> np.ndarray:
+        return self._active_masks[in_contact]
+
+    def solve(self, q: np.ndarray, v: np.ndarray, task_jacobian: np.ndarray, task_target: np.ndarray,
+              task_weight: np.ndarray, centroidal_map: np.ndarray, centroidal_drift: np.ndarray,
+              contact_points: np.ndarray, com: np.ndarray, in_contact: tuple[bool, bool],
+              foot_jacobians, foot_positions) -> WholeBodySolution:
+        """As :meth:`WholeBodyQP.solve`; wrong shapes are a ValueError naming the argument."""
+        args = (q, v, task_jacobian, task_target, task_weight, centroidal_map, centroidal_drift, contact_points,
+                com)
+        try:
+            r = self._core.solve(*args, in_contact, np.asarray(foot_jacobians), np.asarray(foot_positions))
+        except ValueError:
+            arrays = args + (np.asarray(foot_jacobians), np.asarray(foot_positions))
+            if all(np.isfinite(np.asarray(a, dtype=float)).all() for a in arrays):
+                raise  # a shape or type error: the caller's bug
+            prev = self._previous
+            return WholeBodySolution(prev.vdot, prev.rho, prev.contact_forces, prev.joint_torque, prev.base_residual,
+                                     False, "non-finite input", 0, prev.newton_euler_residual)
+        self._timings = (r.assembly_s, r.solve_s)
+        sol = WholeBodySolution(np.array(r.vdot), np.array(r.rho), np.array(r.contact_forces),
+                                np.array(r.joint_torque), np.array(r.base_residual), bool(r.solved), str(r.status),
+                                int(r.iterations), float(r.newton_euler_residual))
+        if sol.solved:
+            self._previous = sol
+        return sol
+
+
+CORES = {"compiled": CompiledWholeBodyQP, "python": WholeBodyQP}
+
+
+def make_whole_body_qp(core: str, robot: RobotModel, settings: QPSettings, friction_coefficient: float):
+    """The whole-body QP of ``core`` ("compiled": the C++ core, the default; "python": the reference)."""
+    if core not in CORES:
+        raise ValueError(f"unknown controller core {core!r}; cores are {sorted(CORES)}")
+    return CORES[core](robot, settings, friction_coefficient)
+
+
+def _active_masks() -> dict[tuple[bool, bool], np.ndarray]:
+    """QP mask of the basis vectors that may push, for each (left, right) contact combination."""
+    return {c: _read_only(np.repeat(np.repeat(np.array(c), POINTS_PER_FOOT), BASIS_PER_POINT))
+            for c in ((True, True), (True, False), (False, True), (False, False))}
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
