@@ -14,13 +14,14 @@ STAGES = ("estimator", "kinematics", "tasks", "qp_assembly", "qp_solve", "invers
 @dataclass(frozen=True)
 class TickReport:
     qp_rate_hz: float
+    core: str  # the controller core that computed the QP tick ("compiled" or "python")
     samples: int
     median_ms: dict[str, float]
     p95_ms: dict[str, float]
     mj_step_median_ms: float  # bare MuJoCo step of the same model, measured in the same run
 
     def table(self) -> str:
-        lines = [f"controller tick, QP at {self.qp_rate_hz:g} Hz, {self.samples} QP ticks",
+        lines = [f"controller tick ({self.core} core), QP at {self.qp_rate_hz:g} Hz, {self.samples} QP ticks",
                  f"  {'stage':<18}{'median ms':>11}{'p95 ms':>10}"]
         for s in STAGES:
             lines.append(f"  {s:<18}{self.median_ms[s]:>11.4f}{self.p95_ms[s]:>10.4f}")
@@ -29,14 +30,15 @@ class TickReport:
         return "\n".join(lines)
 
     def as_dict(self) -> dict:
-        out = {"qp_rate_hz": self.qp_rate_hz, "samples": self.samples, "mj_step_median_ms": self.mj_step_median_ms}
+        out = {"qp_rate_hz": self.qp_rate_hz, "core": self.core, "samples": self.samples,
+               "mj_step_median_ms": self.mj_step_median_ms}
         for s in STAGES:
             out[f"tick_{s}_median_ms"] = self.median_ms[s]
             out[f"tick_{s}_p95_ms"] = self.p95_ms[s]
         return out
 
 
-def controller_tick_benchmark(seconds: float = 3.0, qp_rate_hz: float = 1000.0) -> TickReport:
+def controller_tick_benchmark(seconds: float = 3.0, qp_rate_hz: float = 1000.0, core: str = "compiled") -> TickReport:
     import time
 
     import mujoco
@@ -47,7 +49,7 @@ def controller_tick_benchmark(seconds: float = 3.0, qp_rate_hz: float = 1000.0) 
 
     robot = load_robot_model()
     sim = AtlasSimulation()
-    controller = AtlasController(robot, ControllerConfig(qp_rate_hz=qp_rate_hz, physics_dt_s=sim.dt))
+    controller = AtlasController(robot, ControllerConfig(qp_rate_hz=qp_rate_hz, physics_dt_s=sim.dt, core=core))
     sim.reset(robot.q_nominal)
     controller.reset(sim.readings(), base_xy=robot.q_nominal[:2])
     samples = {s: [] for s in STAGES}
@@ -69,7 +71,7 @@ def controller_tick_benchmark(seconds: float = 3.0, qp_rate_hz: float = 1000.0) 
         bare.append(time.perf_counter() - t0)
     median = {s: 1e3 * float(np.median(samples[s])) for s in STAGES}
     p95 = {s: 1e3 * float(np.percentile(samples[s], 95)) for s in STAGES}
-    return TickReport(qp_rate_hz, len(samples["total"]), median, p95, 1e3 * float(np.median(bare)))
+    return TickReport(qp_rate_hz, core, len(samples["total"]), median, p95, 1e3 * float(np.median(bare)))
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -79,6 +81,7 @@ def controller_tick_benchmark(seconds: float = 3.0, qp_rate_hz: float = 1000.0) 
 @dataclass(frozen=True)
 class RealtimeReport:
     qp_rate_hz: float
+    core: str
     simulated_s: float
     realtime_factor: float  # simulated seconds per wall second, controller + simulation
     bare_mujoco_realtime_factor: float  # from the time spent in mj_step alone during the same run
@@ -96,14 +99,14 @@ class RealtimeReport:
         return 1e3 / (self.mujoco_us + self.qp_solver_us)
 
     def line(self) -> str:
-        return (f"QP {self.qp_rate_hz:6g} Hz: {self.realtime_factor:6.2f}x real time "
+        return (f"{self.core:>8} core, QP {self.qp_rate_hz:6g} Hz: {self.realtime_factor:6.2f}x real time "
                 f"(bare MuJoCo stepping {self.bare_mujoco_realtime_factor:6.1f}x; ratio "
                 f"{self.realtime_factor / self.bare_mujoco_realtime_factor:.3f}){'  FELL' if self.fell else ''}")
 
     def budget(self) -> str:
         parts = (("MuJoCo step", self.mujoco_us), ("sensor readings", self.readings_us),
                  ("controller, every tick", self.controller_every_tick_us),
-                 ("QP tick, Python", self.qp_tick_python_us), ("QP tick, proxsuite", self.qp_solver_us))
+                 ("QP tick, but the solve", self.qp_tick_python_us), ("QP tick, proxsuite", self.qp_solver_us))
         total = sum(v for _, v in parts)
         lines = [f"  µs per simulated ms, QP at {self.qp_rate_hz:g} Hz (sum {total:.0f}):"]
         lines += [f"    {name:<24}{v:7.1f}  {100 * v / total:5.1f} %" for name, v in parts]
@@ -111,7 +114,8 @@ class RealtimeReport:
         return "\n".join(lines)
 
 
-def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4) -> RealtimeReport:
+def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4,
+                       core: str = "compiled") -> RealtimeReport:
     import time
 
     import mujoco
@@ -119,7 +123,9 @@ def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.
     from .envs.standing import make_run
     from .envs.walk import plan_from_command
 
-    robot, sim, controller = make_run(None, 0, qp_rate_hz, None)
+    from .controller.controller import ControllerConfig
+
+    robot, sim, controller = make_run(None, 0, qp_rate_hz, None, ControllerConfig(core=core))
     feet = controller.walking.feet_from_terms(controller.terms)
     controller.walk(plan_from_command(speed_mps, 0.0, 0.0, steps, feet["l"].position, feet["r"].position))
     knobs = controller.walking.knobs
@@ -147,7 +153,7 @@ def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.
     fell = sim.has_fallen(sim.truth().com[2])
     simulated = n * sim.dt
     per_ms = 1e6 / n  # seconds summed over the run -> µs per physics step
-    return RealtimeReport(qp_rate_hz, simulated, simulated / wall, simulated / step_s, fell,
+    return RealtimeReport(qp_rate_hz, core, simulated, simulated / wall, simulated / step_s, fell,
                           mujoco_us=step_s * per_ms, readings_us=readings_s * per_ms,
                           controller_every_tick_us=(tick_s - qp_tick_s) * per_ms,
                           qp_tick_python_us=(qp_tick_s - solver_s) * per_ms, qp_solver_us=solver_s * per_ms)

@@ -100,6 +100,11 @@ def cmd_walk(args: argparse.Namespace) -> int:
     return 1 if result.fell else 0
 
 
+def _rate_name(rate_hz: float) -> str:
+    """250.0 -> '250hz', 1000.0 -> '1khz' (the benchmark JSON's keys)."""
+    return f"{rate_hz / 1000:g}khz" if rate_hz >= 1000 and rate_hz % 1000 == 0 else f"{rate_hz:g}hz"
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -110,18 +115,33 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     payload: dict = {}
     if args.which == "tick":
-        for rate in args.qp_rate_hz or [1000.0, 250.0]:
-            report = b.controller_tick_benchmark(seconds=args.seconds, qp_rate_hz=rate)
-            print(report.table())
-            payload[f"{rate:g}"] = report.as_dict()
-        first = next(iter(payload.values()))
-        payload["tick_total_median_ms"] = first["tick_total_median_ms"]
+        # both cores in the same run, so that their ratio does not carry the shared machine's drift
+        rates = args.qp_rate_hz or [1000.0, 250.0]
+        for rate in rates:
+            for core in ("compiled", "python"):
+                report = b.controller_tick_benchmark(seconds=args.seconds, qp_rate_hz=rate, core=core)
+                print(report.table())
+                payload[f"{core}_{rate:g}"] = report.as_dict()
+        compiled, python = payload[f"compiled_{rates[0]:g}"], payload[f"python_{rates[0]:g}"]
+        payload["qp_rate_hz"] = rates[0]
+        payload["tick_total_median_ms"] = compiled["tick_total_median_ms"]
+        payload["python_tick_total_median_ms"] = python["tick_total_median_ms"]
+        payload["compiled_over_python"] = compiled["tick_total_median_ms"] / python["tick_total_median_ms"]
+        print(f"QP at {rates[0]:g} Hz: compiled tick {compiled['tick_total_median_ms']:.4f} ms, Python tick "
+              f"{python['tick_total_median_ms']:.4f} ms (ratio {payload['compiled_over_python']:.2f})")
     elif args.which == "realtime":
         for rate in args.qp_rate_hz or [250.0, 1000.0]:
-            report = b.realtime_benchmark(rate)
-            print(report.line())
-            print(report.budget())
-            payload[f"{rate:g}"] = {**vars(report), "ceiling_realtime_factor": report.ceiling_realtime_factor}
+            for core in ("compiled", "python"):
+                report = b.realtime_benchmark(rate, core=core)
+                print(report.line())
+                print(report.budget())
+                payload[f"{core}_{rate:g}"] = {**vars(report),
+                                               "ceiling_realtime_factor": report.ceiling_realtime_factor}
+                if core == "compiled":
+                    payload[f"realtime_factor_{_rate_name(rate)}"] = report.realtime_factor
+                    payload.setdefault("bare_mujoco_realtime_factor", report.bare_mujoco_realtime_factor)
+                else:
+                    payload[f"python_realtime_factor_{_rate_name(rate)}"] = report.realtime_factor
     elif args.which == "env":
         report = b.env_throughput_benchmark()
         print(report.line())

@@ -12,11 +12,13 @@ def test_tick_benchmark_json(tmp_path):
     out = tmp_path / "tick.json"
     assert main(["bench", "--seconds", "0.3", "--qp-rate-hz", "1000", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert data["tick_total_median_ms"] > 0
-    total = data["1000"]["tick_total_median_ms"]
-    for stage in b.STAGES:
-        # Each stage is timed inside the tick's total, tick by tick, so its median cannot exceed the total's.
-        assert 0 <= data["1000"][f"tick_{stage}_median_ms"] <= total
+    assert data["tick_total_median_ms"] == data["compiled_1000"]["tick_total_median_ms"] > 0
+    assert data["python_tick_total_median_ms"] == data["python_1000"]["tick_total_median_ms"] > 0
+    for core in ("compiled", "python"):
+        total = data[f"{core}_1000"]["tick_total_median_ms"]
+        for stage in b.STAGES:
+            # Each stage is timed inside the tick's total, tick by tick, so its median cannot exceed the total's.
+            assert 0 <= data[f"{core}_1000"][f"tick_{stage}_median_ms"] <= total
 
 
 def test_realtime_benchmark_runs():
