@@ -216,8 +216,10 @@ def walking_push_survived(direction_y: float, force_n: float, step_adjustment: b
     from .envs.simulation import Push
     from .envs.walk import run_walking
 
-    config = ControllerConfig(walking=replace(WalkingConfig(), step_adjust_threshold_m=(
-        WalkingConfig().step_adjust_threshold_m if step_adjustment else np.inf)))
+    walking = WalkingConfig()
+    if not step_adjustment:
+        walking = replace(walking, step_adjustment=replace(walking.step_adjustment, threshold_m=np.inf))
+    config = ControllerConfig(walking=walking)
     t_push = 0.5 + 0.25 + 4 * 0.85 + 0.3
     push = Push((0.0, direction_y * force_n, 0.0), t_push, 0.1)
     return not run_walking(speed_mps=0.4, steps=8, pushes=(push,), config=config).fell
@@ -233,7 +235,9 @@ def estimator_drift(seed: int, steps: int = 20, effects: str = "default") -> dic
     r = run_walking(speed_mps=0.4, steps=steps, effects=effects, seed=seed)
     return {"seed": seed, "fell": r.fell, "steps_taken": r.steps_taken,
             "horizontal_m_per_step": r.estimator_drift_horizontal_m_per_step,
-            "vertical_m_per_step": r.estimator_drift_vertical_m_per_step, "icp_error_rms_m": r.icp_error_rms_m}
+            "vertical_m_per_step": r.estimator_drift_vertical_m_per_step,
+            "localization_error_m": r.localization_error_m, "icp_tracking_error_rms_m": r.icp_tracking_error_rms_m,
+            "true_icp_error_rms_m": r.true_icp_error_rms_m, "step_adjustments": r.step_adjustments}
 
 
 def yaw_drift(seconds: float, compensation: bool, seed: int = 0) -> dict:

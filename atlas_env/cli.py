@@ -80,8 +80,8 @@ def cmd_walk(args: argparse.Namespace) -> int:
     _print_metrics(metrics)
     _write_json(args.json, {**metrics, "footprints": result.footprints})
     if args.plot:
-        title = f"Walking, QP at {args.qp_rate_hz:g} Hz: {result.steps_taken} steps, ICP error RMS " \
-                f"{100 * result.icp_error_rms_m:.2f} cm"
+        title = f"Walking, QP at {args.qp_rate_hz:g} Hz: {result.steps_taken} steps, ICP tracking error RMS " \
+                f"{100 * result.icp_tracking_error_rms_m:.2f} cm"
         print(f"plot: {plot_walking(result.log, result.footprints, args.plot, title=title)}")
     if recorder is not None:
         print(f"video: {recorder.close()}")

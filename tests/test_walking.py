@@ -28,7 +28,7 @@ def test_walks_20_steps_at_0_4_and_ends_standing(walk_04):
     assert not r.fell and r.ended_standing
     assert r.steps_taken >= 20
     assert r.distance_m > 0.9 * 0.4 * 20 * STEP_S
-    assert r.icp_error_rms_m < 0.02
+    assert r.icp_tracking_error_rms_m < 0.02
 
 
 def test_walks_20_steps_at_0_6():
@@ -88,11 +88,12 @@ def test_bigger_push_needs_the_step_adjustment():
     from dataclasses import replace
 
     from atlas_env.controller.controller import ControllerConfig
+    from atlas_env.controller.step_adjustment import StepAdjustmentConfig
     from atlas_env.controller.walking import WalkingConfig
 
     t_push = SETTLE_S + 0.25 + 4 * STEP_S + 0.3
     push = (Push((0.0, -500.0, 0.0), t_push, 0.1),)
-    seed_like = ControllerConfig(walking=replace(WalkingConfig(), step_adjust_threshold_m=np.inf))
+    seed_like = ControllerConfig(walking=replace(WalkingConfig(), step_adjustment=StepAdjustmentConfig(threshold_m=np.inf)))
     assert run_walking(speed_mps=0.4, steps=8, pushes=push, config=seed_like).fell
     adjusted = run_walking(speed_mps=0.4, steps=8, pushes=push)
     assert not adjusted.fell and adjusted.step_adjustments >= 1
@@ -176,7 +177,11 @@ def test_desired_icp_is_continuous_through_the_phases(walker):
     from dataclasses import replace
 
     w, terms, weight = walker
-    w.config = replace(w.config, step_adjust_threshold_m=np.inf)  # the synthetic robot does not move
+    from atlas_env.controller.step_adjustment import StepAdjustmentConfig, StepAdjustmentTrigger
+
+    never = StepAdjustmentConfig(threshold_m=np.inf)  # the synthetic robot does not move
+    w.config = replace(w.config, step_adjustment=never)
+    w._step_trigger = StepAdjustmentTrigger(never)
     omega0 = w.balance.omega0
     previous, t, jumps = None, 0.0, []
     while t < 2.0:
@@ -202,7 +207,7 @@ def test_cli_walk_footsteps_file_and_errors(tmp_path, capsys):
     assert main(["walk", "--footsteps", str(path), "--quiet", "--json", str(out), "--plot",
                  str(tmp_path / "w.png")]) == 0
     metrics = json.loads(out.read_text())
-    for key in ("fell", "steps_taken", "distance_m", "icp_error_rms_m", "realtime_factor"):
+    for key in ("fell", "steps_taken", "distance_m", "icp_tracking_error_rms_m", "step_adjustments", "realtime_factor"):
         assert key in metrics
     assert metrics["steps_taken"] == 3 and not metrics["fell"]
     assert (tmp_path / "w.png").stat().st_size > 10_000

@@ -34,6 +34,7 @@ from .balance import StandingBalance
 from .dynamics import WholeBodyTerms
 from .footsteps import Footstep, FootstepLimits, FootstepPlan, other_side
 from .icp import IcpFeedbackGains, cubic_hermite
+from .step_adjustment import StepAdjustmentConfig, StepAdjustmentTrigger
 from .tasks import AccelerationLimiter, MotionTask, PDGains, constant_weights, pd_acceleration, spatial_task
 from .trajectories import SwingTrajectory, plan_swing, replan_swing, rot_z, rotation_error, yaw_of
 
@@ -83,8 +84,8 @@ class WalkingConfig:
     max_late_s: float = 0.2
     icp_plan_horizon_steps: int = 3
     limits: FootstepLimits = FootstepLimits()
-    # Push recovery (step adjustment): act when the touchdown ICP is predicted this far off plan.
-    step_adjust_threshold_m: float = 0.04
+    # Push recovery (step adjustment): when to act (the trigger, see step_adjustment.py) and how far.
+    step_adjustment: StepAdjustmentConfig = StepAdjustmentConfig()
     step_adjust_max_m: float = 0.25
     min_swing_remaining_s: float = 0.15
 
@@ -135,6 +136,7 @@ class WalkingController:
         self._transfer_start = (np.zeros(2), np.zeros(2))
         self.footprints: list[Footstep] = []
         self.step_adjustments: list[tuple[float, np.ndarray]] = []
+        self._step_trigger = StepAdjustmentTrigger(self.config.step_adjustment)
 
     # ---- commands ----------------------------------------------------------------------------------
     def feet_from_terms(self, terms: WholeBodyTerms) -> dict[str, Footstep]:
@@ -307,7 +309,8 @@ class WalkingController:
         predicted = cmp + growth * (icp - cmp)
         planned = cmp + growth * (self.icp_des - cmp)
         offset = predicted - planned
-        if math.hypot(offset[0], offset[1]) < c.step_adjust_threshold_m:
+        error_x, error_y = (icp - self.icp_des).tolist()
+        if not self._step_trigger.update(self.steps_taken, time_s, (error_x, error_y), remaining, omega0):
             return
         # Land sooner, and put the foot where the ICP will be (bounded by reach and a safe width).
         new_remaining = max(c.min_swing_remaining_s, 0.6 * remaining)

@@ -67,7 +67,7 @@ ACTION_SIZE = 6
 class RewardScales:
     alive: float = 1.0
     velocity_tracking: float = -2.0  # per m/s of |true pelvis forward speed - command|
-    icp_error: float = -20.0  # per m of |true ICP - desired ICP|
+    icp_error: float = -20.0  # per m of |estimated ICP - desired ICP| (the controller's frame)
     action_rate: float = -0.05  # per unit^2 of action change
     fall: float = -50.0  # once, at the fall
 
@@ -154,8 +154,11 @@ class AtlasWalkEnv(gym.Env, EzPickle):
             sim.step(ctrl.tick(sim.readings()).torque)
             if ctrl.qp_ticked:
                 com, com_velocity = sim.com_state()
-                icp = com[:2] + com_velocity[:2] / ctrl.balance.omega0
-                icp_errors.append(float(np.linalg.norm(icp - ctrl.diagnostics.icp_des)))
+                # the controller's own tracking error (estimated ICP vs its plan, one frame): what the
+                # residual can act on; the truth against a plan in the drifting estimator frame is mostly
+                # localization drift, which no policy on these observations can see
+                d = ctrl.diagnostics
+                icp_errors.append(math.hypot(d.icp[0] - d.icp_des[0], d.icp[1] - d.icp_des[1]))
                 speeds.append(self._forward_speed(com_velocity))
                 if com[2] < 0.6 or sim.robot_touches_floor_with_other_than_feet():
                     self._fell = True

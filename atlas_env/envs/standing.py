@@ -16,6 +16,7 @@ from ..controller.dynamics import compute_terms
 from ..controller.controller import AtlasController, ControllerConfig
 from ..robot import RobotModel, load_robot_model
 from .effects import EffectsConfig, matching_sensor_processing, parse_effects
+from .metrics import localization_error, rms
 from .simulation import AtlasSimulation, Push, Truth
 
 # The seed's three whole-body tasks, as goals for a robot standing at the origin in the nominal posture.
@@ -66,6 +67,8 @@ class RunLog:
     pelvis_est: list = field(default_factory=list)
     yaw: list = field(default_factory=list)  # truth
     yaw_est: list = field(default_factory=list)
+    roll_pitch: list = field(default_factory=list)  # truth
+    roll_pitch_est: list = field(default_factory=list)
 
     def finish(self) -> "RunLog":
         for k, v in vars(self).items():
@@ -87,11 +90,15 @@ class StandResult:
     qp_rate_hz: float
     realtime_factor: float
     yaw_error_max_rad: float  # |estimated - true pelvis yaw|, largest over the run
+    roll_pitch_error_max_rad: float  # |estimated - true pelvis roll| and pitch, largest over the run
+    icp_tracking_error_rms_m: float  # |estimated ICP - desired ICP| RMS after the first second (controller frame)
+    localization_error_m: float  # |estimated - true pelvis|, horizontal, at the end
     log: RunLog
 
     def metrics(self) -> dict:
         keys = ("fell", "seconds", "effects", "com_xy_max_dev_m", "com_xy_final_dev_m", "task", "task_error_m",
-                "task_error_rad", "task_converged_s", "yaw_error_max_rad", "qp_rate_hz", "realtime_factor")
+                "task_error_rad", "task_converged_s", "yaw_error_max_rad", "roll_pitch_error_max_rad",
+                "icp_tracking_error_rms_m", "localization_error_m", "qp_rate_hz", "realtime_factor")
         return {k: getattr(self, k) for k in keys}
 
 
@@ -166,7 +173,10 @@ def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Pu
         task_error_rad=float(log.task_error_rad[-1]) if goal is not None else None,
         task_converged_s=converged, qp_rate_hz=qp_rate_hz,
         realtime_factor=float(len(log.time_s) and (k + 1) * sim.dt / wall),
-        yaw_error_max_rad=float(np.abs(wrapped(log.yaw_est - log.yaw)).max()), log=log,
+        yaw_error_max_rad=float(np.abs(wrapped(log.yaw_est - log.yaw)).max()),
+        roll_pitch_error_max_rad=float(np.abs(wrapped(log.roll_pitch_est - log.roll_pitch)).max()),
+        icp_tracking_error_rms_m=rms(np.linalg.norm(log.icp - log.icp_des, axis=1)[log.time_s >= 1.0]),
+        localization_error_m=float(np.hypot(*localization_error(log.pelvis_est, log.pelvis)[-1, :2])), log=log,
     )
 
 
@@ -185,12 +195,22 @@ def record_tick(log: RunLog, sim: AtlasSimulation, controller: AtlasController, 
     log.pelvis_est.append(est[:3].copy())
     log.yaw.append(yaw_of_quat_xyzw(truth.q[3:7]))
     log.yaw_est.append(yaw_of_quat_xyzw(est[3:7]))
+    log.roll_pitch.append(roll_pitch_of_quat_xyzw(truth.q[3:7]))
+    log.roll_pitch_est.append(roll_pitch_of_quat_xyzw(est[3:7]))
     return truth
 
 
 def yaw_of_quat_xyzw(quat: np.ndarray) -> float:
     x, y, z, w = quat
     return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
+def roll_pitch_of_quat_xyzw(quat: np.ndarray) -> tuple[float, float]:
+    """Roll and pitch (ZYX Euler angles) of a unit quaternion."""
+    x, y, z, w = quat
+    roll = float(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
+    pitch = float(np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)))
+    return roll, pitch
 
 
 def wrapped(angle: np.ndarray) -> np.ndarray:

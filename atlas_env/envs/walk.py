@@ -12,6 +12,7 @@ from ..controller.footsteps import Footstep, FootstepLimits, footsteps_from_velo
 from ..robot import SIDES, RobotModel
 from .simulation import Push
 from .effects import EffectsConfig, PushSchedule
+from .metrics import drift_per_step, icp_errors, localization_error, rms
 from .standing import RunLog, make_run, record_tick, yaw_of_quat_xyzw
 
 
@@ -23,24 +24,28 @@ class WalkResult:
     steps_planned: int
     steps_taken: int
     distance_m: float  # horizontal distance of the pelvis from start to end (truth)
-    icp_error_rms_m: float  # |ICP - desired ICP| RMS while walking (truth ICP)
+    icp_tracking_error_rms_m: float  # |estimated ICP - plan| RMS while walking, both in the controller's frame
+    true_icp_error_rms_m: float  # |true ICP - plan moved into the true frame by the localization error| RMS
+    localization_error_m: float  # |estimated - true pelvis|, horizontal, at the end
     realtime_factor: float
     ended_standing: bool
     final_foot_error_m: float  # largest distance of a final sole from its planned footstep (truth)
     final_yaw_rad: float
     touchdowns: dict
     step_adjustments: int
+    qp_failures: int  # QP ticks whose solve failed
     qp_rate_hz: float
-    estimator_drift_horizontal_m_per_step: float  # growth of |estimated - true pelvis| over the walk, per step
+    estimator_drift_horizontal_m_per_step: float  # |e_end - e_start| / steps, e = estimated - true pelvis (xy)
     estimator_drift_vertical_m_per_step: float
     log: RunLog
     footprints: list
 
     def metrics(self) -> dict:
-        keys = ("fell", "seconds", "effects", "steps_planned", "steps_taken", "distance_m", "icp_error_rms_m",
+        keys = ("fell", "seconds", "effects", "steps_planned", "steps_taken", "distance_m",
+                "icp_tracking_error_rms_m", "true_icp_error_rms_m", "localization_error_m",
+                "estimator_drift_horizontal_m_per_step", "estimator_drift_vertical_m_per_step",
                 "realtime_factor", "ended_standing", "final_foot_error_m", "final_yaw_rad", "touchdowns",
-                "step_adjustments", "estimator_drift_horizontal_m_per_step", "estimator_drift_vertical_m_per_step",
-                "qp_rate_hz")
+                "step_adjustments", "qp_failures", "qp_rate_hz")
         return {k: getattr(self, k) for k in keys}
 
 
@@ -82,7 +87,7 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
     started, finished_at = False, None
     fell = False
     start_pelvis = sim.truth().q[:2].copy()
-    icp_err = []
+    walking_ticks, icp_true = [], []  # per QP tick: walking or not, and the true ICP
     wall0 = time.perf_counter()
     for k in range(n_steps):
         t = k * sim.dt
@@ -93,9 +98,8 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
         command = controller.tick(readings)
         if controller.qp_ticked:
             truth = record_tick(log, sim, controller, readings, truth_data)
-            if controller.walking.walking:
-                icp_true = truth.com[:2] + truth.com_velocity[:2] / controller.balance.omega0
-                icp_err.append(np.linalg.norm(icp_true - controller.diagnostics.icp_des))
+            walking_ticks.append(controller.walking.walking)
+            icp_true.append(truth.com[:2] + truth.com_velocity[:2] / controller.balance.omega0)
             if truth.com[2] < 0.6 or sim.robot_touches_floor_with_other_than_feet():
                 fell = True
                 break
@@ -122,18 +126,21 @@ def run_walking(speed_mps: float = 0.4, lateral_mps: float = 0.0, yaw_rate_radps
     kinds = {}
     for _, kind, _ in w.touchdowns:
         kinds[kind] = kinds.get(kind, 0) + 1
-    err = log.pelvis_est - log.pelvis
-    started_at = int(np.searchsorted(log.time_s, settle_s))
-    n = max(w.steps_taken, 1)
-    drift_h = float(max(np.linalg.norm(err[-1, :2]) - np.linalg.norm(err[started_at, :2]), 0.0) / n)
-    drift_v = float(max(abs(err[-1, 2]) - abs(err[started_at, 2]), 0.0) / n)
+    err = localization_error(log.pelvis_est, log.pelvis)
+    started_at = min(int(np.searchsorted(log.time_s, settle_s)), len(err) - 1)
+    drift_h, drift_v = drift_per_step(err, started_at, max(w.steps_taken, 1))
+    walking_ticks = np.asarray(walking_ticks, dtype=bool)
+    tracking, true_error = icp_errors(log.icp[walking_ticks], log.icp_des[walking_ticks],
+                                      np.asarray(icp_true).reshape(-1, 2)[walking_ticks], err[walking_ticks, :2])
     return WalkResult(
         fell=fell, seconds=float(sim_time), effects=sim.effects.enabled, steps_planned=len(footsteps), steps_taken=w.steps_taken,
         distance_m=float(np.linalg.norm(truth.q[:2] - start_pelvis)),
-        icp_error_rms_m=float(np.sqrt(np.mean(np.square(icp_err)))) if icp_err else float("nan"),
+        icp_tracking_error_rms_m=rms(tracking), true_icp_error_rms_m=rms(true_error),
+        localization_error_m=float(np.hypot(err[-1, 0], err[-1, 1])),
         realtime_factor=float(sim_time / wall), ended_standing=(not fell and finished_at is not None),
         final_foot_error_m=float(foot_err), final_yaw_rad=yaw_of_quat_xyzw(truth.q[3:7]),
-        touchdowns=kinds, step_adjustments=len(w.step_adjustments), qp_rate_hz=qp_rate_hz,
+        touchdowns=kinds, step_adjustments=len(w.step_adjustments),
+        qp_failures=int(np.count_nonzero(~log.qp_solved.astype(bool))), qp_rate_hz=qp_rate_hz,
         estimator_drift_horizontal_m_per_step=drift_h, estimator_drift_vertical_m_per_step=drift_v, log=log,
         footprints=[f.to_dict() for f in w.footprints],
     )
