@@ -100,7 +100,7 @@ def test_imu_effect_changes_only_the_imu_and_encoders_only_the_encoders():
 
 def test_imu_white_noise_std_matches_config():
     imu = ImuEffect(gyro_bias_initial_std_rad_s=0.0, gyro_bias_random_walk_rad_s_per_sqrt_s=0.0,
-                    accelerometer_bias_m_s2=0.0)
+                    accelerometer_bias_m_s2=0.0, attitude_filter_time_constant_s=None)  # the older, ideal-tilt output
     effects = started(EffectsConfig(imu=imu), seed=3)
     r = make_readings()
     out = [effects.apply(r, DT) for _ in range(5000)]
@@ -142,7 +142,7 @@ def test_initial_gyro_bias_and_accelerometer_bias_per_episode():
 
 
 def test_orientation_yaw_drift_is_the_integral_of_the_z_bias():
-    imu = ImuEffect(gyro_noise_std_rad_s=0.0, gyro_bias_initial_std_rad_s=1e-3)
+    imu = ImuEffect(gyro_noise_std_rad_s=0.0, gyro_bias_initial_std_rad_s=1e-3, attitude_filter_time_constant_s=None)
     effects = started(EffectsConfig(imu=imu), seed=5)
     tilt = np.array([np.cos(0.1), np.sin(0.1), 0.0, 0.0])  # true orientation: rolled 0.2 rad
     true_quat = quat_mul_wxyz(yaw_quat_wxyz(0.7), tilt)
@@ -155,7 +155,7 @@ def test_orientation_yaw_drift_is_the_integral_of_the_z_bias():
         np.testing.assert_allclose(out.imu_orientation_wxyz, quat_mul_wxyz(yaw_quat_wxyz(yaw), true_quat), atol=1e-12)
     assert effects.yaw_drift_rad == pytest.approx(yaw, abs=1e-12)
     assert abs(yaw) > 1e-4  # it does drift
-    no_drift = started(EffectsConfig(imu=ImuEffect(orientation_yaw_drift=False)))
+    no_drift = started(EffectsConfig(imu=ImuEffect(orientation_yaw_drift=False, attitude_filter_time_constant_s=None)))
     assert np.array_equal(no_drift.apply(r, DT).imu_orientation_wxyz, true_quat)
 
 
@@ -190,7 +190,7 @@ def test_encoder_quantization_step():
 
 def test_encoder_reads_the_actuator_side_of_the_elastic_link():
     enc = EncoderEffect(position_noise_std_rad=0.0, quantization_rad=0.0, backlash_rad=0.0,
-                        velocity_noise_std_rad_s=0.0)
+                        velocity_noise_std_rad_s=0.0, stiffness_spread_fraction=0.0)
     r = make_readings()
     out = started(EffectsConfig(encoders=enc)).apply(r, 0.0)
     k = enc.stiffness_nm_per_rad.per_joint()
@@ -276,10 +276,12 @@ def test_apply_before_reset_is_an_error():
 
 def test_parse_effects():
     assert parse_effects("none") == EffectsConfig()
-    assert parse_effects("default").enabled == DEFAULT_EFFECT_NAMES == ("imu", "encoders", "stiction", "actuator",
-                                                                          "model_error")
+    assert parse_effects("default").enabled == DEFAULT_EFFECT_NAMES == (
+        "imu", "encoders", "joint_torque", "force_torque", "stiction", "actuator", "model_error")
     assert parse_effects(" slip , IMU ").enabled == ("imu", "slip")
-    assert parse_effects("default,pushes").enabled == DEFAULT_EFFECT_NAMES[:4] + ("model_error", "pushes")
+    assert parse_effects("default,pushes").enabled == DEFAULT_EFFECT_NAMES + ("pushes",)
+    assert parse_effects("all").enabled == tuple(n for n in EFFECT_NAMES if n != "pushes")
+    assert parse_effects("all,pushes").enabled == EFFECT_NAMES
     everything = parse_effects(",".join(EFFECT_NAMES))
     assert everything.enabled == EFFECT_NAMES
     assert everything.imu == ImuEffect() and everything.pushes == PushEffect()
@@ -460,3 +462,127 @@ def test_fall_detection_sees_any_geom_but_the_soles_on_the_floor(robot):
     sunk[2] -= 0.5  # knees and hands through the floor
     sim.reset(sunk)
     assert sim.robot_touches_floor_with_other_than_feet()
+
+
+# --- sensors that are not ideal: joint torque, ankle force-torque, attitude filter, stiffness -----------
+
+def test_joint_torque_readings_have_the_documented_noise_and_bias():
+    from atlas_env.envs.effects import JointTorqueSensorEffect
+
+    effect = JointTorqueSensorEffect()
+    r = make_readings()
+    # the bias: constant per episode, N(0, std) across episodes; the noise: white, std per joint
+    biases, noises = [], []
+    for seed in range(40):
+        effects = started(EffectsConfig(joint_torque=effect), seed=seed)
+        out = np.array([effects.apply(r, DT).joint_torque for _ in range(200)]) - r.joint_torque
+        np.testing.assert_allclose(out.mean(axis=0), effects.joint_torque_bias_nm, atol=0.5)
+        biases.append(effects.joint_torque_bias_nm / effect.bias_std_nm.per_joint())
+        noises.append((out - effects.joint_torque_bias_nm) / effect.noise_std_nm.per_joint())
+    assert abs(np.std(biases) - 1.0) < 0.1 and abs(np.mean(biases)) < 0.1
+    assert abs(np.std(noises) - 1.0) < 0.02
+    legs = JOINT_NAMES.index("l_leg_kny")
+    assert effect.noise_std_nm.per_joint()[legs] == 1.0 and effect.bias_std_nm.per_joint()[legs] == 2.0
+    out = started(EffectsConfig(joint_torque=effect)).apply(r, DT)
+    assert_same(out, r, names=[n for n in ARRAY_FIELDS if n != "joint_torque"])  # only the torques
+
+
+def test_ankle_force_torque_readings_have_the_documented_noise_and_offset():
+    from atlas_env.envs.effects import ForceTorqueSensorEffect
+
+    effect = ForceTorqueSensorEffect()
+    r = make_readings()
+    offsets_f, offsets_t, noise_f, noise_t = [], [], [], []
+    for seed in range(60):
+        effects = started(EffectsConfig(force_torque=effect), seed=seed)
+        outs = [effects.apply(r, DT) for _ in range(100)]
+        f = np.array([o.foot_force for o in outs]) - r.foot_force
+        t = np.array([o.foot_torque for o in outs]) - r.foot_torque
+        offsets_f.append(effects.foot_force_offset_n)
+        offsets_t.append(effects.foot_torque_offset_nm)
+        noise_f.append(f - effects.foot_force_offset_n)
+        noise_t.append(t - effects.foot_torque_offset_nm)
+    assert abs(np.std(offsets_f) / effect.force_offset_std_n - 1.0) < 0.15
+    assert abs(np.std(offsets_t) / effect.torque_offset_std_nm - 1.0) < 0.15
+    assert abs(np.std(noise_f) / effect.force_noise_std_n - 1.0) < 0.02
+    assert abs(np.std(noise_t) / effect.torque_noise_std_nm - 1.0) < 0.02
+    out = started(EffectsConfig(force_torque=effect)).apply(r, DT)
+    assert_same(out, r, names=[n for n in ARRAY_FIELDS if n not in ("foot_force", "foot_torque")])
+
+
+def test_true_stiffness_differs_from_the_nominal_by_the_documented_spread():
+    enc = EncoderEffect(position_noise_std_rad=0.0, quantization_rad=0.0, backlash_rad=0.0,
+                        velocity_noise_std_rad_s=0.0)
+    nominal = enc.stiffness_nm_per_rad.per_joint()
+    ratios = []
+    r = make_readings()
+    for seed in range(30):
+        effects = started(EffectsConfig(encoders=enc), seed=seed)
+        k = effects.true_stiffness_nm_per_rad
+        np.testing.assert_allclose(effects.apply(r, 0.0).joint_position, r.joint_position - r.joint_torque / k)
+        ratios.append(k / nominal)
+    ratios = np.array(ratios)
+    assert ratios.min() >= 0.8 and ratios.max() <= 1.2
+    assert abs(ratios.std() - 0.4 / np.sqrt(12)) < 0.01  # U(0.8, 1.2)
+    # the nominal compensation leaves the residual deflection tau (1/k_nominal - 1/k_true)
+    from atlas_env.controller.sensor_processing import elasticity_compensation
+
+    effects = started(EffectsConfig(encoders=enc), seed=3)
+    k = effects.true_stiffness_nm_per_rad
+    compensated = elasticity_compensation(effects.apply(r, 0.0).joint_position, r.joint_torque, nominal)
+    np.testing.assert_allclose(compensated - r.joint_position, r.joint_torque * (1 / nominal - 1 / k), atol=1e-12)
+    assert np.abs(compensated - r.joint_position).max() > 1e-3
+    exact = started(EffectsConfig(encoders=EncoderEffect(stiffness_spread_fraction=0.0)))
+    np.testing.assert_array_equal(exact.true_stiffness_nm_per_rad, nominal)
+
+
+def _still_imu(tau_s, seed=0, seconds=20.0, tilt_rad=0.1, **imu_changes):
+    """A still IMU rolled by ``tilt_rad``: the filter's orientation error (world frame, small angles: x, y
+    tilt, z yaw)."""
+    from atlas_env.controller.estimation import _rotation_of_quat_xyzw
+
+    imu = ImuEffect(attitude_filter_time_constant_s=tau_s, **imu_changes)
+    effects = started(EffectsConfig(imu=imu), seed=seed)
+    true_quat = quat_mul_wxyz(yaw_quat_wxyz(0.7), np.array([np.cos(tilt_rad / 2), np.sin(tilt_rad / 2), 0.0, 0.0]))
+    w, x, y, z = true_quat
+    rot = np.array(_rotation_of_quat_xyzw(x, y, z, w))
+    r = make_readings(quat=true_quat).replaced(imu_angular_velocity=np.zeros(3),
+                                               imu_linear_acceleration=rot.T @ np.array([0.0, 0.0, 9.81]))
+    errors = []
+    for _ in range(int(seconds / DT)):
+        w, x, y, z = effects.apply(r, DT).imu_orientation_wxyz
+        est = np.array(_rotation_of_quat_xyzw(x, y, z, w))
+        delta = est @ rot.T  # R_hat R_true^T = Exp(error), world frame
+        errors.append([delta[2, 1], delta[0, 2], delta[1, 0]])
+    return effects, rot, np.array(errors)
+
+
+def test_attitude_filter_tilt_error_is_the_accelerometer_bias_over_g():
+    """With only the accelerometer biased, the filter settles where the biased specific force points: a tilt
+    error b_xy / g about the sensor's axes (0.1 m/s^2: ~0.01 rad), within ~tau; yaw does not move."""
+    effects, rot, err = _still_imu(2.0, seed=4, gyro_noise_std_rad_s=0.0, accelerometer_noise_std_m_s2=0.0,
+                                   gyro_bias_initial_std_rad_s=0.0, gyro_bias_random_walk_rad_s_per_sqrt_s=0.0)
+    b = effects.accelerometer_bias_m_s2
+    g_body = rot.T @ np.array([0.0, 0.0, 9.81])
+    f = g_body + b
+    expected = np.cross(g_body / 9.81, f / np.linalg.norm(f))  # the small rotation taking g_true to f
+    np.testing.assert_allclose(err[-1], -rot @ expected, atol=2e-4)
+    assert np.linalg.norm(err[-1, :2]) > 2e-3 and abs(err[-1, 2]) < 1e-4  # (second order in the tilt)
+    # the error approaches its final value with the filter's time constant
+    k = int(2.0 / DT)
+    assert abs(np.linalg.norm(err[k, :2]) / np.linalg.norm(err[-1, :2]) - (1 - np.exp(-1))) < 0.05
+
+
+def test_attitude_filter_roll_pitch_are_bounded_and_yaw_drifts_with_the_gyro_bias():
+    effects, _, err = _still_imu(2.0, seed=1, seconds=30.0, gyro_bias_initial_std_rad_s=2e-3)
+    assert np.abs(err[:, :2]).max() < 0.02  # bounded by b_a / g + tau b_g
+    assert abs(err[-1, 2]) > 0.01  # yaw integrates the bias: nothing corrects it
+    assert abs(err[-1, 2] - effects.yaw_drift_rad) < 0.2 * abs(effects.yaw_drift_rad)
+    ideal = ImuEffect(attitude_filter_time_constant_s=None)
+    _, _, err_ideal = _still_imu(None, seed=1, seconds=1.0, gyro_bias_initial_std_rad_s=2e-3)
+    assert np.abs(err_ideal[:, :2]).max() < 1e-9  # the older model: roll and pitch exact
+    with pytest.raises(ValueError, match="attitude"):
+        ImuEffect(attitude_filter_time_constant_s=0.0)
+    with pytest.raises(ValueError, match="orientation_yaw_drift"):
+        ImuEffect(orientation_yaw_drift=False)
+    assert ideal.orientation_yaw_drift

@@ -66,7 +66,7 @@ def test_elasticity_compensation_formula_and_inverse_of_the_simulated_reading():
     k = np.array([2e4, 5e3, 1e3])
     np.testing.assert_array_equal(elasticity_compensation(q, tau, k), q + tau / k)
     enc = EncoderEffect(position_noise_std_rad=0.0, quantization_rad=0.0, backlash_rad=0.0,
-                        velocity_noise_std_rad_s=0.0)
+                        velocity_noise_std_rad_s=0.0, stiffness_spread_fraction=0.0)  # the stiffness known exactly
     effects = SensorEffects(EffectsConfig(encoders=enc))
     effects.reset(np.random.default_rng(0))
     truth = make_readings()

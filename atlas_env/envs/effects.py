@@ -27,19 +27,22 @@ from ..controller.interfaces import SensorReadings
 from ..controller.sensor_processing import (
     DEFAULT_JOINT_STIFFNESS_NM_PER_RAD, JointGroupValues, SensorProcessingConfig,
 )
-from ..robot import JOINT_NAMES, NUM_JOINTS
+from ..robot import GRAVITY as GRAVITY_M_S2, JOINT_NAMES, NUM_JOINTS
 
 if TYPE_CHECKING:  # pragma: no cover
     from .simulation import Push
 
-EFFECT_NAMES = ("imu", "encoders", "stiction", "actuator", "slip", "model_error", "pushes")
+EFFECT_NAMES = ("imu", "encoders", "joint_torque", "force_torque", "stiction", "actuator", "slip", "model_error",
+                "pushes")
 
 # "default" is the robot's own imperfections: always there on the hardware, each answered by a controller
 # fix (sensor processing, drift compensation, hybrid servo, ICP integral), and the condition the issue's
 # standing and walking acceptance must hold under. Slip and pushes are conditions of the world rather than
 # of the robot; they are what the residual policy trains under (randomized), and mixing them into the
 # default would blur what each benchmark measures (e.g. estimator drift from slipping feet vs from sensors).
-DEFAULT_EFFECT_NAMES = ("imu", "encoders", "stiction", "actuator", "model_error")
+DEFAULT_EFFECT_NAMES = ("imu", "encoders", "joint_torque", "force_torque", "stiction", "actuator", "model_error")
+# "all": every effect but the random pushes (a run's pushes are what it asks for, --push or "pushes").
+ALL_EFFECT_NAMES = DEFAULT_EFFECT_NAMES + ("slip",)
 
 
 def _require(ok: bool, message: str) -> None:
@@ -85,9 +88,19 @@ class ImuEffect:
       ~0.054 rad): well above the 0.02 rad the compensated estimator must hold, as the seed's IMU drifted.
       The bias itself reaches ~2.3e-3 rad/s (std) after 60 s.
     * The accelerometer bias has magnitude 0.1 m/s^2 in a random direction, constant per episode.
-    * The orientation output comes from the IMU's own filter, which integrates the biased gyro: gravity
-      keeps its roll and pitch, but yaw drifts by ``psi = int b_z dt`` (the IMU-frame z bias; the pelvis is
-      near upright) and the reported orientation is ``Rz(psi) R_true``.
+    * The orientation output comes from the IMU's own attitude filter (a Mahony-type complementary filter):
+      it integrates the measured (biased, noisy) gyro and pulls the estimated gravity direction towards the
+      measured specific force with gain ``1 / tau``,
+      ``R_hat <- R_hat Exp((omega_m + (f_m / |f_m|) x (R_hat^T e_z) / tau) dt)``, started at the true
+      orientation, with no pull while ``| |f_m| - g |`` exceeds ``attitude_filter_gate_m_s2`` (1 m/s^2:
+      impacts). Yaw is unobservable from gravity and drifts by ``int b_z dt``; roll and pitch carry a
+      bounded error: ``~ b_a,xy / g`` from the accelerometer bias (0.1 m/s^2: up to 0.01 rad), ``tau b_g``
+      from the gyro bias, and the body's own horizontal accelerations, which the filter takes for tilt
+      (attenuated by ``1 / (w tau)`` at gait frequencies). ``tau`` = 10 s, a long time constant as a filter
+      on a low-drift gyro uses: with 2 s, walking's accelerations gave 0.011 rad RMS of pitch error (0.023
+      worst) and the baseline fell on 3 of 4 20-step walks with ``default`` (seeds 0, 1, 0.4 m/s); with
+      10 s, 0 falls and no step adjustment on the same walks. ``None``: the older, ideal-tilt model (roll
+      and pitch exact, the reported orientation ``Rz(psi) R_true``).
     """
 
     gyro_noise_std_rad_s: float = 2.0e-4
@@ -96,11 +109,20 @@ class ImuEffect:
     gyro_bias_random_walk_rad_s_per_sqrt_s: float = 3.0e-4
     accelerometer_bias_m_s2: float = 0.1
     orientation_yaw_drift: bool = True
+    attitude_filter_time_constant_s: float | None = 10.0
+    attitude_filter_gate_m_s2: float = 1.0
 
     def __post_init__(self) -> None:
         _check_non_negative(self, "gyro_noise_std_rad_s", "accelerometer_noise_std_m_s2",
                             "gyro_bias_initial_std_rad_s", "gyro_bias_random_walk_rad_s_per_sqrt_s",
                             "accelerometer_bias_m_s2")
+        tau = self.attitude_filter_time_constant_s
+        if tau is not None:
+            _require(np.isfinite(tau) and tau > 0.0,
+                     f"ImuEffect.attitude_filter_time_constant_s must be > 0 or None, got {tau}")
+            _check_non_negative(self, "attitude_filter_gate_m_s2")
+            _require(self.orientation_yaw_drift, "ImuEffect: an attitude filter's yaw drifts (it integrates the "
+                     "gyro); orientation_yaw_drift=False needs attitude_filter_time_constant_s=None")
 
 
 @dataclass(frozen=True)
@@ -110,7 +132,11 @@ class EncoderEffect:
     Per tick, per joint (``q``, ``qd`` the link's true angle and rate, ``tau`` the actuator torque):
 
     1. elastic link: ``x = q - tau / k``, stiffness ``k`` per group (legs and back 2e4, arms 5e3, wrists
-       and neck 1e3 N m/rad: a knee holding 150 N m reads 7.5 mrad off, ~7 mm at the foot);
+       and neck 1e3 N m/rad: a knee holding 150 N m reads 7.5 mrad off, ~7 mm at the foot). The true
+       stiffness of each joint is the nominal one times U(1 - s, 1 + s), drawn per episode, with
+       ``stiffness_spread_fraction`` s = 0.2 (a transmission's stiffness is known to a few tens of percent;
+       the controller compensates with the nominal value, so the compensation leaves up to 20 % of the
+       deflection, ~1.5 mrad on that knee);
     2. backlash: a play of total width ``backlash_rad`` (2 mrad). The reading ``r`` stays put while the
        joint moves inside the play and is dragged along once the play is taken up:
        ``r = clip(r_prev, x - w/2, x + w/2)`` (centred at the first reading of an episode);
@@ -130,12 +156,54 @@ class EncoderEffect:
     stiffness_nm_per_rad: JointGroupValues | None = DEFAULT_JOINT_STIFFNESS_NM_PER_RAD
     backlash_rad: float = 0.002
     velocity_noise_std_rad_s: float = 0.02
+    stiffness_spread_fraction: float = 0.2
 
     def __post_init__(self) -> None:
         _check_non_negative(self, "position_noise_std_rad", "quantization_rad", "backlash_rad",
                             "velocity_noise_std_rad_s")
+        _require(np.isfinite(self.stiffness_spread_fraction) and 0.0 <= self.stiffness_spread_fraction < 1.0,
+                 f"EncoderEffect.stiffness_spread_fraction must be in [0, 1), got {self.stiffness_spread_fraction}")
         if self.stiffness_nm_per_rad is not None:
             _check_group(self, "stiffness_nm_per_rad", positive=True)
+
+
+@dataclass(frozen=True)
+class JointTorqueSensorEffect:
+    """Joint torque readings: white noise per sample plus a constant bias per episode and joint, N(0, std).
+
+    Defaults, per joint group: noise 1.0 / 0.3 / 0.05 N m and bias std 2.0 / 0.6 / 0.1 N m (legs and back,
+    arms, wrists and neck): about 0.5 to 1 % of each group's effort range, the order of a hydraulic joint's
+    torque from its differential pressure (Atlas) or of a strain-gauge joint torque sensor's zero offset.
+    The readings feed the controller's elasticity compensation and its servo.
+    """
+
+    noise_std_nm: JointGroupValues = JointGroupValues(legs_back=1.0, arms=0.3, wrists_neck=0.05)
+    bias_std_nm: JointGroupValues = JointGroupValues(legs_back=2.0, arms=0.6, wrists_neck=0.1)
+
+    def __post_init__(self) -> None:
+        _check_group(self, "noise_std_nm")
+        _check_group(self, "bias_std_nm")
+
+
+@dataclass(frozen=True)
+class ForceTorqueSensorEffect:
+    """Ankle six-axis force-torque sensors: white noise per sample and axis, plus an offset per episode and
+    axis, N(0, std) (what is left of the zero after the sensor is tared with the foot in the air).
+
+    Defaults: noise 2 N and 0.2 N m, offset std 5 N and 0.5 N m: an ATI Omega-class sensor's resolution
+    is ~0.5 N and 0.05 N m, and its thermal and mounting drift reaches a few N between tares; the figures
+    here are a few times the resolution. They feed the estimator's foot loads (trust threshold 30 % of the
+    weight, ~500 N) and touchdown detection (10 %, ~170 N), both far above them.
+    """
+
+    force_noise_std_n: float = 2.0
+    torque_noise_std_nm: float = 0.2
+    force_offset_std_n: float = 5.0
+    torque_offset_std_nm: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check_non_negative(self, "force_noise_std_n", "torque_noise_std_nm", "force_offset_std_n",
+                            "torque_offset_std_nm")
 
 
 @dataclass(frozen=True)
@@ -226,7 +294,8 @@ class PushEffect:
                  f"PushEffect.duration_s must be > 0, got {self.duration_s}")
 
 
-_EFFECT_CLASSES = {"imu": ImuEffect, "encoders": EncoderEffect, "stiction": JointFrictionEffect,
+_EFFECT_CLASSES = {"imu": ImuEffect, "encoders": EncoderEffect, "joint_torque": JointTorqueSensorEffect,
+                   "force_torque": ForceTorqueSensorEffect, "stiction": JointFrictionEffect,
                    "actuator": ActuatorEffect, "slip": FootSlipEffect, "model_error": ModelErrorEffect,
                    "pushes": PushEffect}
 
@@ -237,6 +306,8 @@ class EffectsConfig:
 
     imu: ImuEffect | None = None
     encoders: EncoderEffect | None = None
+    joint_torque: JointTorqueSensorEffect | None = None
+    force_torque: ForceTorqueSensorEffect | None = None
     stiction: JointFrictionEffect | None = None
     actuator: ActuatorEffect | None = None
     slip: FootSlipEffect | None = None
@@ -259,9 +330,10 @@ class EffectsConfig:
 
 
 def parse_effects(spec: str) -> EffectsConfig:
-    """``none``, ``default`` (:data:`DEFAULT_EFFECT_NAMES`) or a comma list of :data:`EFFECT_NAMES`, each at
-    its default magnitude; ``default`` may be part of the list (``default,slip``)."""
-    valid = f"none, default, or a comma list of {', '.join(EFFECT_NAMES)}"
+    """``none``, ``default`` (:data:`DEFAULT_EFFECT_NAMES`), ``all`` (:data:`ALL_EFFECT_NAMES`: all but the
+    random pushes) or a comma list of :data:`EFFECT_NAMES`, each at its default magnitude; ``default`` and
+    ``all`` may be part of the list (``default,slip``, ``all,pushes``)."""
+    valid = f"none, default, all, or a comma list of {', '.join(EFFECT_NAMES)}"
     tokens = [t.strip().lower() for t in str(spec).split(",")]
     if tokens == ["none"]:
         return EffectsConfig()
@@ -269,6 +341,8 @@ def parse_effects(spec: str) -> EffectsConfig:
     for token in tokens:
         if token == "default":
             names.update(DEFAULT_EFFECT_NAMES)
+        elif token == "all":
+            names.update(ALL_EFFECT_NAMES)
         elif token in EFFECT_NAMES:
             names.add(token)
         else:
@@ -311,33 +385,48 @@ def yaw_quat_wxyz(yaw_rad: float) -> np.ndarray:
 
 
 class SensorEffects:
-    """Per-episode sensor state: biases, the IMU's yaw drift, the backlash play.
+    """Per-episode sensor state: biases, the IMU's attitude filter (or yaw drift), the backlash play, the
+    true joint stiffness, the torque and force-torque offsets.
 
     :meth:`reset` with the episode's generator, then :meth:`apply` once per physics tick in time order
-    (``dt_s`` is the time since the previous call, 0 for the first). The IMU and the encoders draw from
-    separate child generators, so switching one on does not change the other's samples. With both off,
+    (``dt_s`` is the time since the previous call, 0 for the first). Each sensor draws from its own child
+    generator, so switching one on does not change another's samples. With every sensor effect off,
     :meth:`apply` returns its input unchanged.
     """
 
     def __init__(self, config: EffectsConfig):
         self.config = config
         enc = config.encoders
-        self._stiffness = (enc.stiffness_nm_per_rad.per_joint()
-                           if enc is not None and enc.stiffness_nm_per_rad is not None else None)
+        self._nominal_stiffness = (enc.stiffness_nm_per_rad.per_joint()
+                                   if enc is not None and enc.stiffness_nm_per_rad is not None else None)
+        self._stiffness = self._nominal_stiffness
         self._imu_rng: np.random.Generator | None = None
         self._encoder_rng: np.random.Generator | None = None
+        self._torque_rng: np.random.Generator | None = None
+        self._ft_rng: np.random.Generator | None = None
         self.gyro_bias_rad_s = np.zeros(3)
         self.accelerometer_bias_m_s2 = np.zeros(3)
         self.yaw_drift_rad = 0.0
+        self.attitude_wxyz: np.ndarray | None = None  # the IMU filter's orientation (filter model)
+        self.joint_torque_bias_nm = np.zeros(NUM_JOINTS)
+        self.foot_force_offset_n = np.zeros((2, 3))
+        self.foot_torque_offset_nm = np.zeros((2, 3))
         self._play: np.ndarray | None = None
 
     @property
     def active(self) -> bool:
-        return self.config.imu is not None or self.config.encoders is not None
+        c = self.config
+        return any(e is not None for e in (c.imu, c.encoders, c.joint_torque, c.force_torque))
+
+    @property
+    def true_stiffness_nm_per_rad(self) -> np.ndarray | None:
+        """This episode's simulated transmission stiffness per joint (the controller knows the nominal)."""
+        return None if self._stiffness is None else self._stiffness.copy()
 
     def reset(self, rng: np.random.Generator) -> None:
-        self._imu_rng, self._encoder_rng = rng.spawn(2)
-        imu = self.config.imu
+        # imu and encoders first: their streams are those of the two-child split they had before
+        self._imu_rng, self._encoder_rng, self._torque_rng, self._ft_rng, stiffness_rng = rng.spawn(5)
+        c, imu = self.config, self.config.imu
         self.gyro_bias_rad_s = np.zeros(3)
         self.accelerometer_bias_m_s2 = np.zeros(3)
         if imu is not None:
@@ -345,7 +434,22 @@ class SensorEffects:
             direction = self._imu_rng.normal(size=3)
             self.accelerometer_bias_m_s2 = imu.accelerometer_bias_m_s2 * direction / np.linalg.norm(direction)
         self.yaw_drift_rad = 0.0
+        self.attitude_wxyz = None
         self._play = None
+        self._stiffness = self._nominal_stiffness
+        if self._stiffness is not None and c.encoders.stiffness_spread_fraction > 0.0:
+            spread = c.encoders.stiffness_spread_fraction
+            self._stiffness = self._nominal_stiffness * stiffness_rng.uniform(1.0 - spread, 1.0 + spread, NUM_JOINTS)
+        self.joint_torque_bias_nm = np.zeros(NUM_JOINTS)
+        if c.joint_torque is not None:
+            self.joint_torque_bias_nm = c.joint_torque.bias_std_nm.per_joint() * self._torque_rng.normal(size=NUM_JOINTS)
+            self._torque_noise_std = c.joint_torque.noise_std_nm.per_joint()
+        self.foot_force_offset_n = np.zeros((2, 3))
+        self.foot_torque_offset_nm = np.zeros((2, 3))
+        if c.force_torque is not None:
+            ft = c.force_torque
+            self.foot_force_offset_n = ft.force_offset_std_n * self._ft_rng.normal(size=(2, 3))
+            self.foot_torque_offset_nm = ft.torque_offset_std_nm * self._ft_rng.normal(size=(2, 3))
 
     def apply(self, readings: SensorReadings, dt_s: float) -> SensorReadings:
         if not self.active:
@@ -354,11 +458,21 @@ class SensorEffects:
             raise RuntimeError("SensorEffects.apply before reset")
         if not (math.isfinite(dt_s) and dt_s >= 0.0):  # (no message formatted every tick)
             raise ValueError(f"dt_s must be finite and >= 0, got {dt_s}")
+        c = self.config
         changes = {}
-        if self.config.imu is not None:
+        if c.imu is not None:
             changes.update(self._imu(readings, dt_s))
-        if self.config.encoders is not None:
-            changes.update(self._encoders(readings))
+        if c.encoders is not None:
+            changes.update(self._encoders(readings))  # the elastic link deflects under the true torque
+        if c.joint_torque is not None:
+            noise = self._torque_rng.normal(size=NUM_JOINTS)
+            changes["joint_torque"] = readings.joint_torque + self.joint_torque_bias_nm + self._torque_noise_std * noise
+        if c.force_torque is not None:
+            ft = c.force_torque
+            force_noise, torque_noise = self._ft_rng.normal(size=(2, 2, 3))
+            changes["foot_force"] = readings.foot_force + self.foot_force_offset_n + ft.force_noise_std_n * force_noise
+            changes["foot_torque"] = (readings.foot_torque + self.foot_torque_offset_nm
+                                      + ft.torque_noise_std_nm * torque_noise)
         return readings.replaced(**changes)
 
     def _imu(self, r: SensorReadings, dt_s: float) -> dict:
@@ -368,14 +482,42 @@ class SensorEffects:
         step = imu.gyro_bias_random_walk_rad_s_per_sqrt_s * math.sqrt(dt_s)
         self.gyro_bias_rad_s = self.gyro_bias_rad_s + step * walk
         self.yaw_drift_rad += float(self.gyro_bias_rad_s[2]) * dt_s
-        out = {
-            "imu_angular_velocity": r.imu_angular_velocity + self.gyro_bias_rad_s + imu.gyro_noise_std_rad_s * gyro_noise,
-            "imu_linear_acceleration": (r.imu_linear_acceleration + self.accelerometer_bias_m_s2
-                                        + imu.accelerometer_noise_std_m_s2 * acc_noise),
-        }
-        if imu.orientation_yaw_drift:
+        gyro = r.imu_angular_velocity + self.gyro_bias_rad_s + imu.gyro_noise_std_rad_s * gyro_noise
+        acc = r.imu_linear_acceleration + self.accelerometer_bias_m_s2 + imu.accelerometer_noise_std_m_s2 * acc_noise
+        out = {"imu_angular_velocity": gyro, "imu_linear_acceleration": acc}
+        if imu.attitude_filter_time_constant_s is not None:
+            out["imu_orientation_wxyz"] = self._attitude_filter(r.imu_orientation_wxyz, gyro, acc, dt_s,
+                                                                imu.attitude_filter_time_constant_s)
+        elif imu.orientation_yaw_drift:
             out["imu_orientation_wxyz"] = quat_mul_wxyz(yaw_quat_wxyz(self.yaw_drift_rad), r.imu_orientation_wxyz)
         return out
+
+    def _attitude_filter(self, true_wxyz: np.ndarray, gyro: np.ndarray, acc: np.ndarray, dt_s: float,
+                         tau_s: float) -> np.ndarray:
+        """One step of the IMU's complementary filter (see :class:`ImuEffect`), in float math (1 kHz)."""
+        if self.attitude_wxyz is None:  # aligned at the start of the episode
+            self.attitude_wxyz = np.array(true_wxyz, dtype=float)
+            return self.attitude_wxyz.copy()
+        w, x, y, z = self.attitude_wxyz.tolist()
+        # estimated gravity direction in the sensor frame: R_hat^T e_z (the third row of R_hat)
+        gx, gy, gz = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
+        fx, fy, fz = acc.tolist()
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        # no correction while the specific force is far from g (impacts, hard accelerations)
+        k = 1.0 / tau_s if abs(norm - GRAVITY_M_S2) < self.config.imu.attitude_filter_gate_m_s2 else 0.0
+        if k > 0.0:
+            fx, fy, fz = fx / norm, fy / norm, fz / norm
+        ox, oy, oz = gyro.tolist()
+        ox += k * (fy * gz - fz * gy)  # + (f_hat x g_hat) / tau
+        oy += k * (fz * gx - fx * gz)
+        oz += k * (fx * gy - fy * gx)
+        angle = math.sqrt(ox * ox + oy * oy + oz * oz) * dt_s
+        if angle > 0.0:
+            half = 0.5 * angle
+            s = math.sin(half) / (angle / dt_s)
+            q = quat_mul_wxyz(self.attitude_wxyz, np.array([math.cos(half), ox * s, oy * s, oz * s]))
+            self.attitude_wxyz = q / math.sqrt(float(q @ q))
+        return self.attitude_wxyz.copy()
 
     def _encoders(self, r: SensorReadings) -> dict:
         enc, rng = self.config.encoders, self._encoder_rng
