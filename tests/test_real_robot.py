@@ -68,6 +68,7 @@ def test_walks_20_steps_with_default_effects_and_small_estimator_drift():
     assert not r.fell and r.ended_standing and r.steps_taken >= 20
     assert r.estimator_drift_horizontal_m_per_step <= 0.0254
     assert r.estimator_drift_vertical_m_per_step <= 0.005
+    assert r.step_adjustments <= 1  # no push: the trigger must not take the effects' tracking error for one
 
 
 def test_yaw_drift_is_compensated_while_standing_60_s():
@@ -136,3 +137,42 @@ def test_bad_effects_give_clear_errors(capsys):
 def test_yaw_helpers():
     assert yaw_of_quat_xyzw(np.array([0.0, 0.0, np.sin(0.3), np.cos(0.3)])) == pytest.approx(0.6)
     assert wrapped(np.array([3.5]))[0] == pytest.approx(3.5 - 2 * np.pi)
+
+
+def _scripted_slip(robot, slip_velocity_mps):
+    """The base still (the IMU reads gravity only), both feet loaded, the left hip pitching at 0.3 rad/s so
+    the left sole slides (backwards) under the still pelvis at ~0.25 m/s for 0.2 s."""
+    from dataclasses import replace
+
+    from atlas_env.controller.estimation import EstimatorConfig
+    from atlas_env.robot import JOINT_NAMES
+
+    est = StateEstimator(robot, 0.001, replace(EstimatorConfig(), slip_velocity_mps=slip_velocity_mps))
+    n = robot.model.nv - 6
+    hip = JOINT_NAMES.index("l_leg_hpy")
+    rate = np.zeros(n)
+    q0 = robot.q_nominal[7:].copy()
+
+    def readings(k, moving):
+        q = q0.copy()
+        q[hip] += (0.3 * k * 0.001) if moving else 0.0
+        return SensorReadings(k * 0.001, q, rate if not moving else np.eye(n)[hip] * 0.3, np.zeros(n),
+                              np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), np.array([0.0, 0.0, GRAVITY]),
+                              np.array([[0, 0, 900.0]] * 2), np.zeros((2, 3)))
+
+    start = est.reset(readings(0, False)).q[:3].copy()
+    trusted_left = []
+    for k in range(1, 201):
+        state = est.update(readings(k, True))
+        trusted_left.append(state.foot_trusted[0])
+    return est, state.q[:3] - start, np.array(trusted_left)
+
+
+def test_a_slipping_foot_is_not_trusted(robot):
+    est, moved, trusted_left = _scripted_slip(robot, 0.15)
+    assert est.slip_detections > 0 and trusted_left.mean() < 0.2  # distrusted nearly all the time
+    blind, moved_blind, trusted_blind = _scripted_slip(robot, None)
+    assert blind.slip_detections == 0 and trusted_blind.all()
+    # trusting the sliding foot drags the estimate by about half its slide (two feet averaged)
+    assert abs(moved_blind[0]) > 0.015
+    assert abs(moved[0]) < 0.2 * abs(moved_blind[0])

@@ -16,6 +16,13 @@
   with ``x_kin``, ``xd_kin`` from the kinematics of the trusted feet, each anchored where it was when it
   became trusted. A foot is trusted after ``trust_delay_s`` of carrying at least ``trust_load_fraction``
   of the robot's weight.
+* Slip: a trusted foot is assumed still. Each tick its world velocity is predicted from the IMU-propagated
+  base velocity and the leg's kinematics, ``v_foot = v_pred + v_sole_rel``; if its horizontal part exceeds
+  ``slip_velocity_mps`` the foot is slipping: it is distrusted at once (no kinematic position or velocity
+  from it, and its yaw anchor dropped) and trusted again, re-anchored where it then is, after
+  ``trust_delay_s``. While a foot slips the base is dead-reckoned from the IMU and the other foot, instead
+  of being dragged along by the sliding foot. The base velocity used is mostly the IMU's (the kinematics
+  enter the fused velocity with a 0.43 Hz break frequency), so a foot sliding under a still base shows.
 """
 
 from __future__ import annotations
@@ -50,6 +57,15 @@ class EstimatorConfig:
     # While walking, the accelerometer bias is learned from the kinematic velocity: the fused velocity
     # lags a biased accelerometer by b / (2 pi f_v), and integrating (v_kin - v) into the bias removes it.
     accelerometer_bias_gain_per_s2: float = 0.5
+    # A stance foot faster than this (horizontal, world) is slipping. Well above what a still foot shows
+    # through the sensors (joint velocity noise 0.02 rad/s over a ~1 m leg, the fused velocity's error:
+    # a few cm/s), well below a slip worth the name. None: no slip detection.
+    slip_velocity_mps: float | None = 0.15
+
+    def __post_init__(self) -> None:
+        v = self.slip_velocity_mps
+        if v is not None and not (math.isfinite(v) and v > 0.0):
+            raise ValueError(f"EstimatorConfig.slip_velocity_mps must be > 0 or None, got {v!r}")
 
 
 Vec3 = tuple[float, float, float]
@@ -148,6 +164,8 @@ class StateEstimator:
         self._load = (self._weight / 2, self._weight / 2)
         self._last_time = readings.time_s
         self._loaded_since = [readings.time_s - self.config.trust_delay_s] * 2
+        self.slipping = [False, False]
+        self.slip_detections = 0
         self.reset_called = True
         return self.state()
 
@@ -231,6 +249,8 @@ class StateEstimator:
         dt = readings.time_s - self._last_time
         self._last_time = readings.time_s
         predicted_v = _add_scaled(self._velocity, acc_world, dt)
+        if cfg.slip_velocity_mps is not None and self._kinematics_every_tick:  # (no kinematics: nothing to distrust)
+            self._detect_slip(predicted_v, feet[1], t)
         w0 = load[0] if self._trusted[0] else 0.0
         w1 = load[1] if self._trusted[1] else 0.0
         if w0 + w1 > 0.0 and self._kinematics_every_tick:
@@ -248,6 +268,21 @@ class StateEstimator:
         else:  # no trusted foot (flight, or both feet slipping), or no kinematics in the filter: dead reckoning
             self._velocity = predicted_v
             self._position = _add_scaled(self._position, self._velocity, dt)
+
+    def _detect_slip(self, base_velocity: Vec3, sole_velocity_rel: list[Vec3], time_s: float) -> None:
+        """Distrust a trusted foot whose predicted world velocity says it is sliding (see the module doc)."""
+        limit = self.config.slip_velocity_mps
+        for i in range(2):
+            self.slipping[i] = False
+            if not self._trusted[i]:
+                continue
+            vx = base_velocity[0] + sole_velocity_rel[i][0]
+            vy = base_velocity[1] + sole_velocity_rel[i][1]
+            if vx * vx + vy * vy > limit * limit:
+                self.slipping[i] = True
+                self.slip_detections += 1
+                self._trusted[i] = False
+                self._loaded_since[i] = time_s  # trusted again (and re-anchored) after the trust delay
 
     def _is_still(self, readings: SensorReadings) -> bool:
         cfg = self.config
