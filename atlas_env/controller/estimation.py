@@ -16,12 +16,13 @@
   with ``x_kin``, ``xd_kin`` from the kinematics of the trusted feet, each anchored where it was when it
   became trusted. A foot is trusted after ``trust_delay_s`` of carrying at least ``trust_load_fraction``
   of the robot's weight.
-* Slip: a trusted foot is assumed still. Each tick its world velocity is predicted from the IMU-propagated
-  base velocity and the leg's kinematics, ``v_foot = v_pred + v_sole_rel``; if its horizontal part exceeds
-  ``slip_velocity_mps`` the foot is slipping: it is distrusted at once (no kinematic position or velocity
-  from it, and its yaw anchor dropped) and trusted again, re-anchored where it then is, after
-  ``trust_delay_s``. While a foot slips the base is dead-reckoned from the IMU and the other foot, instead
-  of being dragged along by the sliding foot. The base velocity used is mostly the IMU's (the kinematics
+* Slip: a trusted foot is assumed still. With both feet trusted, each tick their world velocities are
+  predicted from the IMU-propagated base velocity and the legs' kinematics, ``v_foot = v_pred + v_sole_rel``;
+  if the faster one's horizontal part exceeds ``slip_velocity_mps`` that foot is slipping: it is distrusted
+  at once (no kinematic position or velocity from it, and its yaw anchor dropped) and trusted again,
+  re-anchored where it then is, after ``trust_delay_s``. Meanwhile the base follows the IMU and the other
+  foot instead of being dragged along by the sliding one. A lone stance foot is never distrusted (see
+  ``_detect_slip``). The base velocity used is mostly the IMU's (the kinematics
   enter the fused velocity with a 0.43 Hz break frequency), so a foot sliding under a still base shows.
 """
 
@@ -270,19 +271,27 @@ class StateEstimator:
             self._position = _add_scaled(self._position, self._velocity, dt)
 
     def _detect_slip(self, base_velocity: Vec3, sole_velocity_rel: list[Vec3], time_s: float) -> None:
-        """Distrust a trusted foot whose predicted world velocity says it is sliding (see the module doc)."""
+        """Distrust the faster of two trusted feet if its predicted world velocity says it is sliding.
+
+        Only with both feet trusted: the other foot keeps correcting the base velocity the test relies on.
+        With one trusted foot there is no second witness, and distrusting it would leave the velocity to
+        the IMU alone, whose error would then flag the foot again: a loop that made walks fall.
+        """
+        self.slipping = [False, False]
+        if not (self._trusted[0] and self._trusted[1]):
+            return
         limit = self.config.slip_velocity_mps
+        speed2 = []
         for i in range(2):
-            self.slipping[i] = False
-            if not self._trusted[i]:
-                continue
             vx = base_velocity[0] + sole_velocity_rel[i][0]
             vy = base_velocity[1] + sole_velocity_rel[i][1]
-            if vx * vx + vy * vy > limit * limit:
-                self.slipping[i] = True
-                self.slip_detections += 1
-                self._trusted[i] = False
-                self._loaded_since[i] = time_s  # trusted again (and re-anchored) after the trust delay
+            speed2.append(vx * vx + vy * vy)
+        i = 0 if speed2[0] >= speed2[1] else 1
+        if speed2[i] > limit * limit:
+            self.slipping[i] = True
+            self.slip_detections += 1
+            self._trusted[i] = False
+            self._loaded_since[i] = time_s  # trusted again (and re-anchored) after the trust delay
 
     def _is_still(self, readings: SensorReadings) -> bool:
         cfg = self.config
