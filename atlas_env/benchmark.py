@@ -199,15 +199,17 @@ def largest_push(survives, low_n: float = 0.0, high_n: float = 2000.0, tolerance
     return low_n
 
 
-def standing_push_survived(direction_xy: tuple[float, float], force_n: float) -> bool:
+def standing_push_survived(direction_xy: tuple[float, float], force_n: float, effects: str = "none",
+                           seed: int = 0) -> bool:
     from .envs.simulation import Push
     from .envs.standing import run_standing
 
     push = Push((direction_xy[0] * force_n, direction_xy[1] * force_n, 0.0), 1.0, 0.1)
-    return not run_standing(seconds=4.0, pushes=(push,)).fell
+    return not run_standing(seconds=4.0, pushes=(push,), effects=effects, seed=seed).fell
 
 
-def walking_push_survived(direction_y: float, force_n: float, step_adjustment: bool = True) -> bool:
+def walking_push_survived(direction_y: float, force_n: float, step_adjustment: bool = True, effects: str = "none",
+                          seed: int = 0) -> bool:
     """A sideways push at mid-swing of the 5th step while walking at 0.4 m/s (8 steps)."""
     from dataclasses import replace
 
@@ -222,7 +224,7 @@ def walking_push_survived(direction_y: float, force_n: float, step_adjustment: b
     config = ControllerConfig(walking=walking)
     t_push = 0.5 + 0.25 + 4 * 0.85 + 0.3
     push = Push((0.0, direction_y * force_n, 0.0), t_push, 0.1)
-    return not run_walking(speed_mps=0.4, steps=8, pushes=(push,), config=config).fell
+    return not run_walking(speed_mps=0.4, steps=8, pushes=(push,), config=config, effects=effects, seed=seed).fell
 
 
 # ---------------------------------------------------------------------------------------------------

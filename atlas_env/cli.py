@@ -115,26 +115,36 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(report.line())
         payload = vars(report)
     elif args.which == "push":
+        effects = args.effects or "none"
+        condition = "perfect sensors, no effects" if effects == "none" else f"effects {effects}, seed 0"
+        print(f"conditions: {condition}")
+        payload["effects"] = effects
         directions = {"forward": (1, 0), "backward": (-1, 0), "left": (0, 1), "right": (0, -1)}
         for name, d in directions.items():
-            force = b.largest_push(lambda f, d=d: b.standing_push_survived(d, f))
+            force = b.largest_push(lambda f, d=d: b.standing_push_survived(d, f, effects))
             print(f"standing, no stepping, {name:8s}: survives {force:6.0f} N x 0.1 s")
             payload[f"standing_{name}_n"] = force
         for name, dy in (("left", 1.0), ("right", -1.0)):
             for adjust in (False, True):
-                force = b.largest_push(lambda f, dy=dy, a=adjust: b.walking_push_survived(dy, f, a), high_n=1500.0)
+                force = b.largest_push(lambda f, dy=dy, a=adjust: b.walking_push_survived(dy, f, a, effects),
+                                       high_n=1500.0)
                 label = "with step adjustment" if adjust else "seed (no adjustment)"
                 print(f"walking 0.4 m/s, mid-swing, {name:5s}, {label}: survives {force:6.0f} N x 0.1 s")
                 payload[f"walking_{name}_{'adjusted' if adjust else 'seed'}_n"] = force
     elif args.which == "drift":
-        rows = [b.estimator_drift(seed) for seed in range(args.seeds)]
+        effects = args.effects or "default"
+        print(f"conditions: effects {effects}, 20 steps at 0.4 m/s, seeds 0 to {args.seeds - 1}")
+        rows = [b.estimator_drift(seed, effects=effects) for seed in range(args.seeds)]
         for r in rows:
             print(f"seed {r['seed']}: {r['steps_taken']} steps, drift {100 * r['horizontal_m_per_step']:.3f} cm/step "
-                  f"horizontal, {100 * r['vertical_m_per_step']:.3f} cm/step vertical, fell={r['fell']}")
+                  f"horizontal, {100 * r['vertical_m_per_step']:.3f} cm/step vertical, localization error "
+                  f"{100 * r['localization_error_m']:.1f} cm, ICP tracking {100 * r['icp_tracking_error_rms_m']:.2f} cm "
+                  f"RMS, {r['step_adjustments']} step adjustments, fell={r['fell']}")
         h = float(np.median([r["horizontal_m_per_step"] for r in rows]))
         v = float(np.median([r["vertical_m_per_step"] for r in rows]))
         print(f"median: {100 * h:.3f} cm/step horizontal (seed talk: ~2.54), {100 * v:.3f} cm/step vertical (~0.51)")
-        payload = {"runs": rows, "horizontal_m_per_step_median": h, "vertical_m_per_step_median": v}
+        payload = {"effects": effects, "runs": rows, "horizontal_m_per_step_median": h,
+                   "vertical_m_per_step_median": v}
     elif args.which == "yaw":
         runs = [b.yaw_drift(args.seconds, comp, seed) for seed in range(args.seeds) for comp in (True, False)]
         for r in runs:
@@ -249,6 +259,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seeds", type=int, default=3, help="drift, yaw: number of seeds")
     bench.add_argument("--plot", metavar="PATH", help="yaw: the yaw error over time (PNG)")
     bench.add_argument("--json", metavar="PATH")
+    bench.add_argument("--effects", metavar="none|default|all|LIST", default=None,
+                       help="push, drift: the real-robot effects (push: none, drift: default)")
     bench.set_defaults(func=cmd_bench)
     return parser
 
