@@ -82,7 +82,7 @@ class ImuEffect:
     """Pelvis IMU. White noise per sample (independent each tick), biases in the IMU frame.
 
     * Noise 2e-4 rad/s and 1.7e-2 m/s^2, and the initial gyro bias std 7.5e-6 rad/s, are the simulator
-      model's figures (DESIGN.md).
+      model's figures (the reference Atlas simulation's IMU).
     * The gyro bias random-walks: ``b += sigma_rw sqrt(dt) N(0, 1)`` per axis. 3e-4 rad/s/sqrt(s) makes the
       yaw drift ``int b_z dt`` have a std of ``sigma_rw sqrt(T^3 / 3)`` = 0.080 rad after 60 s (median |drift|
       ~0.054 rad): well above the 0.02 rad the compensated estimator must hold, as the seed's IMU drifted.
