@@ -208,15 +208,17 @@ def largest_push(survives, low_n: float = 0.0, high_n: float = 2000.0, tolerance
     return low_n
 
 
-def standing_push_survived(direction_xy: tuple[float, float], force_n: float) -> bool:
+def standing_push_survived(direction_xy: tuple[float, float], force_n: float, effects: str = "none",
+                           seed: int = 0) -> bool:
     from .envs.simulation import Push
     from .envs.standing import run_standing
 
     push = Push((direction_xy[0] * force_n, direction_xy[1] * force_n, 0.0), 1.0, 0.1)
-    return not run_standing(seconds=4.0, pushes=(push,)).fell
+    return not run_standing(seconds=4.0, pushes=(push,), effects=effects, seed=seed).fell
 
 
-def walking_push_survived(direction_y: float, force_n: float, step_adjustment: bool = True) -> bool:
+def walking_push_survived(direction_y: float, force_n: float, step_adjustment: bool = True, effects: str = "none",
+                          seed: int = 0) -> bool:
     """A sideways push at mid-swing of the 5th step while walking at 0.4 m/s (8 steps)."""
     from dataclasses import replace
 
@@ -225,12 +227,14 @@ def walking_push_survived(direction_y: float, force_n: float, step_adjustment: b
     from .envs.simulation import Push
     from .envs.walk import run_walking
 
-    config = ControllerConfig(walking=replace(WalkingConfig(), step_adjust_threshold_m=(
-        WalkingConfig().step_adjust_threshold_m if step_adjustment else np.inf)))
+    walking = WalkingConfig()
+    if not step_adjustment:
+        walking = replace(walking, step_adjustment=replace(walking.step_adjustment, threshold_m=np.inf))
+    config = ControllerConfig(walking=walking)
     knobs = WalkingKnobs()  # settle 0.5 s (run_walking's default), the first transfer, four steps, 0.3 s of swing
     t_push = 0.5 + knobs.transfer_duration_s + 4 * (knobs.swing_duration_s + knobs.transfer_duration_s) + 0.3
     push = Push((0.0, direction_y * force_n, 0.0), t_push, 0.1)
-    return not run_walking(speed_mps=0.4, steps=8, pushes=(push,), config=config).fell
+    return not run_walking(speed_mps=0.4, steps=8, pushes=(push,), config=config, effects=effects, seed=seed).fell
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -243,7 +247,9 @@ def estimator_drift(seed: int, steps: int = 20, effects: str = "default") -> dic
     r = run_walking(speed_mps=0.4, steps=steps, effects=effects, seed=seed)
     return {"seed": seed, "fell": r.fell, "steps_taken": r.steps_taken,
             "horizontal_m_per_step": r.estimator_drift_horizontal_m_per_step,
-            "vertical_m_per_step": r.estimator_drift_vertical_m_per_step, "icp_error_rms_m": r.icp_error_rms_m}
+            "vertical_m_per_step": r.estimator_drift_vertical_m_per_step,
+            "localization_error_m": r.localization_error_m, "icp_tracking_error_rms_m": r.icp_tracking_error_rms_m,
+            "true_icp_error_rms_m": r.true_icp_error_rms_m, "step_adjustments": r.step_adjustments}
 
 
 def yaw_drift(seconds: float, compensation: bool, seed: int = 0) -> dict:
