@@ -1,45 +1,7 @@
-"""``AtlasWalk-v0``: Atlas walking under the model-based controller, with an optional learned residual.
+"""``AtlasWalk-v1``: Atlas walking a velocity command under the model-based controller, with a learned residual.
 
-The controller (momentum QP + capture-point walking, state estimator, hybrid servo) is the base action:
-with a zero action the environment runs the controller-only baseline. The action is a residual on the
-controller's knobs (:class:`~atlas_env.controller.walking.WalkingKnobs`), applied at ``policy_rate_hz``:
-
-    index  knob                              mapping (a in [-1, 1])
-    0      ICP gain along the motion         kp_parallel = nominal * (1 + residual.kp_fraction * a)
-    1      ICP gain across the motion        kp_perpendicular = nominal * (1 + residual.kp_fraction * a)
-    2      ICP integral gain                 ki = nominal * (1 + residual.ki_fraction * a)
-    3      swing duration (next steps)       nominal + residual.swing_duration_s * a
-    4      transfer duration                 nominal + residual.transfer_duration_s * a
-    5      rest of the current swing         planned remaining * (1 + residual.swing_remaining_fraction * a),
-                                             once per swing, the first time |a| > retime_deadband
-                                             (re-timing every 40 ms under exploration noise made the
-                                             swing foot jerk and the robot fall)
-
-Observation (from the controller's estimated state only, in the heading frame of the feet): ICP error
-(2), CoM velocity (3), pelvis roll and pitch (2), pelvis angular velocity (3), walking state one-hot (3),
-phase in the current state (1), swing foot offset to its target (3), next footstep relative to the
-pelvis (3), commanded speed (1), the last action (6): 27 numbers.
-
-Reward: named terms times configured scales (:class:`RewardScales`), each reported in
-``info["reward_terms"]``; ground truth (true CoM, true ICP) is used for the reward and for ``info`` only,
-never for the observation or the controller.
-
-Randomization (``randomize=True``, the training condition): foot-floor friction U(0.4, 1.0), joint
-stiction x U(0.5, 2.0) per joint, IMU noise and drift, encoder effects, a 100 Hz actuator lag, a
-chest mass error, and random pushes, all drawn from the ``reset(seed=...)`` generator.
-
-Keyword arguments:
-
-* ``speed_mps`` (float or (low, high), default (0.2, 0.5)): the commanded forward speed, fixed or drawn
-  per episode.
-* ``randomize`` (bool, default True): the randomized real-robot effects above; False: ``effects``.
-* ``effects`` (str, default "none"): the fixed effects when not randomizing (see ``parse_effects``).
-* ``residual`` (bool, default True): False ignores the action (the controller-only baseline).
-* ``episode_s`` (float, default 10): episode length (the env truncates itself there; the registered
-  ``max_episode_steps`` = 250 matches the defaults).
-* ``policy_rate_hz`` (float, default 25) and ``qp_rate_hz`` (float, default 250).
-* ``reward`` (:class:`RewardScales`), ``residual_scales`` (:class:`ResidualScales`).
-* ``render_mode`` (None or "rgb_array").
+(``AtlasWalk-v0``, :class:`AtlasWalkV0Env`, is kept only so that policies trained on it still load: its
+observation and action spaces are v0's; everything else is v1's.)
 """
 
 from __future__ import annotations
@@ -51,29 +13,49 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import EzPickle
 
-from ..controller.controller import ControllerConfig
+from ..controller.footsteps import FootstepLimits, footsteps_from_velocity, other_side
 from ..controller.walking import WalkingKnobs, WalkingState
-from ..robot import load_robot_model
-from .effects import (ActuatorEffect, EffectsConfig, EncoderEffect, FootSlipEffect, ImuEffect, JointFrictionEffect,
-                      ModelErrorEffect, PushEffect, parse_effects)
-from .standing import make_run, yaw_of_quat_xyzw
-from .walk import plan_from_command
+from .commands import CommandRanges, VelocityCommand
+from .effects import PushEffect, parse_effects
+from .residual_env import AtlasResidualEnv, ObservationEntry, layout_table, scaled, scales_from, _rot2
 
-OBSERVATION_SIZE = 27
-ACTION_SIZE = 6
+WALK_ACTIONS = ("icp_kp_parallel", "icp_kp_perpendicular", "icp_ki", "swing_duration", "transfer_duration",
+                "swing_remaining")
+ACTION_SIZE = len(WALK_ACTIONS)
+WALK_LAYOUT = (
+    ObservationEntry("icp_error_m", 2, 0.1, "estimated ICP - desired ICP, heading frame (controller's frame)"),
+    ObservationEntry("com_velocity_mps", 3, 1.0, "estimated CoM velocity, heading frame"),
+    ObservationEntry("pelvis_roll_pitch_rad", 2, 0.5, "estimated pelvis roll and pitch"),
+    ObservationEntry("pelvis_angular_velocity_radps", 3, 2.0, "estimated pelvis angular velocity, pelvis frame"),
+    ObservationEntry("walking_state", 3, 1.0, "one-hot: standing, transfer, swing"),
+    ObservationEntry("phase", 1, 1.0, "time in the state / its planned duration, in [0, 2]"),
+    ObservationEntry("swing_foot_offset_m", 3, 0.5, "swing foot target - swing sole, heading frame"),
+    ObservationEntry("next_footstep_m", 3, 1.0, "next planned footstep - pelvis, heading frame"),
+    ObservationEntry("command", 3, 1.0, "forward (m/s), lateral (m/s), yaw rate (rad/s)"),
+    ObservationEntry("last_action", 6, 1.0, "the previous action (zeros with residual=False)"),
+)
+OBSERVATION_SIZE = sum(e.size for e in WALK_LAYOUT)
+# Shortest step the residual can ask for (swing 0.6 - 0.15 s, transfer 0.25 - 0.1 s): plans cover the
+# rest of the episode at this pace, so the robot never runs out of footsteps.
+_SHORTEST_STEP_S = 0.6
 
 
 @dataclass(frozen=True)
-class RewardScales:
+class WalkRewardScales:
+    """Reward = sum of named terms times these scales; each scaled term is in ``info["reward_terms"]``."""
+
     alive: float = 1.0
-    velocity_tracking: float = -2.0  # per m/s of |true pelvis forward speed - command|
-    icp_error: float = -20.0  # per m of |true ICP - desired ICP|
+    velocity_tracking: float = -2.0  # per m/s of |true planar CoM velocity (heading frame) - command|
+    yaw_rate_tracking: float = -0.5  # per rad/s of |true yaw rate - command|
+    icp_tracking: float = -20.0  # per m of the controller's ICP tracking error (estimate vs plan, its frame)
     action_rate: float = -0.05  # per unit^2 of action change
     fall: float = -50.0  # once, at the fall
 
 
 @dataclass(frozen=True)
 class ResidualScales:
+    """How far a unit action moves each knob (see the action table)."""
+
     kp_fraction: float = 0.5
     ki_fraction: float = 1.0
     swing_duration_s: float = 0.15
@@ -82,117 +64,136 @@ class ResidualScales:
     retime_deadband: float = 0.3
 
 
-def training_effects() -> EffectsConfig:
-    """The randomized real-robot conditions the residual trains under."""
-    return EffectsConfig(imu=ImuEffect(), encoders=EncoderEffect(),
-                         stiction=JointFrictionEffect(frictionloss_scale_range=(0.5, 2.0)),
-                         actuator=ActuatorEffect(), slip=FootSlipEffect(friction_range=(0.4, 1.0)),
-                         model_error=ModelErrorEffect(), pushes=PushEffect())
+# Kept for the 0.1 API (training configs refer to it).
+RewardScales = WalkRewardScales
 
 
-class AtlasWalkEnv(gym.Env, EzPickle):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+class AtlasWalkEnv(AtlasResidualEnv):
+    """Atlas walks a velocity command; the model-based controller is the base action and the action is a
+    residual on its knobs (:class:`~atlas_env.controller.walking.WalkingKnobs`). A zero action (or
+    ``residual=False``) is the controller-only baseline, bit for bit.
 
-    def __init__(self, speed_mps: float | tuple[float, float] = (0.2, 0.5), randomize: bool = True,
-                 effects: str = "none", residual: bool = True, episode_s: float = 10.0,
-                 policy_rate_hz: float = 25.0, qp_rate_hz: float = 250.0, reward: RewardScales = RewardScales(),
-                 residual_scales: ResidualScales = ResidualScales(), render_mode: str | None = None):
-        EzPickle.__init__(self, speed_mps, randomize, effects, residual, episode_s, policy_rate_hz, qp_rate_hz,
-                          reward, residual_scales, render_mode)
-        low, high = (speed_mps, speed_mps) if np.isscalar(speed_mps) else tuple(speed_mps)
-        if not (np.isfinite([low, high]).all() and -0.3 <= low <= high <= 0.6):
-            raise ValueError(f"speed_mps must be in [-0.3, 0.6] m/s (or a range within it), got {speed_mps}")
-        if not (np.isfinite(episode_s) and episode_s > 0):
-            raise ValueError(f"episode_s must be positive, got {episode_s}")
-        ticks = 1000.0 / policy_rate_hz
-        if not (np.isfinite(ticks) and ticks >= 1 and abs(ticks - round(ticks)) < 1e-9):
-            raise ValueError(f"policy_rate_hz must divide the 1 kHz physics rate, got {policy_rate_hz}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.speed_range = (float(low), float(high))
-        self.effects = training_effects() if randomize else parse_effects(effects)
-        self.residual, self.episode_s = residual, float(episode_s)
-        self.policy_ticks = int(round(ticks))
-        self.qp_rate_hz, self.reward_scales, self.residual_scales = qp_rate_hz, reward, residual_scales
-        self.render_mode = render_mode
-        self.robot = load_robot_model()
-        # float32: what SB3 consumes.
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBSERVATION_SIZE,), dtype=np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), dtype=np.float64)
+    Version history:
+
+    * v1: forward, lateral and yaw-rate commands (fixed, drawn per episode, optionally re-drawn every
+      ``command_resample_s``, or set for one episode by ``reset(options={"command": ...})``);
+      randomization levels ``none``/``nominal``/``hard`` (with unperceived terrain) or a config or dict;
+      the env truncates itself at ``episode_s`` (no ``max_episode_steps`` in the registration); bounded,
+      scaled observations with ``observation_structure``; optional privileged observation; reward and
+      residual scales from dicts; ``is_success`` and the measurement keys in ``info``; float32 actions,
+      out-of-range actions refused; rendering ``rgb_array`` (width, height, camera) and ``human``.
+    * v0: forward speed only, randomization on/off, 250 steps cut by the registration, unbounded
+      observation.
+
+    Action (a in [-1, 1], float32), applied at ``policy_rate_hz``:
+
+        index  knob                              mapping
+        0      ICP gain along the motion         kp_parallel = nominal * (1 + kp_fraction * a)
+        1      ICP gain across the motion        kp_perpendicular = nominal * (1 + kp_fraction * a)
+        2      ICP integral gain                 ki = max(nominal * (1 + ki_fraction * a), 0)
+        3      swing duration (next steps)       nominal 0.6 s + swing_duration_s * a
+        4      transfer duration                 nominal 0.25 s + transfer_duration_s * a
+        5      rest of the current swing         planned remaining * (1 + swing_remaining_fraction * a),
+                                                 once per swing, the first time |a| > retime_deadband
+
+    Observation (float32, from the controller's estimated state only; each entry is its raw value divided
+    by ``scale``, clipped to +-5; ``env.observation_structure`` maps names to slices):
+
+{observation_table}
+
+    Reward: :class:`WalkRewardScales` (named terms times scales), from ground truth (never observed).
+
+    ``info`` (every step): ``fell``, ``distance_m`` (true CoM progress along the commanded direction),
+    ``commanded_distance_m``, ``speed_mps`` (true forward CoM speed this step), ``command``,
+    ``icp_tracking_error_m`` (the controller's, this step), ``localization_error_m`` (|estimated - true
+    pelvis|), ``slip_m`` (horizontal travel of loaded feet so far), ``steps_taken``, ``step_adjustments``,
+    ``reward_terms``; optionally ``privileged_observation`` (true state and the episode's physical
+    parameters, for an asymmetric critic; ``env.privileged_observation_structure``). At reset and at the
+    episode's end ``randomization`` (the episode's draws); at the end ``is_success`` (no fall and at least
+    80 % of the commanded distance) and ``icp_tracking_error_rms_m``.
+
+    Keyword arguments:
+
+    * ``command``: None (the randomization level's command ranges), a VelocityCommand or dict of numbers
+      (fixed), or a dict of (low, high) ranges keyed ``forward_mps``, ``lateral_mps``, ``yaw_rate_radps``;
+      every value within :data:`~atlas_env.envs.commands.COMMAND_LIMITS` (else ValueError).
+    * ``command_resample_s`` (None): re-draw the command from its ranges this often.
+    * ``randomization`` ("nominal"): ``"none"``, ``"nominal"``, ``"hard"``, a RandomizationConfig, or a dict
+      of overrides (see :mod:`~atlas_env.envs.randomization`).
+    * ``residual`` (True): False ignores the action. ``episode_s`` (10), ``policy_rate_hz`` (25),
+      ``qp_rate_hz`` (250).
+    * ``reward_scales`` (WalkRewardScales or dict), ``residual_scales`` (ResidualScales or dict).
+    * ``render_mode`` (None, "rgb_array", "human"), ``width`` (640), ``height`` (480), ``camera`` (None:
+      tracking the pelvis; or a camera name of the scene). ``privileged_observation`` (False).
+    """
+
+    task = "walk"
+    action_names = WALK_ACTIONS
+    layout = WALK_LAYOUT
+
+    def __init__(self, command=None, command_resample_s: float | None = None, randomization="nominal",
+                 residual: bool = True, episode_s: float = 10.0, policy_rate_hz: float = 25.0,
+                 qp_rate_hz: float = 250.0, reward_scales=WalkRewardScales(), residual_scales=ResidualScales(),
+                 render_mode: str | None = None, width: int = 640, height: int = 480, camera=None,
+                 privileged_observation: bool = False):
+        EzPickle.__init__(self, command, command_resample_s, randomization, residual, episode_s, policy_rate_hz,
+                          qp_rate_hz, reward_scales, residual_scales, render_mode, width, height, camera,
+                          privileged_observation)
+        ranges = None
+        if command is not None:
+            is_fixed = isinstance(command, VelocityCommand) or (
+                isinstance(command, dict) and all(np.isscalar(v) for v in command.values()))
+            ranges = CommandRanges.from_value(VelocityCommand.from_value(command) if is_fixed else command)
+        if command_resample_s is not None and not (isinstance(command_resample_s, (int, float))
+                                                   and math.isfinite(command_resample_s) and command_resample_s > 0):
+            raise ValueError(f"command_resample_s must be None or a positive number of seconds, got {command_resample_s!r}")
+        super().__init__(randomization=randomization, residual=residual, episode_s=episode_s,
+                         policy_rate_hz=policy_rate_hz, qp_rate_hz=qp_rate_hz, render_mode=render_mode, width=width,
+                         height=height, camera=camera, privileged_observation=privileged_observation, command=ranges)
+        self.command_resample_s = command_resample_s
+        self.reward_scales = scales_from(WalkRewardScales, reward_scales, "reward_scales")
+        self.residual_scales = scales_from(ResidualScales, residual_scales, "residual_scales")
         self._nominal = WalkingKnobs()
-        self._renderer = None
-        self.sim = self.controller = None
 
-    # ---- gymnasium API ------------------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        rng = self.np_random
-        episode_seed = int(rng.integers(2**31 - 1))
-        self.speed_mps = float(rng.uniform(*self.speed_range))
-        _, self.sim, self.controller = make_run(self.effects, episode_seed, self.qp_rate_hz, self.robot,
-                                                ControllerConfig(), episode_length_s=self.episode_s)
-        feet = self.controller.walking.feet_from_terms(self.controller.terms)
-        steps = int(math.ceil(self.episode_s / (self._nominal.swing_duration_s + self._nominal.transfer_duration_s))) + 4
-        self.controller.walk(plan_from_command(self.speed_mps, 0.0, 0.0, steps, feet["l"].position, feet["r"].position))
-        self._last_action = np.zeros(ACTION_SIZE)
-        self._fell = False
-        self._retimed_swing = None
-        return self._observation(), self._info({})
-
-    def step(self, action):
-        if self.controller is None:
-            raise RuntimeError("AtlasWalkEnv.step before reset")
-        action = np.asarray(action, dtype=float)
-        if action.shape != (ACTION_SIZE,) or not np.isfinite(action).all():
-            raise ValueError(f"action must be {ACTION_SIZE} finite numbers in [-1, 1], got {action!r}")
-        action = np.clip(action, -1.0, 1.0)
-        if self.residual:
-            self.controller.set_knobs(self._knobs(action))
-        icp_errors, speeds = [], []
-        sim, ctrl = self.sim, self.controller
-        for _ in range(self.policy_ticks):
-            sim.step(ctrl.tick(sim.readings()).torque)
-            if ctrl.qp_ticked:
-                com, com_velocity = sim.com_state()
-                icp = com[:2] + com_velocity[:2] / ctrl.balance.omega0
-                icp_errors.append(float(np.linalg.norm(icp - ctrl.diagnostics.icp_des)))
-                speeds.append(self._forward_speed(com_velocity))
-                if com[2] < 0.6 or sim.robot_touches_floor_with_other_than_feet():
-                    self._fell = True
-                    break
-        s = self.reward_scales
-        used = action if self.residual else np.zeros(ACTION_SIZE)
-        terms = {
-            "alive": s.alive,
-            "velocity_tracking": s.velocity_tracking * abs(float(np.mean(speeds)) - self.speed_mps) if speeds else 0.0,
-            "icp_error": s.icp_error * float(np.mean(icp_errors)) if icp_errors else 0.0,
-            "action_rate": s.action_rate * float(np.sum((used - self._last_action) ** 2)),
-            "fall": s.fall if self._fell else 0.0,
-        }
-        self._last_action = used
-        truncated = not self._fell and sim.time >= self.episode_s - 1e-9
-        return self._observation(), float(sum(terms.values())), self._fell, truncated, self._info(terms)
-
-    def render(self):
-        if self.render_mode != "rgb_array" or self.sim is None:
+    # ---- reset options ------------------------------------------------------------------------------
+    def _command_option(self, options: dict):
+        if "command" not in options:
             return None
-        import mujoco
+        return CommandRanges.from_value(VelocityCommand.from_value(options.pop("command")))
 
-        if self._renderer is None:
-            from .video import tracking_camera
+    def _reset_option_names(self) -> str:
+        return "command"
 
-            self._renderer = mujoco.Renderer(self.sim.model, height=480, width=640)
-            self._camera = tracking_camera(self.sim.model)
-        self._renderer.update_scene(self.sim.data, camera=self._camera)
-        return self._renderer.render().copy()
+    # ---- episode --------------------------------------------------------------------------------------
+    def _start_task(self) -> None:
+        self._ranges = next(r for r in (self._episode_command, self.command_ranges, self.randomization.command)
+                            if r is not None)
+        self.command = self.draw.command
+        self._next_resample_s = self.command_resample_s
+        self._retimed_swing = None
+        self._distance_m = self._commanded_distance_m = 0.0
+        self._plan()
 
-    def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    def _plan(self) -> None:
+        """Footsteps for the current command over the rest of the episode, from the committed feet."""
+        ctrl = self.controller
+        w = ctrl.walking
+        if w.state is WalkingState.STANDING:
+            feet, first = w.feet_from_terms(ctrl.terms), None
+        elif w.swing is not None:
+            feet, first = {**w.stance_feet, w.swing.side: w.swing.step}, other_side(w.swing.side)
+        else:
+            nxt = w.plan.peek()
+            feet = dict(w.stance_feet)
+            first = nxt.side if nxt is not None else other_side(w.touchdowns[-1][0]) if w.touchdowns else None
+        stance_yaw = feet[other_side(first)].yaw_rad if first is not None else feet["l"].yaw_rad
+        steps = int(math.ceil(max(self.episode_s - self.sim.time, 0.0) / _SHORTEST_STEP_S)) + 2
+        c = self.command
+        ctrl.walk(footsteps_from_velocity(c.forward_mps, c.lateral_mps, c.yaw_rate_radps, steps, feet["l"].position,
+                                          feet["r"].position, start_yaw_rad=stance_yaw, first_side=first,
+                                          limits=FootstepLimits(), square_up=False))
 
-    # ---- pieces ---------------------------------------------------------------------------------------
-    def _knobs(self, a: np.ndarray) -> WalkingKnobs:
+    def _apply_action(self, a: np.ndarray) -> None:
         n, r = self._nominal, self.residual_scales
         g = n.icp_gains
         gains = replace(g, kp_parallel=g.kp_parallel * (1 + r.kp_fraction * a[0]),
@@ -204,26 +205,57 @@ class AtlasWalkEnv(gym.Env, EzPickle):
             left = max(swing.planned_end_time - self.sim.time, 0.0)
             remaining = left * (1 + r.swing_remaining_fraction * a[5])
             self._retimed_swing = swing
-        return WalkingKnobs(icp_gains=gains, swing_duration_s=n.swing_duration_s + r.swing_duration_s * a[3],
-                            transfer_duration_s=n.transfer_duration_s + r.transfer_duration_s * a[4],
-                            swing_remaining_s=remaining)
+        self.controller.set_knobs(WalkingKnobs(
+            icp_gains=gains, swing_duration_s=n.swing_duration_s + r.swing_duration_s * float(a[3]),
+            transfer_duration_s=n.transfer_duration_s + r.transfer_duration_s * float(a[4]),
+            swing_remaining_s=remaining))
 
+    def _reward_terms(self, used, velocity_heading, yaw_rate, displacement_xy, icp_error) -> dict[str, float]:
+        c, s = self.command, self.reward_scales
+        # Progress along the commanded direction (world, at the true heading) against the commanded distance.
+        yaw = _true_yaw(self)
+        commanded_world = _rot2(yaw) @ np.array([c.forward_mps, c.lateral_mps])
+        speed = float(np.linalg.norm(commanded_world))
+        if speed > 0:
+            self._distance_m += float(displacement_xy @ commanded_world) / speed
+            self._commanded_distance_m += speed * self.dt
+        terms = {
+            "alive": s.alive,
+            "velocity_tracking": s.velocity_tracking * float(np.linalg.norm(velocity_heading - [c.forward_mps,
+                                                                                               c.lateral_mps])),
+            "yaw_rate_tracking": s.yaw_rate_tracking * abs(yaw_rate - c.yaw_rate_radps),
+            "icp_tracking": s.icp_tracking * icp_error,
+            "action_rate": s.action_rate * float(np.sum((used - self._last_action) ** 2)),
+            "fall": s.fall if self._fell else 0.0,
+        }
+        return terms
+
+    def _after_step(self) -> None:
+        if self._next_resample_s is not None and self.sim.time >= self._next_resample_s - 1e-9 and not self._fell:
+            self.command = self._ranges.sample(self._task_rng)
+            self._next_resample_s += self.command_resample_s
+            self._plan()
+
+    def _success(self) -> bool:
+        if self._fell:
+            return False
+        return self._commanded_distance_m < 0.05 or self._distance_m >= 0.8 * self._commanded_distance_m
+
+    def _task_info(self) -> dict:
+        return {"distance_m": self._distance_m, "commanded_distance_m": self._commanded_distance_m,
+                "command": self.command.to_dict()}
+
+    # ---- observation ----------------------------------------------------------------------------------
     def _heading(self) -> np.ndarray:
         w = self.controller.walking
         rot = w.heading_rotation() if w.walking else self.controller.balance.pelvis_rotation_ref
         return rot[:2, :2]
 
-    def _forward_speed(self, com_velocity: np.ndarray) -> float:
-        return float(self._heading()[:, 0] @ com_velocity[:2])
-
-    def _observation(self) -> np.ndarray:
+    def _observation_parts(self) -> dict[str, np.ndarray]:
         ctrl, w = self.controller, self.controller.walking
         terms, d = ctrl.terms, ctrl.diagnostics
-        heading = self._heading()
-        to_heading = heading.T
+        to_heading = self._heading().T
         pelvis = terms.frames["pelvis"]
-        roll = math.atan2(pelvis.rotation[2, 1], pelvis.rotation[2, 2])
-        pitch = -math.asin(max(-1.0, min(1.0, pelvis.rotation[2, 0])))
         state = np.zeros(3)
         state[[WalkingState.STANDING, WalkingState.TRANSFER, WalkingState.SWING].index(w.state)] = 1.0
         if w.state is WalkingState.SWING:
@@ -242,16 +274,58 @@ class AtlasWalkEnv(gym.Env, EzPickle):
         if nxt is not None:
             next_rel = np.asarray(nxt.position) - pelvis.position
             next_rel[:2] = to_heading @ next_rel[:2]
-        obs = np.concatenate([
-            to_heading @ (d.icp - d.icp_des), np.r_[to_heading @ terms.com_velocity[:2], terms.com_velocity[2]],
-            [roll, pitch], ctrl.state.v[3:6], state, [phase], swing_offset, next_rel, [self.speed_mps],
-            self._last_action])
-        return obs.astype(np.float32)
+        c = self.command
+        return {
+            "icp_error_m": to_heading @ (d.icp - d.icp_des),
+            "com_velocity_mps": np.r_[to_heading @ terms.com_velocity[:2], terms.com_velocity[2]],
+            "pelvis_roll_pitch_rad": self._roll_pitch(pelvis.rotation),
+            "pelvis_angular_velocity_radps": ctrl.state.v[3:6], "walking_state": state, "phase": phase,
+            "swing_foot_offset_m": swing_offset, "next_footstep_m": next_rel,
+            "command": [c.forward_mps, c.lateral_mps, c.yaw_rate_radps], "last_action": self._last_action,
+        }
 
-    def _info(self, terms: dict) -> dict:
-        truth = self.sim.truth()
-        return {"reward_terms": terms, "fell": self._fell, "speed_command_mps": self.speed_mps,
-                "steps_taken": self.controller.walking.steps_taken,
-                "true_pelvis_xy": truth.q[:2].copy(), "true_yaw_rad": yaw_of_quat_xyzw(truth.q[3:7]),
-                "estimated_pelvis_xy": self.controller.state.q[:2].copy(),
-                "effects": self.effects.enabled}
+    def _observation(self) -> np.ndarray:
+        return scaled(WALK_LAYOUT, self._observation_parts())
+
+
+AtlasWalkEnv.__doc__ = AtlasWalkEnv.__doc__.replace("{observation_table}", layout_table(WALK_LAYOUT))
+
+
+def _true_yaw(env: AtlasResidualEnv) -> float:
+    from .standing import yaw_of_quat_xyzw
+
+    return yaw_of_quat_xyzw(env.sim.truth().q[3:7])
+
+
+class AtlasWalkV0Env(AtlasWalkEnv):
+    """``AtlasWalk-v0``'s spaces over v1 (so that policies trained on v0 load): the v0 keyword arguments
+    (``speed_mps``, ``randomize``, ``effects``), v0's unbounded 27-number observation in raw units (v1's
+    entries without the lateral and yaw-rate commands) and a float64 action space. Everything else
+    (dynamics, reward, info, truncation) is v1's; new work should use ``AtlasWalk-v1``."""
+
+    def __init__(self, speed_mps=(0.2, 0.5), randomize: bool = True, effects: str = "none", residual: bool = True,
+                 episode_s: float = 10.0, policy_rate_hz: float = 25.0, qp_rate_hz: float = 250.0,
+                 reward=WalkRewardScales(), residual_scales=ResidualScales(), render_mode: str | None = None):
+        low, high = (speed_mps, speed_mps) if np.isscalar(speed_mps) else tuple(speed_mps)
+        if randomize:
+            randomization = "nominal"
+        else:
+            names = parse_effects(effects).enabled
+            randomization = {"level": "none", "effects": names}
+            if "pushes" in names:
+                p = PushEffect()
+                randomization.update(push_interval_s=p.interval_s, push_velocity_change_m_s=p.velocity_change_m_s)
+        super().__init__(command={"forward_mps": (low, high)}, randomization=randomization, residual=residual,
+                         episode_s=episode_s, policy_rate_hz=policy_rate_hz, qp_rate_hz=qp_rate_hz,
+                         reward_scales=reward, residual_scales=residual_scales, render_mode=render_mode)
+        EzPickle.__init__(self, speed_mps, randomize, effects, residual, episode_s, policy_rate_hz, qp_rate_hz,
+                          reward, residual_scales, render_mode)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBSERVATION_SIZE - 2,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), dtype=np.float64)
+        self.observation_structure = None
+
+    def _observation(self) -> np.ndarray:
+        parts = self._observation_parts()
+        parts["command"] = parts["command"][:1]
+        return np.concatenate([np.ravel(parts[e.name]) for e in WALK_LAYOUT]).astype(np.float32)
+

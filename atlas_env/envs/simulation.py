@@ -14,6 +14,7 @@ import numpy as np
 
 from ..controller.interfaces import SensorReadings
 from ..robot import NUM_JOINTS, load_mujoco, mj_qvel_to_pin_v, mj_qpos_to_pin_q, pin_q_to_mj_qpos
+from .terrain import TILE_PREFIX, Terrain
 from .effects import ActuatorModel, EffectsConfig, ModelSnapshot, PushSchedule, SensorEffects, apply_model_effects
 
 
@@ -41,12 +42,15 @@ class Truth:
 class AtlasSimulation:
     """Atlas in MuJoCo with the real-robot effects of ``effects`` (none by default)."""
 
-    def __init__(self, physics_dt_s: float = 0.001, effects: EffectsConfig = EffectsConfig()):
+    def __init__(self, physics_dt_s: float = 0.001, effects: EffectsConfig = EffectsConfig(),
+                 terrain: "Terrain | None" = None):
         if not (np.isfinite(physics_dt_s) and 0.0 < physics_dt_s <= 0.002):
             raise ValueError(f"physics_dt_s must be in (0, 0.002], got {physics_dt_s}")
         if not isinstance(effects, EffectsConfig):
             raise TypeError("effects must be an EffectsConfig (see atlas_env.envs.effects.parse_effects)")
-        self.model = load_mujoco()
+        # ``terrain`` (atlas_env.envs.terrain.Terrain): raised tiles the controller does not know of.
+        self.model = load_mujoco() if terrain is None else terrain.scene_model()
+        self.terrain = terrain
         self.model.opt.timestep = physics_dt_s
         self._dt = float(physics_dt_s)  # fixed for the simulation's life (read at 1 kHz)
         self.effects = effects
@@ -79,6 +83,7 @@ class AtlasSimulation:
         self._root_id = int(m.body("pelvis").rootid[0])
         self._sole_geoms = np.array([m.geom("l_sole").id, m.geom("r_sole").id])
         self._floor = m.geom("floor").id
+        self._ground = np.array([self._floor] + [i for i in range(m.ngeom) if m.geom(i).name.startswith(TILE_PREFIX)])
         self.pushes: list[Push] = []
         self._body_ids: dict[str, int] = {}  # push bodies, by name
         self._pushing = False  # some force is in xfrc_applied
@@ -190,13 +195,14 @@ class AtlasSimulation:
         for i in range(self.data.ncon):
             con = self.data.contact[i]
             for k, geom in enumerate(self._sole_geoms):
-                if (con.geom1 == geom and con.geom2 == self._floor) or (con.geom2 == geom and con.geom1 == self._floor):
+                if (con.geom1 == geom and con.geom2 in self._ground) or (con.geom2 == geom and con.geom1 in self._ground):
                     mujoco.mj_contactForce(self.model, self.data, i, wrench)
                     forces[k] += wrench[0]
         return forces
 
     def robot_touches_floor_with_other_than_feet(self) -> bool:
-        """A fall: some geom other than the soles touches the floor."""
+        """A fall: some geom other than the soles touches the floor (or a terrain tile)."""
         pairs = self.data.contact.geom  # (ncon, 2)
-        with_floor = pairs[(pairs == self._floor).any(axis=1)]
-        return bool(np.isin(with_floor[with_floor != self._floor], self._sole_geoms, invert=True).any())
+        on_ground = np.isin(pairs, self._ground)
+        robot_side = pairs[on_ground.any(axis=1)][~on_ground[on_ground.any(axis=1)]]
+        return bool(np.isin(robot_side, self._sole_geoms, invert=True).any())

@@ -17,6 +17,7 @@ from ..controller.controller import AtlasController, ControllerConfig
 from ..robot import RobotModel, load_robot_model
 from .effects import EffectsConfig, matching_sensor_processing, parse_effects
 from .simulation import AtlasSimulation, Push, Truth
+from .terrain import Terrain
 
 # The seed's three whole-body tasks, as goals for a robot standing at the origin in the nominal posture.
 # Hand orientations are those of an IK solution (position goal, joints 0.05 rad inside their ranges), so each
@@ -198,13 +199,15 @@ def wrapped(angle: np.ndarray) -> np.ndarray:
 
 
 def make_run(effects: "EffectsConfig | str | None", seed: int, qp_rate_hz: float, robot: RobotModel | None,
-             config: ControllerConfig | None = None, episode_length_s: float | None = None):
-    """A simulation with ``effects`` and a controller configured for that robot, both reset."""
+             config: ControllerConfig | None = None, episode_length_s: float | None = None,
+             terrain: "Terrain | None" = None):
+    """A simulation with ``effects`` (and ``terrain``, unknown to the controller) and a controller
+    configured for that robot, both reset."""
     if isinstance(effects, str):
         effects = parse_effects(effects)
     effects = effects or EffectsConfig()
     robot = robot or load_robot_model()
-    sim = AtlasSimulation(effects=effects)
+    sim = AtlasSimulation(effects=effects, terrain=terrain)
     base = config or ControllerConfig()
     processing = matching_sensor_processing(effects)
     estimator = base.estimator
