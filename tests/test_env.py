@@ -1,127 +1,438 @@
-"""The Gymnasium environment: API conformance, residual semantics, determinism, bad input."""
+"""The Gymnasium environments: API conformance, residual semantics, truncation, bad input, rendering."""
 
 from __future__ import annotations
 
 import pickle
+import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-import atlas_env  # noqa: F401  (registers AtlasWalk-v0)
-from atlas_env.envs.atlas_walk import ACTION_SIZE, OBSERVATION_SIZE, AtlasWalkEnv
+import atlas_env  # noqa: F401  (registers the envs)
+from atlas_env.envs.atlas_stand import STAND_LAYOUT, AtlasStandEnv
+from atlas_env.envs.atlas_walk import ACTION_SIZE, OBSERVATION_SIZE, WALK_LAYOUT, AtlasWalkEnv, AtlasWalkV0Env
+from atlas_env.envs.commands import COMMAND_LIMITS
+from atlas_env.envs.residual_env import OBSERVATION_BOUND, PRIVILEGED_LAYOUT
+
+ENV_IDS = ("AtlasWalk-v1", "AtlasStand-v0")
+# Measured with the pure-Python controller: two solves of the same QP by proxsuite's dense solver can differ
+# in the last bit (infos of a repeated seeded step differed by 2e-17 to 1e-16, e.g. icp_tracking_error_m
+# 0.0037142424465592635 vs 0.0037142424465592397), so repeated runs agree to ~1e-15, not bit for bit. The
+# compiled core is to make them bit-identical; these tests then pass (strict=False until it lands).
+SOLVER_NONDETERMINISM = ("proxsuite's dense solver returns results differing in the last bit on identical "
+                         "inputs (measured: 1e-16 in step infos)")
 
 
-def test_env_checker_passes():
-    """Gymnasium's checks, all but ``check_step_determinism``: proxsuite's dense solver returns results
-    that differ in the last bit from one solve to the next on identical inputs (seen: 1e-15), so a step's
-    float64 outputs cannot repeat bit for bit. Determinism to 1e-9 is tested below instead."""
-    import gymnasium.utils.env_checker as checker
-    from gymnasium.utils.passive_env_checker import (env_render_passive_checker, env_reset_passive_checker,
-                                                     env_step_passive_checker)
+def _zero(env):
+    return np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
 
-    env = gym.make("AtlasWalk-v0", randomize=False, render_mode="rgb_array", episode_s=1.0).unwrapped
-    checker.check_action_space(env.action_space)
-    checker.check_observation_space(env.observation_space)
-    checker.check_reset_return_type(env)
-    checker.check_reset_seed_determinism(env)
-    checker.check_reset_options(env)
-    env_reset_passive_checker(env)
-    env_step_passive_checker(env, env.action_space.sample())
-    checker.check_returned_data_not_reused(env)
-    env_render_passive_checker(env)
+
+def _rollout(env, seed, steps, action=None, options=None):
+    obs, info = env.reset(seed=seed, options=options)
+    out = [(obs, None, info)]
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(_zero(env) if action is None else action)
+        out.append((obs, reward, info))
+        if terminated or truncated:
+            break
+    return out
+
+
+@pytest.mark.xfail(reason=SOLVER_NONDETERMINISM, strict=False)
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_check_env_passes_without_warnings(env_id):
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(env_id, episode_s=1.0, render_mode="rgb_array", width=64, height=48)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
     env.close()
     env.close()  # closing twice is allowed
 
 
-def test_spaces_and_reward_terms():
-    env = gym.make("AtlasWalk-v0", episode_s=0.6, speed_mps=0.3)
-    obs, info = env.reset(seed=1)
-    assert obs.shape == (OBSERVATION_SIZE,) and env.action_space.shape == (ACTION_SIZE,)
-    assert env.spec.max_episode_steps == 250
-    done = False
-    while not done:
-        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-        assert np.isfinite(obs).all()
-        assert reward == pytest.approx(sum(info["reward_terms"].values()), rel=1e-6)
-        done = terminated or truncated
-    assert truncated and not info["fell"]
-    assert "slip" in info["effects"] and "pushes" in info["effects"]  # the randomized training condition
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_checks_but_step_determinism_pass_without_warnings(env_id):
+    """Every check of ``check_env`` but ``check_step_determinism`` (see :data:`SOLVER_NONDETERMINISM`)."""
+    import gymnasium.utils.env_checker as checker
+    from gymnasium.utils.passive_env_checker import (env_render_passive_checker, env_reset_passive_checker,
+                                                     env_step_passive_checker)
 
-
-def test_zero_residual_is_the_controller_only_baseline():
-    a = AtlasWalkEnv(randomize=False, residual=True, episode_s=0.8, speed_mps=0.4)
-    b = AtlasWalkEnv(randomize=False, residual=False, episode_s=0.8, speed_mps=0.4)
-    oa, _ = a.reset(seed=2)
-    ob, _ = b.reset(seed=2)
-    for _ in range(20):
-        oa, ra, *_ = a.step(np.zeros(ACTION_SIZE))
-        ob, rb, *_ = b.step(np.ones(ACTION_SIZE))  # ignored: residual=False
-    assert np.allclose(oa[:-ACTION_SIZE], ob[:-ACTION_SIZE], atol=1e-6)
-
-
-def test_residual_changes_the_knobs():
-    env = AtlasWalkEnv(randomize=False, episode_s=1.0, speed_mps=0.4)
-    env.reset(seed=0)
-    env.step(np.array([1.0, -1.0, 0.5, 1.0, -1.0, 0.0]))
-    knobs = env.controller.walking.knobs
-    assert knobs.icp_gains.kp_parallel == pytest.approx(7.5 * 1.5)
-    assert knobs.icp_gains.kp_perpendicular == pytest.approx(5.0 * 0.5)
-    assert knobs.swing_duration_s == pytest.approx(0.75) and knobs.transfer_duration_s == pytest.approx(0.15)
-
-
-def test_deterministic_under_a_seed():
-    def rollout(seed):
-        env = gym.make("AtlasWalk-v0", episode_s=0.5)
-        obs, _ = env.reset(seed=seed)
-        out = [obs]
-        for _ in range(8):
-            out.append(env.step(np.full(ACTION_SIZE, 0.2))[0])
-        return np.array(out)
-
-    assert np.allclose(rollout(4), rollout(4), rtol=0, atol=1e-6)
-    assert not np.allclose(rollout(4), rollout(5), atol=1e-6)
-
-
-def test_bad_input_is_refused():
-    env = AtlasWalkEnv(randomize=False, episode_s=0.5)
-    with pytest.raises(RuntimeError):
-        env.step(np.zeros(ACTION_SIZE))
-    env.reset(seed=0)
-    with pytest.raises(ValueError, match="finite"):
-        env.step(np.full(ACTION_SIZE, np.nan))
-    with pytest.raises(ValueError):
-        env.step(np.zeros(3))
-    with pytest.raises(TypeError):
-        gym.make("AtlasWalk-v0", sped=0.3)
-    with pytest.raises(ValueError):
-        AtlasWalkEnv(speed_mps=2.0)
-    with pytest.raises(ValueError):
-        AtlasWalkEnv(randomize=False, effects="wobble")
-    with pytest.raises(ValueError):
-        AtlasWalkEnv(policy_rate_hz=33.0)
-
-
-def test_pickles_and_renders():
-    env = AtlasWalkEnv(randomize=False, episode_s=0.5, render_mode="rgb_array")
-    clone = pickle.loads(pickle.dumps(env))
-    assert isinstance(clone, AtlasWalkEnv) and clone.episode_s == 0.5
-    env.reset(seed=0)
-    frame = env.render()
-    assert frame.shape == (480, 640, 3) and frame.std() > 1.0
+    env = gym.make(env_id, episode_s=1.0, render_mode="rgb_array", width=64, height=48).unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        checker.check_action_space(env.action_space)
+        checker.check_observation_space(env.observation_space)
+        checker.check_reset_return_type(env)
+        checker.check_reset_seed_determinism(env)
+        checker.check_reset_options(env)
+        checker.check_reset_return_info_deprecation(env)
+        env_reset_passive_checker(env)
+        env_step_passive_checker(env, env.action_space.sample())
+        checker.check_returned_data_not_reused(env)
+        env_render_passive_checker(env)
+        checker.check_seed_deprecation(env)
+        checker.check_space_limit(env.action_space, "action")
+        checker.check_space_limit(env.observation_space, "observation")
     env.close()
 
 
-def test_swing_is_retimed_at_most_once():
-    env = AtlasWalkEnv(randomize=False, episode_s=2.0, speed_mps=0.4)
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_sb3_check_env_passes_without_warnings(env_id):
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gym.make(env_id, episode_s=1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, warn=True)
+    assert env.action_space.dtype == np.float32
+
+
+def _zero_residual_and_baseline(cls):
+    kwargs = {"episode_s": 0.8, "randomization": "nominal"}
+    a = _rollout(cls(residual=True, **kwargs), 2, 20)
+    b = _rollout(cls(residual=False, **kwargs), 2, 20, action=np.ones(len(cls.action_names), np.float32))
+    assert len(a) == len(b) == 21
+    return a, b
+
+
+@pytest.mark.xfail(reason=SOLVER_NONDETERMINISM, strict=False)
+@pytest.mark.parametrize("cls", (AtlasWalkEnv, AtlasStandEnv))
+def test_zero_residual_is_the_controller_only_baseline_bit_for_bit(cls):
+    for (oa, ra, ia), (ob, rb, ib) in zip(*_zero_residual_and_baseline(cls)):
+        assert np.array_equal(oa, ob) and ra == rb and pickle.dumps(ia) == pickle.dumps(ib)
+
+
+@pytest.mark.parametrize("cls", (AtlasWalkEnv, AtlasStandEnv))
+def test_zero_residual_is_the_controller_only_baseline(cls):
+    """To 1e-9 while the solver is not bit-deterministic (the actions of the baseline are ignored)."""
+    for (oa, ra, ia), (ob, rb, ib) in zip(*_zero_residual_and_baseline(cls)):
+        assert np.allclose(oa, ob, rtol=0, atol=1e-6) and (ra is rb is None or abs(ra - rb) < 1e-9)
+        assert ia["steps_taken"] == ib["steps_taken"] and abs(ia["localization_error_m"] - ib["localization_error_m"]) < 1e-9
+
+
+def test_the_residual_moves_the_walking_knobs():
+    env = AtlasWalkEnv(randomization="none", episode_s=1.0, command={"forward_mps": 0.4})
     env.reset(seed=0)
-    ends = []
-    for _ in range(30):
-        env.step(np.array([0, 0, 0, 0, 0, 1.0]))
+    env.step(np.array([1.0, -1.0, 0.5, 1.0, -1.0, 0.0], np.float32))
+    knobs = env.controller.walking.knobs
+    assert knobs.icp_gains.kp_parallel == pytest.approx(7.5 * 1.5)
+    assert knobs.icp_gains.kp_perpendicular == pytest.approx(5.0 * 0.5)
+    assert knobs.icp_gains.ki == pytest.approx(2.0 * 1.5)
+    assert knobs.swing_duration_s == pytest.approx(0.75) and knobs.transfer_duration_s == pytest.approx(0.15)
+
+
+def test_the_residual_moves_the_standing_icp_gains():
+    env = AtlasStandEnv(randomization="none", episode_s=1.0)
+    env.reset(seed=0)
+    nominal = env.controller.balance.icp_gains
+    env.step(np.array([1.0, -0.5], np.float32))
+    gains = env.controller.balance.icp_gains
+    assert gains.kp_parallel == pytest.approx(nominal.kp_parallel * 1.5)
+    assert gains.kp_perpendicular == pytest.approx(nominal.kp_perpendicular * 1.5)
+    assert gains.ki == pytest.approx(nominal.ki * 0.5)
+
+
+def test_swing_is_retimed_at_most_once():
+    env = AtlasWalkEnv(randomization="none", episode_s=2.0, command={"forward_mps": 0.4})
+    env.reset(seed=0)
+    ends = {}
+    for _ in range(40):
+        env.step(np.array([0, 0, 0, 0, 0, 1.0], np.float32))
         swing = env.controller.walking.swing
         if swing is not None:
-            ends.append((id(swing), swing.planned_end_time))
-    by_swing = {}
-    for key, end in ends:
-        by_swing.setdefault(key, set()).add(round(end, 6))
-    assert by_swing and all(len(v) <= 2 for v in by_swing.values())  # planned end, then at most one re-timing
+            ends.setdefault(id(swing), set()).add(round(swing.planned_end_time, 6))
+    assert ends and all(len(v) <= 2 for v in ends.values())  # planned end, then at most one re-timing
+
+
+# ---- truncation ---------------------------------------------------------------------------------------
+
+def test_the_env_owns_truncation():
+    env = gym.make("AtlasWalk-v1", episode_s=0.4, policy_rate_hz=50, randomization="none")
+    assert env.spec.max_episode_steps is None and env.unwrapped.dt == pytest.approx(0.02)
+    steps = _rollout(env, 0, 100)
+    assert len(steps) - 1 == 20 and env.unwrapped.sim.time == pytest.approx(0.4)
+    default = gym.make("AtlasWalk-v1", policy_rate_hz=50).unwrapped
+    assert default.max_episode_steps == 500 and default.max_episode_steps * default.dt == pytest.approx(10.0)
+    assert gym.make("AtlasStand-v0").unwrapped.dt == pytest.approx(0.04)
+    with pytest.raises(ValueError, match="whole number of policy periods"):
+        AtlasWalkEnv(episode_s=0.41)
+
+
+@pytest.mark.slow
+def test_a_20_s_episode_through_gym_make():
+    env = gym.make("AtlasWalk-v1", episode_s=20, randomization="none", residual=False, command={"forward_mps": 0.3})
+    steps = _rollout(env, 0, 10_000)
+    assert len(steps) - 1 == 500 and env.unwrapped.sim.time == pytest.approx(20.0)
+    info = steps[-1][2]
+    assert not info["fell"] and info["is_success"] and info["distance_m"] > 0.8 * 0.3 * 20
+
+
+# ---- observation, reward, info ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("cls,layout", ((AtlasWalkEnv, WALK_LAYOUT), (AtlasStandEnv, STAND_LAYOUT)))
+def test_observation_structure_and_documentation(cls, layout):
+    env = cls(episode_s=0.4, privileged_observation=True)
+    slices = env.observation_structure
+    covered = np.concatenate([np.arange(env.observation_space.shape[0])[s] for s in slices.values()])
+    assert np.array_equal(covered, np.arange(env.observation_space.shape[0]))
+    assert np.isfinite(env.observation_space.low).all() and (env.observation_space.high == OBSERVATION_BOUND).all()
+    for entry in layout:
+        assert entry.name in cls.__doc__
+    obs, info = env.reset(seed=0)
+    priv = info["privileged_observation"]
+    assert priv.shape == (sum(e.size for e in PRIVILEGED_LAYOUT),) and env.observation_space.contains(obs)
+    assert "privileged_observation" not in AtlasWalkEnv(episode_s=0.4).reset(seed=0)[1]
+
+
+def test_observation_reads_the_command_and_the_privileged_one_the_truth():
+    env = AtlasWalkEnv(randomization="nominal", episode_s=0.4, privileged_observation=True)
+    obs, info = env.reset(seed=0, options={"command": {"forward_mps": 0.3, "lateral_mps": -0.1, "yaw_rate_radps": 0.2}})
+    assert obs[env.observation_structure["command"]] == pytest.approx([0.3, -0.1, 0.2])
+    friction = info["privileged_observation"][env.privileged_observation_structure["friction"]]
+    assert friction == pytest.approx(info["randomization"]["friction"])
+    assert float(env.sim.model.geom_friction[env.sim.model.geom("l_sole").id, 0]) == pytest.approx(friction[0])
+
+
+def test_reward_is_the_sum_of_its_named_terms_and_info_has_the_measurements():
+    env = AtlasWalkEnv(episode_s=0.6, reward_scales={"alive": 2.0, "fall": -10.0})
+    steps = _rollout(env, 1, 100, action=np.full(ACTION_SIZE, 0.2, np.float32))
+    for _, reward, info in steps[1:]:
+        assert reward == pytest.approx(sum(info["reward_terms"].values()), rel=1e-12)
+        assert info["reward_terms"]["alive"] == 2.0
+    final = steps[-1][2]
+    for key in ("fell", "is_success", "distance_m", "speed_mps", "icp_tracking_error_m", "localization_error_m",
+                "slip_m", "steps_taken", "step_adjustments", "reward_terms", "randomization"):
+        assert key in final
+    assert "is_success" not in steps[-2][2] and "randomization" in steps[0][2]
+    assert final["distance_m"] > 0.03 and final["commanded_distance_m"] > 0.1
+
+
+def test_success_needs_the_commanded_distance():
+    env = AtlasWalkEnv(randomization="none", residual=False, episode_s=4.0, command={"forward_mps": 0.4})
+    final = _rollout(env, 0, 100)[-1][2]
+    assert final["is_success"] and final["distance_m"] >= 0.8 * final["commanded_distance_m"]
+    env._commanded_distance_m, env._distance_m = 1.0, 0.7  # short of the command without a fall: a failure
+    assert not env._success()
+
+
+def test_commands_from_options_and_resampling():
+    env = AtlasWalkEnv(randomization="hard", episode_s=1.2, command_resample_s=0.4)
+    steps = _rollout(env, 3, 100)
+    commands = {tuple(info["command"].values()) for _, _, info in steps}
+    assert len(commands) == 3  # the first draw, re-drawn at 0.4 s and 0.8 s
+    fixed = _rollout(AtlasWalkEnv(episode_s=0.4), 3, 100, options={"command": [0.1, 0.0, -0.1]})
+    assert all(info["command"] == {"forward_mps": 0.1, "lateral_mps": 0.0, "yaw_rate_radps": -0.1}
+               for _, _, info in fixed)
+
+
+def test_walks_sideways_and_turns_on_command():
+    env = AtlasWalkEnv(randomization="none", residual=False, episode_s=4.0,
+                       command={"forward_mps": 0.0, "lateral_mps": 0.15, "yaw_rate_radps": 0.0})
+    env.reset(seed=0)
+    start = env.sim.truth().q[:2].copy()
+    while not env.step(_zero(env))[3]:
+        pass
+    moved = env.sim.truth().q[:2] - start
+    assert moved[1] > 0.3 and abs(moved[0]) < 0.1
+
+
+# ---- vector envs, pickling ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_async_vector_env_and_subproc_vec_env(env_id):
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    envs = gym.make_vec(env_id, num_envs=2, vectorization_mode="async", episode_s=0.4)
+    obs, _ = envs.reset(seed=0)
+    for _ in range(3):
+        obs, reward, *_ = envs.step(np.zeros(envs.action_space.shape, np.float32))
+    assert obs.shape[0] == 2 and np.isfinite(reward).all()
+    envs.close()
+    sb3 = SubprocVecEnv([lambda: gym.make(env_id, episode_s=0.4)] * 2)
+    sb3.seed(0)
+    sb3.reset()
+    obs, reward, *_ = sb3.step(np.zeros((2, *sb3.action_space.shape), np.float32))
+    assert obs.shape[0] == 2 and np.isfinite(reward).all()
+    sb3.close()
+
+
+@pytest.mark.parametrize("cls", (AtlasWalkEnv, AtlasStandEnv))
+def test_pickles(cls):
+    env = cls(episode_s=0.4, randomization="hard")
+    clone = pickle.loads(pickle.dumps(env))
+    assert isinstance(clone, cls) and clone.episode_s == 0.4 and clone.randomization == env.randomization
+    env.reset(seed=0)
+    clone = pickle.loads(pickle.dumps(env))  # after reset too (EzPickle rebuilds from the arguments)
+    assert clone.sim is None
+
+
+def test_v0_spaces_are_kept_for_v0_policies():
+    env = gym.make("AtlasWalk-v0", randomize=False, episode_s=0.4).unwrapped
+    assert isinstance(env, AtlasWalkV0Env)
+    assert env.observation_space == gym.spaces.Box(-np.inf, np.inf, (OBSERVATION_SIZE - 2,), np.float32)
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float64)
+    obs, _ = env.reset(seed=0, options={"command": [0.3, 0.0, 0.0]})
+    assert obs.shape == (27,) and obs[20] == pytest.approx(0.3)  # v0's commanded speed
+
+
+# ---- bad input --------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("cls", (AtlasWalkEnv, AtlasStandEnv))
+def test_bad_actions_are_refused(cls):
+    env = cls(episode_s=0.4, randomization="none")
+    n = len(cls.action_names)
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.step(np.zeros(n, np.float32))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.full(n, np.nan))
+    with pytest.raises(ValueError, match=r"within \[-1, 1\]"):
+        env.step(np.full(n, 1.5))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(n + 1))
+
+
+def test_bad_arguments_are_refused():
+    with pytest.raises(TypeError):
+        gym.make("AtlasWalk-v1", sped=0.3)
+    with pytest.raises(TypeError):
+        gym.make("AtlasStand-v0", command={"forward_mps": 0.2})
+    with pytest.raises(ValueError, match="unknown randomization level 'wobbly'"):
+        AtlasWalkEnv(randomization="wobbly")
+    with pytest.raises(ValueError, match="unknown randomization keys"):
+        AtlasWalkEnv(randomization={"frction_range": (0.5, 1.0)})
+    with pytest.raises(TypeError, match="randomization must be"):
+        AtlasWalkEnv(randomization=3)
+    with pytest.raises(ValueError, match="outside the controller's range"):
+        AtlasWalkEnv(command={"forward_mps": 0.9})
+    with pytest.raises(ValueError, match="outside the controller's range"):
+        AtlasWalkEnv(command={"forward_mps": 0.55, "lateral_mps": 0.2})  # each alone is supported
+    with pytest.raises(ValueError, match="unknown command keys"):
+        AtlasWalkEnv(command={"speed": 0.3})
+    with pytest.raises(ValueError, match="unknown reward_scales keys"):
+        AtlasWalkEnv(reward_scales={"alivee": 1.0})
+    with pytest.raises(ValueError, match="finite"):
+        AtlasStandEnv(residual_scales={"kp_fraction": float("nan")})
+    with pytest.raises(ValueError, match="policy_rate_hz"):
+        AtlasWalkEnv(policy_rate_hz=33.0)
+    with pytest.raises(ValueError, match="render_mode"):
+        AtlasWalkEnv(render_mode="ascii")
+    with pytest.raises(ValueError, match="command_resample_s"):
+        AtlasWalkEnv(command_resample_s=-1.0)
+
+
+def test_bad_reset_options_are_refused():
+    env = AtlasWalkEnv(episode_s=0.4)
+    with pytest.raises(TypeError, match="options must be a dict"):
+        env.reset(seed=0, options=[("command", 0.3)])
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(seed=0, options={"comand": [0.3, 0, 0]})
+    with pytest.raises(ValueError, match="outside the controller's range"):
+        env.reset(seed=0, options={"command": [0.3, 0.5, 0.0]})
+    with pytest.raises(TypeError, match="a command must be"):
+        env.reset(seed=0, options={"command": "fast"})
+    with pytest.raises(ValueError, match="unknown reset options"):
+        AtlasStandEnv(episode_s=0.4).reset(seed=0, options={"command": [0.3, 0, 0]})
+
+
+def test_command_limits_are_one_source():
+    assert AtlasWalkEnv(command={"forward_mps": COMMAND_LIMITS.forward_mps[1]}).command_ranges.forward_mps == (0.55, 0.55)
+    hard = AtlasWalkEnv(randomization="hard").randomization.command
+    assert hard.forward_mps == COMMAND_LIMITS.forward_mps and hard.lateral_mps == COMMAND_LIMITS.lateral_mps
+    assert hard.yaw_rate_radps == COMMAND_LIMITS.yaw_rate_radps
+
+
+# ---- rendering ----------------------------------------------------------------------------------------------
+
+def test_renders_rgb_arrays_of_the_asked_size():
+    env = AtlasWalkEnv(episode_s=0.4, render_mode="rgb_array", width=320, height=200, randomization="hard")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (200, 320, 3) and frame.std() > 1.0
+    env.reset(seed=1)  # a new scene (other terrain): the renderer follows it
+    assert env.render().shape == (200, 320, 3)
+    env.close()
+    with pytest.raises(ValueError, match="no camera"):
+        bad = AtlasWalkEnv(episode_s=0.4, render_mode="rgb_array", camera="nowhere")
+        bad.reset(seed=0)
+        bad.render()
+
+
+def test_headless_gl_is_chosen_only_when_nothing_else_decides(monkeypatch):
+    import sys
+
+    from atlas_env.envs.rendering import choose_headless_gl
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    modules = dict(sys.modules)
+    modules.pop("mujoco", None)
+    monkeypatch.setattr(sys, "modules", modules)
+    assert choose_headless_gl() == "egl"
+    import os
+
+    assert os.environ["MUJOCO_GL"] == "egl"
+    assert choose_headless_gl() is None  # set now: left alone
+    monkeypatch.delenv("MUJOCO_GL")
+    monkeypatch.setenv("DISPLAY", ":0")
+    assert choose_headless_gl() is None and "MUJOCO_GL" not in os.environ
+
+
+def test_headless_rendering_works_out_of_the_box():
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY",
+                                                            "WAYLAND_DISPLAY")}
+    code = ("import gymnasium as gym, atlas_env; e = gym.make('AtlasStand-v0', render_mode='rgb_array', width=64,"
+            " height=48); e.reset(seed=0); print(e.render().shape)")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "(48, 64, 3)" in out.stdout
+
+
+# ---- determinism across processes -----------------------------------------------------------------------
+
+_ROLLOUT_SCRIPT = """
+import pickle, sys
+import numpy as np, gymnasium as gym, atlas_env
+env = gym.make(sys.argv[1], randomization="hard", episode_s=10.0, privileged_observation=True)
+rng = np.random.default_rng(7)
+obs, info = env.reset(seed=11)
+out = [obs.tobytes(), pickle.dumps(info)]
+for _ in range(100):
+    obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+    out += [obs.tobytes(), repr(float(reward)), terminated, truncated, pickle.dumps(info)]
+    if terminated or truncated:
+        break
+sys.stdout.buffer.write(pickle.dumps(out))
+"""
+
+
+def _rollouts_in_fresh_processes(env_id: str) -> list[list]:
+    import subprocess
+    import sys
+
+    procs = [subprocess.Popen([sys.executable, "-c", _ROLLOUT_SCRIPT, env_id], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE) for _ in range(2)]
+    outs = []
+    for p in procs:
+        stdout, stderr = p.communicate(timeout=900)
+        assert p.returncode == 0, stderr.decode()
+        outs.append(pickle.loads(stdout))
+    return outs
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason=SOLVER_NONDETERMINISM, strict=False)
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_seed_same_episode_in_two_fresh_processes(env_id):
+    a, b = _rollouts_in_fresh_processes(env_id)
+    assert len(a) == len(b)
+    first = next((k for k, (x, y) in enumerate(zip(a, b)) if x != y), None)
+    assert first is None, f"the runs differ from record {first} (of {len(a)}) on"

@@ -231,7 +231,8 @@ class AtlasWalkEnv(AtlasResidualEnv):
         return terms
 
     def _after_step(self) -> None:
-        if self._next_resample_s is not None and self.sim.time >= self._next_resample_s - 1e-9 and not self._fell:
+        if (self._next_resample_s is not None and self.sim.time >= self._next_resample_s - 1e-9 and not self._fell
+                and self._step_count < self.max_episode_steps):
             self.command = self._ranges.sample(self._task_rng)
             self._next_resample_s += self.command_resample_s
             self._plan()
