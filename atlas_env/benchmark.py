@@ -153,33 +153,73 @@ def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.
 @dataclass(frozen=True)
 class EnvThroughputReport:
     env_steps: int
-    env_steps_per_s: float  # policy steps of AtlasWalk-v0 per wall second (randomized training effects)
-    realtime_factor: float  # simulated seconds per wall second
+    env_steps_per_s: float  # policy steps per wall second, summed over the workers
+    realtime_factor: float  # simulated seconds per wall second, summed over the workers
     policy_dt_s: float
+    env_id: str = "AtlasWalk-v1"
+    workers: int = 1  # 1: one env in this process; N: gymnasium's async vector env of N processes
 
     def line(self) -> str:
-        return (f"AtlasWalk-v0, training effects, zero residual: {self.env_steps_per_s:6.1f} env steps/s "
+        where = "1 process" if self.workers == 1 else f"{self.workers} async workers"
+        return (f"{self.env_id}, nominal randomization, zero residual, {where}: {self.env_steps_per_s:6.1f} env steps/s "
                 f"({self.realtime_factor:.2f}x real time, {self.policy_dt_s * 1e3:g} ms per env step)")
 
 
-def env_throughput_benchmark(env_steps: int = 250, seed: int = 0) -> EnvThroughputReport:
-    """What PPO pays per sample: one process, one env, episodes reset as they end."""
+def env_throughput_benchmark(env_steps: int = 250, seed: int = 0, env_id: str = "AtlasWalk-v1",
+                             workers: int = 1) -> EnvThroughputReport:
+    """What PPO pays per sample: episodes reset as they end; ``workers`` > 1 steps an async vector env
+    (``env_steps`` per worker)."""
     import time
 
-    from .envs.atlas_walk import AtlasWalkEnv
+    import gymnasium as gym
 
-    env = AtlasWalkEnv()
-    env.reset(seed=seed)
-    action = np.zeros(env.action_space.shape, dtype=np.float32)
-    t0 = time.perf_counter()
-    for _ in range(env_steps):
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    wall = time.perf_counter() - t0
+    from .envs.registration import register_envs
+
+    register_envs()
+    if workers == 1:
+        env = gym.make(env_id)
+        env.reset(seed=seed)
+        action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+        t0 = time.perf_counter()
+        for _ in range(env_steps):
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                env.reset()
+        wall = time.perf_counter() - t0
+    else:
+        env = gym.make_vec(env_id, num_envs=workers, vectorization_mode="async")
+        env.reset(seed=seed)
+        action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+        t0 = time.perf_counter()
+        for _ in range(env_steps):
+            env.step(action)  # (autoreset)
+        wall = time.perf_counter() - t0
+    policy_dt_s = float(env.get_attr("dt")[0] if workers > 1 else env.unwrapped.dt)
     env.close()
-    policy_dt_s = env.policy_ticks * 1e-3  # the env's physics runs at 1 kHz
-    return EnvThroughputReport(env_steps, env_steps / wall, env_steps * policy_dt_s / wall, policy_dt_s)
+    total = env_steps * workers
+    return EnvThroughputReport(env_steps, total / wall, total * policy_dt_s / wall, policy_dt_s, env_id, workers)
+
+
+def bare_mujoco_step_rate(seconds: float = 2.0) -> float:
+    """Physics steps per wall second of the scene alone (no controller, no sensors, zero torque, the
+    robot held by nothing): the ceiling a MuJoCo-only env would have, for comparison."""
+    import time
+
+    import mujoco
+
+    from .robot import load_mujoco
+
+    model = load_mujoco()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for _ in range(100):
+            mujoco.mj_step(model, data)
+        n += 100
+        if n % 2000 == 0:
+            mujoco.mj_resetData(model, data)  # keep it standing-ish: a collapsed robot has other contacts
+    return n / (time.perf_counter() - t0)
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -111,9 +111,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
             print(report.budget())
             payload[f"{rate:g}"] = {**vars(report), "ceiling_realtime_factor": report.ceiling_realtime_factor}
     elif args.which == "env":
-        report = b.env_throughput_benchmark()
-        print(report.line())
-        payload = vars(report)
+        payload = {"reports": []}
+        for env_id in ("AtlasWalk-v1", "AtlasStand-v0"):
+            for workers in (1, 2):
+                report = b.env_throughput_benchmark(env_id=env_id, workers=workers)
+                print(report.line())
+                payload["reports"].append(vars(report))
+        rate = b.bare_mujoco_step_rate()
+        print(f"bare MuJoCo stepping (the scene, no controller): {rate:8.0f} physics steps/s "
+              f"({rate / 1000.0:.1f}x real time at 1 kHz)")
+        payload["bare_mujoco_physics_steps_per_s"] = rate
     elif args.which == "push":
         directions = {"forward": (1, 0), "backward": (-1, 0), "left": (0, 1), "right": (0, -1)}
         for name, d in directions.items():

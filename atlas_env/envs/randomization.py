@@ -162,12 +162,15 @@ _WALK_HARD = {
     "push_velocity_change_m_s": (0.2, 0.6), "terrain_height_range_m": (0.01, 0.04),
     "command": {"forward_mps": (-0.25, 0.55), "lateral_mps": (-0.2, 0.2), "yaw_rate_radps": (-0.23, 0.23)},
 }
+_STILL = {"forward_mps": (0.0, 0.0), "lateral_mps": (0.0, 0.0), "yaw_rate_radps": (0.0, 0.0)}
 LEVELS: dict[str, dict[str, dict]] = {
     "walk": {"none": {}, "nominal": _WALK_NOMINAL, "hard": _WALK_HARD},
-    "stand": {
-        "none": {},
-        "nominal": {**_WALK_NOMINAL, "push_interval_s": (2.0, 4.0), "push_velocity_change_m_s": (0.1, 0.35)},
-        "hard": {**_WALK_HARD, "push_interval_s": (1.5, 3.0), "push_velocity_change_m_s": (0.2, 0.5)},
+    "stand": {  # no command, and no terrain (a robot that cannot step yet does not meet it)
+        "none": {"command": _STILL},
+        "nominal": {**_WALK_NOMINAL, "push_interval_s": (2.0, 4.0), "push_velocity_change_m_s": (0.1, 0.35),
+                    "command": _STILL},
+        "hard": {**_WALK_HARD, "push_interval_s": (1.5, 3.0), "push_velocity_change_m_s": (0.2, 0.5),
+                 "terrain_height_range_m": None, "command": _STILL},
     },
 }
 
