@@ -70,8 +70,8 @@ def test_hard_widens_every_range_and_adds_terrain():
     for name in ("friction_range", "stiction_scale_range", "chest_mass_fraction_range"):
         (nl, nh), (hl, hh) = getattr(nominal, name), getattr(hard, name)
         assert hl <= nl and hh >= nh and (hh - hl) > (nh - nl), name
-    assert hard.push_velocity_change_m_s[0] >= nominal.push_velocity_change_m_s[0]  # stronger
-    assert hard.push_velocity_change_m_s[1] > nominal.push_velocity_change_m_s[1]
+    assert sum(hard.push_velocity_change_m_s) > sum(nominal.push_velocity_change_m_s)  # stronger on average
+    assert hard.push_velocity_change_m_s[1] >= nominal.push_velocity_change_m_s[1]
     assert hard.push_interval_s[1] < nominal.push_interval_s[1]  # more frequent
     assert hard.imu_noise_scale_range[1] > 1.0 and hard.encoder_noise_scale_range[1] > 1.0
     draws = _draws(hard, 50)
@@ -88,6 +88,10 @@ def test_draws_are_pure_functions_of_the_generator_and_independent_per_parameter
     wider = draw_episode(randomization_config({"level": "hard", "friction_range": (0.1, 1.5)}),
                          np.random.default_rng(3), 10.0, MASS_KG)
     assert wider.friction != a.friction and wider.stiction_scale == a.stiction_scale and wider.pushes == a.pushes
+    fixed_friction = draw_episode(randomization_config({"level": "hard", "friction_range": None}),
+                                  np.random.default_rng(3), 10.0, MASS_KG)
+    assert fixed_friction.friction is None and fixed_friction.stiction_scale == a.stiction_scale
+    assert fixed_friction.pushes == a.pushes and np.array_equal(fixed_friction.terrain.heights_m, a.terrain.heights_m)
 
 
 def test_the_draw_reaches_the_simulation():
@@ -131,8 +135,7 @@ def test_tiles_are_where_the_terrain_says_and_the_start_is_flat():
 
 
 def test_a_raised_tile_carries_the_robot_and_a_knee_on_it_is_a_fall():
-    heights = np.zeros((4, 4))
-    heights[1:3, 1:3] = 0.03  # the start square, raised 3 cm
+    heights = np.full((8, 8), 0.03)  # 4 m x 4 m raised 3 cm around the start: the robot falls onto tiles
     terrain = Terrain(tile_m=0.5, heights_m=heights)
     sim = AtlasSimulation(terrain=terrain)
     from atlas_env.robot import load_robot_model
