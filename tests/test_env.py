@@ -250,7 +250,9 @@ def test_async_vector_env_and_subproc_vec_env(env_id):
         obs, reward, *_ = envs.step(np.zeros(envs.action_space.shape, np.float32))
     assert obs.shape[0] == 2 and np.isfinite(reward).all()
     envs.close()
-    sb3 = SubprocVecEnv([lambda: gym.make(env_id, episode_s=0.4)] * 2)
+    # SB3 starts its workers by forkserver: "atlas_env:" makes Gymnasium import (and so register) the
+    # package in each worker.
+    sb3 = SubprocVecEnv([lambda: gym.make(f"atlas_env:{env_id}", episode_s=0.4)] * 2)
     sb3.seed(0)
     sb3.reset()
     obs, reward, *_ = sb3.step(np.zeros((2, *sb3.action_space.shape), np.float32))
