@@ -63,6 +63,10 @@ def cmd_walk(args: argparse.Namespace) -> int:
 
     if args.footsteps and not Path(args.footsteps).is_file():
         raise FileNotFoundError(f"footstep file {args.footsteps!r} does not exist")
+    if not args.footsteps:
+        from .envs.commands import VelocityCommand
+
+        VelocityCommand(args.speed, args.lateral, args.yaw_rate)  # outside the supported range: an error, not a clamp
     pushes = tuple(parse_push(p, args.push_at) for p in (args.push or []))
     recorder = None
     if args.video:

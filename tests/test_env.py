@@ -279,6 +279,29 @@ def test_v0_spaces_are_kept_for_v0_policies():
     assert obs.shape == (27,) and obs[20] == pytest.approx(0.3)  # v0's commanded speed
 
 
+def test_the_v0_policy_still_loads_and_acts():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "policies" / "ppo_residual_80k"
+    venv = VecNormalize.load(str(folder / "vecnormalize.pkl"),
+                             DummyVecEnv([lambda: gym.make("AtlasWalk-v0", episode_s=0.4)]))
+    model = PPO.load(str(folder / "model.zip"), env=venv)
+    obs = venv.reset()
+    action, _ = model.predict(obs, deterministic=True)
+    obs, reward, *_ = venv.step(action)
+    assert action.shape == (1, ACTION_SIZE) and np.isfinite(reward).all()
+
+
+def test_the_walk_command_line_refuses_unsupported_commands(capsys):
+    from atlas_env.cli import main
+
+    assert main(["walk", "--speed", "0.55", "--lateral", "0.2", "--steps", "2", "--quiet"]) != 0
+    assert "outside the controller's range" in capsys.readouterr().err
+
+
 # ---- bad input --------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("cls", (AtlasWalkEnv, AtlasStandEnv))
