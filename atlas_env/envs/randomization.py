@@ -159,7 +159,7 @@ _WALK_HARD = {
     **_WALK_NOMINAL, "friction_range": (0.3, 1.0), "stiction_scale_range": (0.5, 3.0),
     "imu_noise_scale_range": (1.0, 3.0), "encoder_noise_scale_range": (1.0, 2.0),
     "chest_mass_fraction_range": (-0.05, 0.15), "push_interval_s": (3.0, 8.0),
-    "push_velocity_change_m_s": (0.15, 0.5), "terrain_height_range_m": (0.01, 0.04),
+    "push_velocity_change_m_s": (0.15, 0.5), "terrain_height_range_m": (0.01, 0.03),
     "command": {"forward_mps": (-0.25, 0.55), "lateral_mps": (-0.2, 0.2), "yaw_rate_radps": (-0.23, 0.23)},
 }
 _STILL = {"forward_mps": (0.0, 0.0), "lateral_mps": (0.0, 0.0), "yaw_rate_radps": (0.0, 0.0)}
