@@ -105,7 +105,7 @@ class AtlasWalkEnv(AtlasResidualEnv):
 
     ``info`` (every step): ``fell``, ``distance_m`` (true CoM progress along the commanded direction),
     ``commanded_distance_m``, ``speed_mps`` (true forward CoM speed this step), ``command``,
-    ``icp_tracking_error_m`` (the controller's, this step), ``localization_error_m`` (|estimated - true
+    ``icp_tracking_error_m`` (the controller's, this step; NaN at reset), ``localization_error_m`` (|estimated - true
     pelvis|), ``slip_m`` (horizontal travel of loaded feet so far), ``steps_taken``, ``step_adjustments``,
     ``reward_terms``; optionally ``privileged_observation`` (true state and the episode's physical
     parameters, for an asymmetric critic; ``env.privileged_observation_structure``). At reset and at the

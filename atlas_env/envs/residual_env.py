@@ -162,7 +162,8 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         draw_rng, sim_seed, self._task_rng = np.random.default_rng(episode_seed).spawn(3)
         self.draw: EpisodeDraw = draw_episode(self.randomization, draw_rng, self.episode_s, self.robot.total_mass,
                                               command if command is not None else self.command_ranges)
-        _, self.sim, self.controller = make_run(self.draw.effects(), int(sim_seed.integers(2**31 - 1)),
+        self._effects = self.draw.effects()
+        _, self.sim, self.controller = make_run(self._effects, int(sim_seed.integers(2**31 - 1)),
                                                 self.qp_rate_hz, self.robot, ControllerConfig(),
                                                 terrain=self.draw.terrain)
         self.sim.pushes = list(self.draw.pushes)
@@ -325,10 +326,9 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         terrain = self.draw.terrain
         soles = self._feet_xy()
         ground = [terrain.height_at(*xy) if terrain is not None else 0.0 for xy in soles]
-        friction = self.draw.friction if self.draw.friction is not None else (
-            self.draw.effects().slip.friction if "slip" in self.draw.effects_on else 1.0)
-        chest = self.draw.chest_mass_fraction if self.draw.chest_mass_fraction is not None else (
-            self.draw.effects().model_error.chest_mass_fraction if "model_error" in self.draw.effects_on else 0.0)
+        effects = self._effects
+        friction = effects.slip.friction if effects.slip is not None else 1.0  # the scene's
+        chest = effects.model_error.chest_mass_fraction if effects.model_error is not None else 0.0
         return scaled(PRIVILEGED_LAYOUT, {
             "true_com_velocity_mps": v_heading, "true_roll_pitch_rad": self._roll_pitch(rotation),
             "true_angular_velocity_radps": truth.v[3:6],
