@@ -43,13 +43,25 @@ def _rollout(env, seed, steps, action=None, options=None):
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_gymnasium_check_env_passes_without_warnings(env_id):
     from gymnasium.utils.env_checker import check_env
+    from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
     env = gym.make(env_id, episode_s=1.0, render_mode="rgb_array", width=64, height=48)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_env(env.unwrapped)
+        # The render check makes an env of every declared mode, "human" too, which needs a display;
+        # rgb_array rendering is checked here and below.
+        check_env(env.unwrapped, skip_render_check=True)
+        env_render_passive_checker(env.unwrapped)
     env.close()
     env.close()  # closing twice is allowed
+
+
+def test_human_rendering_without_a_display_is_a_clear_error(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = AtlasStandEnv(episode_s=0.4, render_mode="human")
+    with pytest.raises(RuntimeError, match="needs a display"):
+        env.reset(seed=0)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -385,26 +397,15 @@ def test_renders_rgb_arrays_of_the_asked_size():
         bad.render()
 
 
-def test_headless_gl_is_chosen_only_when_nothing_else_decides(monkeypatch):
-    import sys
-
+def test_headless_gl_is_chosen_only_when_nothing_else_decides():
     from atlas_env.envs.rendering import choose_headless_gl
 
-    monkeypatch.delenv("MUJOCO_GL", raising=False)
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(sys, "platform", "linux")
-    modules = dict(sys.modules)
-    modules.pop("mujoco", None)
-    monkeypatch.setattr(sys, "modules", modules)
-    assert choose_headless_gl() == "egl"
-    import os
-
-    assert os.environ["MUJOCO_GL"] == "egl"
-    assert choose_headless_gl() is None  # set now: left alone
-    monkeypatch.delenv("MUJOCO_GL")
-    monkeypatch.setenv("DISPLAY", ":0")
-    assert choose_headless_gl() is None and "MUJOCO_GL" not in os.environ
+    environ: dict[str, str] = {}
+    assert choose_headless_gl(environ, "linux", imported=()) == "egl" and environ["MUJOCO_GL"] == "egl"
+    assert choose_headless_gl(environ, "linux", imported=()) is None  # set now: left alone
+    for environ, platform, imported in (({"DISPLAY": ":0"}, "linux", ()), ({"WAYLAND_DISPLAY": "w"}, "linux", ()),
+                                        ({}, "darwin", ()), ({}, "linux", ("mujoco",))):
+        assert choose_headless_gl(environ, platform, imported) is None and "MUJOCO_GL" not in environ
 
 
 def test_headless_rendering_works_out_of_the_box():

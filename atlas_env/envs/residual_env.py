@@ -9,6 +9,8 @@ mapping onto the controller's knobs, its observation, its reward terms and its s
 from __future__ import annotations
 
 import math
+import os
+import sys
 from dataclasses import dataclass, fields
 
 import gymnasium as gym
@@ -245,6 +247,10 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         import mujoco
 
         if self.render_mode == "human":
+            if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+                # (GLFW would end the process rather than raise)
+                raise RuntimeError("render_mode='human' needs a display (MuJoCo's passive viewer); headless, use "
+                                   "render_mode='rgb_array'")
             if self._viewer is None or self._render_model is not self.sim.model or not self._viewer.is_running():
                 self._close_viewers()
                 import mujoco.viewer
