@@ -74,6 +74,10 @@ def cmd_walk(args: argparse.Namespace) -> int:
 
     if args.footsteps and not Path(args.footsteps).is_file():
         raise FileNotFoundError(f"footstep file {args.footsteps!r} does not exist")
+    if not args.footsteps:
+        from .envs.commands import VelocityCommand
+
+        VelocityCommand(args.speed, args.lateral, args.yaw_rate)  # outside the supported range: an error, not a clamp
     pushes = tuple(parse_push(p, args.push_at) for p in (args.push or []))
     recorder = None
     if args.video:
@@ -143,9 +147,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 else:
                     payload[f"python_realtime_factor_{_rate_name(rate)}"] = report.realtime_factor
     elif args.which == "env":
-        report = b.env_throughput_benchmark()
-        print(report.line())
-        payload = vars(report)
+        payload = {"reports": []}
+        for env_id in ("AtlasWalk-v1", "AtlasStand-v0"):
+            for workers in (1, 2):
+                report = b.env_throughput_benchmark(env_id=env_id, workers=workers)
+                print(report.line())
+                payload["reports"].append(vars(report))
+        rate = b.bare_mujoco_step_rate()
+        print(f"bare MuJoCo stepping (the scene, no controller): {rate:8.0f} physics steps/s "
+              f"({rate / 1000.0:.1f}x real time at 1 kHz)")
+        payload["bare_mujoco_physics_steps_per_s"] = rate
     elif args.which == "push":
         effects = args.effects or "none"
         condition = "perfect sensors, no effects" if effects == "none" else f"effects {effects}, seed 0"

@@ -20,6 +20,7 @@ from ..robot import RobotModel, load_robot_model
 from .effects import EffectsConfig, matching_estimator, matching_sensor_processing, parse_effects
 from .metrics import localization_error, rms
 from .simulation import AtlasSimulation, Push, Truth
+from .terrain import Terrain
 
 # The three whole-body tasks (chest rotation, scratch head, reach the torus), as goals for a robot standing
 # at the origin in the nominal posture.
@@ -224,8 +225,10 @@ def wrapped(angle: np.ndarray) -> np.ndarray:
 
 
 def make_run(effects: "EffectsConfig | str | None", seed: int, qp_rate_hz: float | None, robot: RobotModel | None,
-             config: ControllerConfigSource = None, episode_length_s: float | None = None):
-    """A simulation with ``effects`` and a controller configured for that robot, both reset.
+             config: ControllerConfigSource = None, episode_length_s: float | None = None,
+             terrain: "Terrain | None" = None):
+    """A simulation with ``effects`` (and ``terrain``, unknown to the controller) and a controller configured
+    for that robot, both reset.
 
     ``config`` is the base controller configuration (see :func:`controller_config`); the sensor processing and
     the estimator are then matched to the effects, the physics step to the simulation's, and the QP rate is
@@ -234,7 +237,7 @@ def make_run(effects: "EffectsConfig | str | None", seed: int, qp_rate_hz: float
         effects = parse_effects(effects)
     effects = effects or EffectsConfig()
     robot = robot or load_robot_model()
-    sim = AtlasSimulation(effects=effects)
+    sim = AtlasSimulation(effects=effects, terrain=terrain)
     base = controller_config(config)
     qp_rate_hz = base.qp_rate_hz if qp_rate_hz is None else qp_rate_hz
     controller = AtlasController(robot, replace(base, qp_rate_hz=qp_rate_hz, physics_dt_s=sim.dt,
