@@ -77,14 +77,14 @@ def test_a_yaml_file_sets_the_controllers_icp_gain(tmp_path, robot):
 def test_the_env_and_the_cli_take_a_controller_config(tmp_path):
     path = tmp_path / "tuned.yaml"
     path.write_text(yaml.safe_dump({"balance": {"icp_gain": 2.5}, "qp_rate_hz": 500.0}))
-    env = AtlasWalkEnv(randomize=False, episode_s=0.2, controller_config=str(path))
+    env = AtlasWalkEnv(randomization="none", episode_s=0.2, controller_config=str(path))
     env.reset(seed=0)
     assert env.controller.config.balance.icp_gain == 2.5  # the controller the env runs
     assert env.controller.config.qp_rate_hz == 500.0  # the file's rate: the env's qp_rate_hz was not given
-    assert AtlasWalkEnv(randomize=False, controller_config={"balance": {"icp_gain": 3.0}}) \
+    assert AtlasWalkEnv(randomization="none", controller_config={"balance": {"icp_gain": 3.0}}) \
         .controller_config.balance.icp_gain == 3.0
     with pytest.raises(ConfigError, match=r"balance\.icp_gian"):
-        AtlasWalkEnv(randomize=False, controller_config={"balance": {"icp_gian": 3.0}})
+        AtlasWalkEnv(randomization="none", controller_config={"balance": {"icp_gian": 3.0}})
     out = tmp_path / "stand.json"
     assert main(["stand", "--seconds", "0.1", "--quiet", "--controller-config", str(path), "--json", str(out)]) == 0
     assert json.loads(out.read_text())["qp_rate_hz"] == 500.0  # the file's rate, --qp-rate-hz not given

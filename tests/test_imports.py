@@ -49,7 +49,7 @@ def test_importing_atlas_env_alone_imports_neither():
 
 
 def test_the_env_registers_with_gymnasium_imported_first_or_by_module_id():
-    _run("import gymnasium as gym; import atlas_env; assert gym.spec('AtlasWalk-v0').entry_point.endswith("
-         "'AtlasWalkEnv')")
+    _run("import gymnasium as gym; import atlas_env; assert gym.spec('AtlasWalk-v1').entry_point.endswith("
+         "'AtlasWalkEnv'); assert gym.spec('AtlasStand-v0').entry_point.endswith('AtlasStandEnv')")
     _run("import atlas_env; import gymnasium as gym; "
-         "assert gym.make('atlas_env.envs:AtlasWalk-v0').spec.id == 'AtlasWalk-v0'")
+         "assert gym.make('atlas_env.envs:AtlasWalk-v1').spec.id == 'AtlasWalk-v1'")
