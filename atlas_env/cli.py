@@ -167,19 +167,37 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from training.evaluate import evaluate, write_summary
+    from training.backends import Progress, import_ray, make_backend
+    from training.evaluate import evaluate, evaluation_env, write_summary
 
-    env_kwargs = {"randomize": not args.nominal, "episode_s": args.episode_s}
-    summary = evaluate(args.policy, env_kwargs, args.episodes, args.seed,
-                       progress=None if args.quiet else lambda k, n: print(f"\repisode {k}/{n}", end="",
-                                                                             file=sys.stderr, flush=True))
-    if not args.quiet:
-        print(file=sys.stderr)
+    env_id, env_kwargs = evaluation_env(args.config, args.env, args.env_kwargs, args.episode_s, args.nominal)
+    backend = make_backend(args.backend, workers=args.workers, address=args.address)
+    if args.backend == "ray":
+        try:
+            import_ray()
+        except ImportError as err:
+            raise SystemExit(str(err))
+    total = args.episodes * (2 if args.policy else 1)
+    summary = evaluate(args.policy, env_kwargs, args.episodes, args.seed, env_id=env_id, backend=backend,
+                       progress=None if args.quiet else Progress("evaluate", total))
     for name, s in summary.items():
-        print(f"{name:9s}: mean return {s['mean_return']:8.2f}, falls {s['falls']}/{s['episodes']}, "
+        low, high = s["success_ci95"]
+        print(f"{name:9s}: success {100 * s['success_rate']:.0f} % [{100 * low:.0f}, {100 * high:.0f}] "
+              f"(Wilson 95 %), falls {s['falls']}/{s['episodes']}, mean return {s['mean_return']:8.2f}, "
               f"mean steps {s['mean_steps']:.1f}, mean ICP error {100 * s['mean_icp_error_m']:.2f} cm")
     if args.json:
         write_summary(summary, args.json)
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    try:
+        from training.sweep import run_sweep
+    except ImportError as err:
+        raise SystemExit(f"sweeps need the 'train' and 'cluster' extras (pip install -e '.[train,cluster]'): {err}")
+    report = run_sweep(args.config, root=args.out, address=args.address, num_cpus=args.cpus)
+    print(report.table())
+    print(f"results: {report.folder}")
     return 0
 
 
@@ -232,13 +250,29 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("evaluate", help="residual policy vs the controller-only baseline, same seeded episodes")
     ev.add_argument("--policy", metavar="DIR", help="a run or policies/ folder with model.zip (none: baseline only)")
+    ev.add_argument("--config", metavar="YAML", help="take the env id and kwargs from this training config")
+    ev.add_argument("--env", metavar="ID", help="Gymnasium env id (default: the config's, else AtlasWalk-v0)")
+    ev.add_argument("--env-kwargs", metavar="JSON", help='env kwargs over the config\'s, e.g. \'{"speed_mps": 0.4}\'')
     ev.add_argument("--episodes", type=int, default=10)
     ev.add_argument("--seed", type=int, default=1000)
-    ev.add_argument("--episode-s", type=float, default=10.0)
+    ev.add_argument("--episode-s", type=float, default=None, help="episode length (default: the env's)")
     ev.add_argument("--nominal", action="store_true", help="no randomized effects")
+    ev.add_argument("--backend", choices=("local", "ray"), default="local",
+                    help="local: a process pool (default); ray: episodes as Ray tasks (the 'cluster' extra)")
+    ev.add_argument("--workers", type=int, default=None,
+                    help="local processes, or a local Ray's CPUs (default: the machine's cores)")
+    ev.add_argument("--address", metavar="ADDRESS",
+                    help="ray: join a running cluster ('auto' or the head's host:port) instead of a local Ray")
     ev.add_argument("--json", metavar="PATH")
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=cmd_evaluate)
+
+    sweep = sub.add_parser("sweep", help="a Ray Tune sweep of training runs, each evaluated on held-out seeds")
+    sweep.add_argument("--config", required=True, metavar="YAML", help="the sweep (see training/configs/sweep.yaml)")
+    sweep.add_argument("--out", metavar="DIR", help="parent of the sweep's folder (default runs/sweeps)")
+    sweep.add_argument("--address", metavar="ADDRESS", help="join a running Ray cluster ('auto' or host:port)")
+    sweep.add_argument("--cpus", type=int, default=None, help="a local Ray's CPUs (default: the machine's cores)")
+    sweep.set_defaults(func=cmd_sweep)
 
     bench = sub.add_parser("bench", help="benchmarks: tick timing (default), realtime, env, push, drift, yaw, stiction")
     bench.add_argument("which", nargs="?", default="tick",

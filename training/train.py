@@ -18,7 +18,7 @@ from pathlib import Path
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback  # training needs the 'train' extra
 
-from .evaluate import policy_files
+from .evaluate import DEFAULT_ENV_ID, policy_files
 
 CURVE_KEYS = ("rollout/ep_rew_mean", "rollout/ep_len_mean")
 
@@ -36,6 +36,7 @@ class TrainConfig:
     checkpoint_every_steps: int = 20000
     normalize_observations: bool = True
     evaluation: dict | None = None
+    env_id: str = DEFAULT_ENV_ID
 
     @staticmethod
     def load(path: str | Path) -> "TrainConfig":
@@ -63,7 +64,7 @@ def make_vec_env(config: TrainConfig, seed: int):
     import atlas_env  # noqa: F401  (registers the env)
 
     vec_cls = SubprocVecEnv if config.n_envs > 1 else DummyVecEnv
-    return sb3_make_vec_env(lambda: gym.make("AtlasWalk-v0", **config.env), n_envs=config.n_envs, seed=seed,
+    return sb3_make_vec_env(lambda: gym.make(config.env_id, **config.env), n_envs=config.n_envs, seed=seed,
                             vec_env_cls=vec_cls)
 
 

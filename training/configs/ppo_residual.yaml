@@ -1,5 +1,6 @@
 # PPO residual on the walking controller's knobs, trained under randomized slip, stiction and IMU drift.
 name: ppo_residual
+env_id: AtlasWalk-v0          # the Gymnasium env trained and evaluated (one line to switch envs)
 seed: 0
 total_timesteps: 200000
 n_envs: 2                     # one per core on the project's machines

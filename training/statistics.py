@@ -1,0 +1,51 @@
+"""Confidence intervals for evaluation results (no SciPy: the default install has none)."""
+
+from __future__ import annotations
+
+import math
+
+Z_95 = 1.959963984540054  # the standard normal's 97.5 % quantile
+
+
+def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float, float]:
+    """Wilson's score interval for a success rate (95 % by default): sound at 0 % and 100 % and for few
+    trials, where the normal approximation collapses to a point."""
+    if trials < 1 or not 0 <= successes <= trials:
+        raise ValueError(f"need 0 <= successes <= trials and trials >= 1, got {successes}/{trials}")
+    p = successes / trials
+    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z / (1 + z * z / trials) * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials))
+    return max(centre - half, 0.0), min(centre + half, 1.0)
+
+
+def student_t_quantile(probability: float, dof: int) -> float:
+    """The quantile of Student's t distribution, by bisection on its CDF (Simpson's rule on the density)."""
+    if not 0.5 <= probability < 1 or dof < 1:
+        raise ValueError(f"need 0.5 <= probability < 1 and dof >= 1, got {probability}, {dof}")
+    log_norm = math.lgamma((dof + 1) / 2) - math.lgamma(dof / 2) - 0.5 * math.log(dof * math.pi)
+
+    def cdf(x: float, n: int = 4000) -> float:
+        h = x / n
+        density = [math.exp(log_norm - (dof + 1) / 2 * math.log1p((k * h) ** 2 / dof)) for k in range(n + 1)]
+        return 0.5 + h / 3 * (density[0] + density[-1] + 4 * sum(density[1:-1:2]) + 2 * sum(density[2:-1:2]))
+
+    low, high = 0.0, 1.0
+    while cdf(high) < probability:
+        low, high = high, 2 * high
+    for _ in range(60):
+        mid = (low + high) / 2
+        low, high = (mid, high) if cdf(mid) < probability else (low, mid)
+    return (low + high) / 2
+
+
+def mean_interval(values: list[float], confidence: float = 0.95) -> tuple[float, float] | None:
+    """Student's t interval of a mean; None for a single value (no spread to estimate)."""
+    n = len(values)
+    if n < 1:
+        raise ValueError("no values")
+    mean = sum(values) / n
+    if n == 1:
+        return None
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    half = student_t_quantile(0.5 + confidence / 2, n - 1) * sd / math.sqrt(n)
+    return mean - half, mean + half
