@@ -145,6 +145,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
             print(f"plot: {plot_yaw_drift(runs, args.plot)}")
         payload = {"runs": [{k: v for k, v in r.items() if not k.startswith("log_")} for r in runs]}
+    elif args.which == "ray":
+        from training.backends import ray_speedup_benchmark
+
+        report = ray_speedup_benchmark(episodes=args.episodes, episode_s=args.episode_s)
+        print("\n".join(report.lines()))
+        payload = {**vars(report), "speedup": report.seconds[1] / report.seconds[2]}
     elif args.which == "stiction":
         rows = [b.stiction_tracking(h, task) for task in ("chest", "scratch-head") for h in (True, False)]
         for r in rows:
@@ -274,14 +280,17 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--cpus", type=int, default=None, help="a local Ray's CPUs (default: the machine's cores)")
     sweep.set_defaults(func=cmd_sweep)
 
-    bench = sub.add_parser("bench", help="benchmarks: tick timing (default), realtime, env, push, drift, yaw, stiction")
+    bench = sub.add_parser("bench", help="benchmarks: tick timing (default), realtime, env, push, drift, yaw, stiction, "
+                                         "ray")
     bench.add_argument("which", nargs="?", default="tick",
-                       choices=("tick", "realtime", "env", "push", "drift", "yaw", "stiction"))
+                       choices=("tick", "realtime", "env", "push", "drift", "yaw", "stiction", "ray"))
     bench.add_argument("--seconds", type=float, default=None,
                        help="tick: simulated standing time to sample (3); yaw: standing time (60)")
     bench.add_argument("--qp-rate-hz", type=float, action="append", help="tick, realtime: repeatable")
     bench.add_argument("--seeds", type=int, default=3, help="drift, yaw: number of seeds")
     bench.add_argument("--plot", metavar="PATH", help="yaw: the yaw error over time (PNG)")
+    bench.add_argument("--episodes", type=int, default=40, help="ray: evaluation episodes at each CPU count")
+    bench.add_argument("--episode-s", type=float, default=3.0, help="ray: episode length")
     bench.add_argument("--json", metavar="PATH")
     bench.set_defaults(func=cmd_bench)
     return parser

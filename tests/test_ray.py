@@ -169,3 +169,28 @@ def test_confidence_intervals():
     assert low < np.mean(values) < high and (high - low) / 2 == pytest.approx(
         2.0930 * np.std(values, ddof=1) / np.sqrt(20), rel=1e-4)
     assert mean_interval([1.0]) is None
+
+
+@pytest.mark.slow
+def test_a_trial_cut_short_continues_from_its_last_checkpoint(tmp_path):
+    from stable_baselines3 import PPO
+
+    from training.sweep import SweepSpec, train_or_continue
+
+    spec = SweepSpec.load(_tiny_sweep(tmp_path))
+    config = spec.training_config({"seed": 0, "total_timesteps": 64, "checkpoint_every_steps": 32,
+                                   "ppo.n_steps": 32, "ppo.batch_size": 32})
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yaml").write_text(yaml.safe_dump(config))
+    train_or_continue(run / "config.yaml", run, 64)
+    (run / "model.zip").unlink()  # as if interrupted after the 32-step checkpoint
+    for late in run.glob("checkpoints/*_64_steps*"):
+        late.unlink()
+    train_or_continue(run / "config.yaml", run, 64)
+    assert PPO.load(run / "model.zip").num_timesteps == 64  # 32 from the checkpoint, 32 more: not 64 more
+    steps = [s for s, _ in json.loads((run / "training_curve.json").read_text())["rollout/ep_rew_mean"]]
+    assert steps == [32, 64]
+    mtime = (run / "model.zip").stat().st_mtime_ns
+    train_or_continue(run / "config.yaml", run, 64)  # finished: left as it is
+    assert (run / "model.zip").stat().st_mtime_ns == mtime

@@ -149,3 +149,43 @@ def make_backend(name: str, workers: int | None = None, address: str | None = No
     if name == "ray":
         return RayBackend(address=address, num_cpus=workers)
     raise ValueError(f"unknown backend {name!r}; choose from {', '.join(BACKEND_NAMES)}")
+
+
+@dataclass(frozen=True)
+class RaySpeedup:
+    episodes: int
+    episode_s: float
+    seconds: dict  # Ray CPUs -> wall seconds for the episodes (after each worker's start-up)
+
+    def lines(self) -> list[str]:
+        one = self.seconds[min(self.seconds)]
+        return [f"{self.episodes} episodes of {self.episode_s:g} s on a local Ray with {n} CPU{'s' * (n > 1)}: "
+                f"{t:6.1f} s wall, speed-up {one / t:.2f}x" for n, t in sorted(self.seconds.items())]
+
+
+def ray_speedup_benchmark(episodes: int = 40, episode_s: float = 3.0, cpus: tuple[int, ...] = (1, 2),
+                          seed: int = 1000, env_kwargs: dict | None = None) -> RaySpeedup:
+    """Wall time of the same seeded controller-only episodes (training effects) on a local Ray with each
+    number of CPUs. Each Ray worker's start-up (imports, model loading) is paid before the clock starts by
+    one short episode per CPU, as a long evaluation amortizes it."""
+    from .evaluate import DEFAULT_ENV_ID, EpisodeJob, evaluate, run_episode
+
+    ray = import_ray()
+    if ray.is_initialized():
+        raise RuntimeError("the Ray benchmark starts its own local Ray; this process already has one")
+    kwargs = {**(env_kwargs or {}), "episode_s": episode_s}
+    seconds, outcomes = {}, {}
+    for n in cpus:
+        ray.init(num_cpus=n, include_dashboard=False, log_to_driver=False)
+        try:
+            warm = ray.remote(num_cpus=1)(run_episode)
+            ray.get([warm.remote(EpisodeJob(DEFAULT_ENV_ID, {"episode_s": 0.2}, seed)) for _ in range(n)])
+            start = time.perf_counter()
+            summary = evaluate(None, kwargs, episodes, seed, backend=RayBackend())["baseline"]
+            seconds[n] = time.perf_counter() - start
+            outcomes[n] = [(e["fell"], e["steps_taken"]) for e in summary["episodes_detail"]]
+        finally:
+            ray.shutdown()
+    if len({tuple(o) for o in outcomes.values()}) != 1:
+        raise RuntimeError(f"episode outcomes differ between CPU counts: {outcomes}")
+    return RaySpeedup(episodes, episode_s, seconds)

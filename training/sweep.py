@@ -154,8 +154,7 @@ def run_trial(params: dict, spec: dict, folder: str) -> None:
     from ray import tune
 
     from .backends import LocalBackend
-    from .evaluate import DEFAULT_ENV_ID, evaluate, policy_files, write_summary
-    from .train import train
+    from .evaluate import DEFAULT_ENV_ID, evaluate, write_summary
 
     spec = SweepSpec(**spec)
     overrides = params["overrides"]
@@ -164,15 +163,7 @@ def run_trial(params: dict, spec: dict, folder: str) -> None:
     run.mkdir(parents=True, exist_ok=True)
     config_path = run / "config.yaml"
     config_path.write_text(yaml.safe_dump(config, sort_keys=False))
-    if not (run / "model.zip").is_file():
-        checkpoint = latest_checkpoint(run)
-        if checkpoint is None:
-            train(config_path, out_dir=run, progress=False)
-        else:  # a trial cut short by an interruption continues where its last checkpoint left it
-            done = checkpoint_steps(checkpoint)
-            train(config_path, out_dir=run, progress=False, resume=checkpoint,
-                  total_timesteps=max(config["total_timesteps"] - done, 1))
-    policy_files(run)
+    train_or_continue(config_path, run, config["total_timesteps"])
     evaluation = spec.evaluation
     summary = evaluate(run, {**config["env"], **evaluation["env_kwargs"]}, evaluation["episodes"],
                        evaluation["seed"], env_id=config.get("env_id", DEFAULT_ENV_ID),
@@ -180,6 +171,21 @@ def run_trial(params: dict, spec: dict, folder: str) -> None:
     write_summary(summary, run / "evaluation.json")
     tune.report({k: summary[k] for k in ("success_rate", "success_ci95", "mean_return", "mean_return_ci95",
                                          "falls", "episodes")} | {"run": str(run)})
+
+
+def train_or_continue(config_path: Path, run: Path, total_timesteps: int) -> Path:
+    """Train the run in ``run``; one that an interruption cut short continues from its last checkpoint up
+    to ``total_timesteps``; a finished one (its ``model.zip`` saved) is left as it is."""
+    from .train import train
+
+    if (run / "model.zip").is_file():
+        return run
+    checkpoint = latest_checkpoint(run)
+    if checkpoint is None:
+        return train(config_path, out_dir=run, progress=False)
+    # At least one rollout: a run stopped between its last checkpoint and saving its model has none left.
+    remaining = max(total_timesteps - checkpoint_steps(checkpoint), 1)
+    return train(config_path, out_dir=run, progress=False, resume=checkpoint, total_timesteps=remaining)
 
 
 def latest_checkpoint(run: Path) -> Path | None:
