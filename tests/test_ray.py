@@ -57,6 +57,7 @@ def _die_once(job):
     return value * 10
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["ray", "local"])
 def test_a_worker_that_dies_is_retried_not_counted(backend, tmp_path, request):
     jobs = [(str(tmp_path / f"ran_{k}"), k) for k in range(3)]
@@ -187,10 +188,12 @@ def test_a_trial_cut_short_continues_from_its_last_checkpoint(tmp_path):
     (run / "model.zip").unlink()  # as if interrupted after the 32-step checkpoint
     for late in run.glob("checkpoints/*_64_steps*"):
         late.unlink()
+    kept = (run / "checkpoints" / "model_32_steps.zip").stat().st_mtime_ns
     train_or_continue(run / "config.yaml", run, 64)
     assert PPO.load(run / "model.zip").num_timesteps == 64  # 32 from the checkpoint, 32 more: not 64 more
     steps = [s for s, _ in json.loads((run / "training_curve.json").read_text())["rollout/ep_rew_mean"]]
     assert steps == [32, 64]
+    assert (run / "checkpoints" / "model_32_steps.zip").stat().st_mtime_ns == kept  # not trained from scratch
     mtime = (run / "model.zip").stat().st_mtime_ns
     train_or_continue(run / "config.yaml", run, 64)  # finished: left as it is
     assert (run / "model.zip").stat().st_mtime_ns == mtime
