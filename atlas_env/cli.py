@@ -198,9 +198,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     try:
+        from training.backends import import_ray
         from training.sweep import run_sweep
+
+        import_ray()
     except ImportError as err:
-        raise SystemExit(f"sweeps need the 'train' and 'cluster' extras (pip install -e '.[train,cluster]'): {err}")
+        raise SystemExit(f"sweeps need the 'train' and 'cluster' extras (pip install -e '.[train,cluster]'); {err}")
     report = run_sweep(args.config, root=args.out, address=args.address, num_cpus=args.cpus)
     print(report.table())
     print(f"results: {report.folder}")

@@ -135,7 +135,8 @@ def import_ray():
     try:
         import ray
     except ImportError as err:
-        raise ImportError("the ray backend needs the 'cluster' extra: pip install -e '.[cluster]'") from err
+        raise ImportError(f"Ray is not installed ({err}): it comes with the 'cluster' extra, "
+                          "pip install -e '.[cluster]'") from err
     return ray
 
 
