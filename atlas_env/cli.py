@@ -150,7 +150,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         report = ray_speedup_benchmark(episodes=args.episodes, episode_s=args.episode_s)
         print("\n".join(report.lines()))
-        payload = {**vars(report), "speedup": report.seconds[1] / report.seconds[2]}
+        payload = {**vars(report), "speedup": report.speedup}
     elif args.which == "stiction":
         rows = [b.stiction_tracking(h, task) for task in ("chest", "scratch-head") for h in (True, False)]
         for r in rows:
@@ -207,7 +207,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     report = run_sweep(args.config, root=args.out, address=args.address, num_cpus=args.cpus)
     print(report.table())
     print(f"results: {report.folder}")
-    return 0
+    unfinished = [r["name"] for r in report.rows if r["status"] != "finished"]
+    if unfinished:
+        print(f"not finished: {', '.join(unfinished)}; run the same command again to resume", file=sys.stderr)
+    return 1 if unfinished else 0
 
 
 def _add_run_options(parser: argparse.ArgumentParser, push_at_s: float, plot_help: str) -> None:
@@ -257,10 +260,12 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--quiet", action="store_true")
     train.set_defaults(func=cmd_train)
 
+    from training.evaluate import DEFAULT_ENV_ID
+
     ev = sub.add_parser("evaluate", help="residual policy vs the controller-only baseline, same seeded episodes")
     ev.add_argument("--policy", metavar="DIR", help="a run or policies/ folder with model.zip (none: baseline only)")
     ev.add_argument("--config", metavar="YAML", help="take the env id and kwargs from this training config")
-    ev.add_argument("--env", metavar="ID", help="Gymnasium env id (default: the config's, else AtlasWalk-v0)")
+    ev.add_argument("--env", metavar="ID", help=f"Gymnasium env id (default: the config's, else {DEFAULT_ENV_ID})")
     ev.add_argument("--env-kwargs", metavar="JSON", help='env kwargs over the config\'s, e.g. \'{"speed_mps": 0.4}\'')
     ev.add_argument("--episodes", type=int, default=10)
     ev.add_argument("--seed", type=int, default=1000)

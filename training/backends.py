@@ -158,6 +158,11 @@ class RaySpeedup:
     episode_s: float
     seconds: dict  # Ray CPUs -> wall seconds for the episodes (after each worker's start-up)
 
+    @property
+    def speedup(self) -> float:
+        """Wall time on the fewest CPUs over wall time on the most."""
+        return self.seconds[min(self.seconds)] / self.seconds[max(self.seconds)]
+
     def lines(self) -> list[str]:
         one = self.seconds[min(self.seconds)]
         return [f"{self.episodes} episodes of {self.episode_s:g} s on a local Ray with {n} CPU{'s' * (n > 1)}: "
