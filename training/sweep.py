@@ -73,6 +73,9 @@ class SweepSpec:
                              f"got {sorted(evaluation)}")
         evaluation.setdefault("env_kwargs", {})
         spec = SweepSpec(str(data["name"]), base, trials, evaluation, data.get("max_concurrent_trials"))
+        names = [trial_name(t, spec.trials) for t in spec.trials]
+        if len(set(names)) < len(names):
+            raise ValueError(f"sweep {path.name} lists the same trial twice: {sorted(names)}")
         for trial in spec.trials:
             spec.training_config(trial)  # every trial's config is valid before anything runs
         return spec
@@ -93,12 +96,12 @@ class SweepSpec:
             if not parents and leaf not in TrainConfig.__dataclass_fields__:
                 raise ValueError(f"sweep override {dotted!r} is not a training config key")
             node[leaf] = value
-        config.update(name=f"{self.name}-{trial_name(overrides)}")
+        config.update(name=f"{self.name}-{trial_name(overrides, self.trials)}")
         train_seeds = range(config["seed"], config["seed"] + config["n_envs"])
         eval_seeds = range(self.evaluation["seed"], self.evaluation["seed"] + self.evaluation["episodes"])
         if set(train_seeds) & set(eval_seeds):
             raise ValueError(f"sweep {self.name}: evaluation seeds {eval_seeds.start}.. overlap the training seeds "
-                             f"of {trial_name(overrides)}; evaluate on held-out seeds")
+                             f"of {trial_name(overrides, self.trials)}; evaluate on held-out seeds")
         return config
 
     def as_dict(self) -> dict:
@@ -119,9 +122,11 @@ def _trial_overrides(data: dict, file_name: str) -> list[dict]:
     return trials
 
 
-def trial_name(overrides: dict) -> str:
-    """A folder name from a trial's overrides, e.g. ``seed=1,ppo.learning_rate=0.001``."""
-    text = ",".join(f"{k}={v}" for k, v in overrides.items()) or "base"
+def trial_name(overrides: dict, trials: tuple | list) -> str:
+    """A folder name from the overrides in which a trial differs from the others of its sweep, e.g.
+    ``seed=1,ppo.learning_rate=0.001`` (``base`` for a sweep of one trial)."""
+    varying = [k for k in overrides if len({repr(t.get(k)) for t in trials}) > 1]
+    text = ",".join(f"{k}={overrides[k]}" for k in varying) or "base"
     return re.sub(r"[^A-Za-z0-9_.,=+-]", "", text.replace(" ", ""))
 
 
@@ -159,7 +164,7 @@ def run_trial(params: dict, spec: dict, folder: str) -> None:
     spec = SweepSpec(**spec)
     overrides = params["overrides"]
     config = spec.training_config(overrides)
-    run = Path(folder) / "trials" / trial_name(overrides)
+    run = Path(folder) / "trials" / trial_name(overrides, spec.trials)
     run.mkdir(parents=True, exist_ok=True)
     config_path = run / "config.yaml"
     config_path.write_text(yaml.safe_dump(config, sort_keys=False))
@@ -235,7 +240,8 @@ def run_sweep(config_path: str | Path, root: str | Path | None = None, address: 
             tuner = tune.Tuner(
                 trainable, param_space={"overrides": tune.grid_search(list(spec.trials))},
                 tune_config=tune.TuneConfig(max_concurrent_trials=spec.max_concurrent_trials,
-                                            trial_dirname_creator=lambda t: trial_name(t.config["overrides"])),
+                                            trial_dirname_creator=lambda t: trial_name(t.config["overrides"],
+                                                                                       spec.trials)),
                 run_config=tune.RunConfig(name="tune", storage_path=str(folder), verbose=verbose,
                                           failure_config=tune.FailureConfig(max_failures=2)))
             already = 0
@@ -249,7 +255,7 @@ def run_sweep(config_path: str | Path, root: str | Path | None = None, address: 
         metrics = (result.metrics or {}) if result is not None else {}
         status = "finished" if result is not None and result.error is None and "success_rate" in metrics else \
             "error" if result is not None and result.error is not None else "unfinished"
-        rows.append({"name": trial_name(overrides), "overrides": overrides, "status": status,
+        rows.append({"name": trial_name(overrides, spec.trials), "overrides": overrides, "status": status,
                      "evaluation": {k: v for k, v in metrics.items() if k in _REPORTED} if status == "finished"
                      else None})
     report = SweepReport(folder, tuple(rows), already)
