@@ -154,6 +154,10 @@ def test_sweep_specs_are_checked(tmp_path):
         bad.write_text(yaml.safe_dump({**data, **change}))
         with pytest.raises(ValueError, match=message):
             SweepSpec.load(bad)
+    twice = {k: v for k, v in data.items() if k != "grid"} | {"trials": [{"seed": 1}, {"seed": 1}]}
+    bad.write_text(yaml.safe_dump(twice))
+    with pytest.raises(ValueError, match="same trial twice"):
+        SweepSpec.load(bad)
     assert [dict(t) for t in SweepSpec.load(config).trials] == [{"seed": 0}, {"seed": 1}]
 
 
