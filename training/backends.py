@@ -91,7 +91,7 @@ class LocalBackend:
 @dataclass(frozen=True)
 class RayBackend:
     """Jobs as Ray tasks of one CPU each. ``address=None`` starts a local Ray with ``num_cpus`` CPUs
-    (default: this machine's cores) and shuts it down after; ``"auto"`` or a head's ``host:port`` joins a
+    (default: this machine's cores), even if a cluster runs on this node, and shuts it down after; ``"auto"`` or a head's ``host:port`` joins a
     running cluster. A Ray already initialized in this process (a test, a Tune trial) is used as it is."""
 
     address: str | None = None
@@ -108,7 +108,8 @@ class RayBackend:
         started = not ray.is_initialized()
         if started:
             if self.address is None:
-                ray.init(num_cpus=self.num_cpus or machine_cores(), include_dashboard=False, log_to_driver=False)
+                ray.init(address="local", num_cpus=self.num_cpus or machine_cores(), include_dashboard=False,
+                         log_to_driver=False)
             else:
                 ray.init(address=self.address, log_to_driver=False)
         try:
@@ -182,7 +183,7 @@ def ray_speedup_benchmark(episodes: int = 40, episode_s: float = 3.0, cpus: tupl
     kwargs = {**(env_kwargs or {}), "episode_s": episode_s}
     seconds, outcomes = {}, {}
     for n in cpus:
-        ray.init(num_cpus=n, include_dashboard=False, log_to_driver=False)
+        ray.init(address="local", num_cpus=n, include_dashboard=False, log_to_driver=False)
         try:
             warm = ray.remote(num_cpus=1)(run_episode)
             ray.get([warm.remote(EpisodeJob(DEFAULT_ENV_ID, {"episode_s": 0.2}, seed)) for _ in range(n)])

@@ -224,7 +224,7 @@ def run_sweep(config_path: str | Path, root: str | Path | None = None, address: 
     started = not ray.is_initialized()
     if started:
         if address is None:
-            ray.init(num_cpus=num_cpus or machine_cores(), include_dashboard=False)
+            ray.init(address="local", num_cpus=num_cpus or machine_cores(), include_dashboard=False)
         else:
             ray.init(address=address)
     try:
