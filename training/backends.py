@@ -158,6 +158,7 @@ class RaySpeedup:
     episodes: int
     episode_s: float
     seconds: dict  # Ray CPUs -> wall seconds for the episodes (after each worker's start-up)
+    cpu_seconds: dict  # Ray CPUs -> CPU seconds the episodes' processes got, summed
 
     @property
     def speedup(self) -> float:
@@ -166,8 +167,20 @@ class RaySpeedup:
 
     def lines(self) -> list[str]:
         one = self.seconds[min(self.seconds)]
+        # CPU seconds over wall seconds: the cores the episodes actually had, which other jobs on a shared
+        # machine take from.
         return [f"{self.episodes} episodes of {self.episode_s:g} s on a local Ray with {n} CPU{'s' * (n > 1)}: "
-                f"{t:6.1f} s wall, speed-up {one / t:.2f}x" for n, t in sorted(self.seconds.items())]
+                f"{t:6.1f} s wall, {self.cpu_seconds[n]:6.1f} s CPU ({self.cpu_seconds[n] / t:.2f} cores busy), "
+                f"speed-up {one / t:.2f}x" for n, t in sorted(self.seconds.items())]
+
+
+def timed_episode(job):
+    """An episode and the CPU seconds its process spent on it."""
+    from .evaluate import run_episode
+
+    start = time.process_time()
+    result = run_episode(job)
+    return result, time.process_time() - start
 
 
 def ray_speedup_benchmark(episodes: int = 40, episode_s: float = 3.0, cpus: tuple[int, ...] = (1, 2),
@@ -175,24 +188,26 @@ def ray_speedup_benchmark(episodes: int = 40, episode_s: float = 3.0, cpus: tupl
     """Wall time of the same seeded controller-only episodes (training effects) on a local Ray with each
     number of CPUs. Each Ray worker's start-up (imports, model loading) is paid before the clock starts by
     one short episode per CPU, as a long evaluation amortizes it."""
-    from .evaluate import DEFAULT_ENV_ID, EpisodeJob, evaluate, run_episode
+    from .evaluate import DEFAULT_ENV_ID, EpisodeJob, run_episode
 
     ray = import_ray()
     if ray.is_initialized():
         raise RuntimeError("the Ray benchmark starts its own local Ray; this process already has one")
     kwargs = {**(env_kwargs or {}), "episode_s": episode_s}
-    seconds, outcomes = {}, {}
+    jobs = [EpisodeJob(DEFAULT_ENV_ID, kwargs, seed + k) for k in range(episodes)]
+    seconds, cpu_seconds, outcomes = {}, {}, {}
     for n in cpus:
         ray.init(address="local", num_cpus=n, include_dashboard=False, log_to_driver=False)
         try:
             warm = ray.remote(num_cpus=1)(run_episode)
             ray.get([warm.remote(EpisodeJob(DEFAULT_ENV_ID, {"episode_s": 0.2}, seed)) for _ in range(n)])
             start = time.perf_counter()
-            summary = evaluate(None, kwargs, episodes, seed, backend=RayBackend())["baseline"]
+            timed = RayBackend().map(timed_episode, jobs)
             seconds[n] = time.perf_counter() - start
-            outcomes[n] = [(e["fell"], e["steps_taken"]) for e in summary["episodes_detail"]]
+            cpu_seconds[n] = sum(t for _, t in timed)
+            outcomes[n] = [(r.fell, r.steps_taken) for r, _ in timed]
         finally:
             ray.shutdown()
     if len({tuple(o) for o in outcomes.values()}) != 1:
         raise RuntimeError(f"episode outcomes differ between CPU counts: {outcomes}")
-    return RaySpeedup(episodes, episode_s, seconds)
+    return RaySpeedup(episodes, episode_s, seconds, cpu_seconds)
