@@ -2,8 +2,9 @@
 
 ``walk``: 20 steps at 0.4 m/s with every effect off; ``stand``: 10 s with the default effects, seed 1.
 Each returns the torque commands the controller sent, every ``EVERY`` physics ticks. The recordings are
-made with the compiled core (the default), which gives bit-identical runs in any process. Regenerate them
-only for an intended change of behaviour: ``python tests/reference_runs.py``.
+made with the compiled core (the default), which gives bit-identical runs in any process, and with the MuJoCo
+release that ``pyproject.toml`` pins (another rounds contact forces differently). Regenerate them only for an
+intended change of behaviour or of that pin: ``python tests/reference_runs.py``.
 """
 
 from __future__ import annotations
