@@ -33,7 +33,7 @@ def _episodes_match(a: dict, b: dict) -> None:
     assert [e["seed"] for e in a["episodes_detail"]] == [e["seed"] for e in b["episodes_detail"]]
     for x, y in zip(a["episodes_detail"], b["episodes_detail"]):
         assert (x["fell"], x["steps_taken"]) == (y["fell"], y["steps_taken"])
-        for key in ("episode_return", "icp_error_mean_m", "seconds"):
+        for key in ("episode_return", "icp_tracking_error_mean_m", "distance_m", "seconds"):
             assert x[key] == pytest.approx(y[key], rel=EPISODE_RTOL), key
 
 

@@ -71,9 +71,9 @@ def test_resume_continues_the_step_count_and_the_curve(tmp_path):
     assert main(["train", "--config", str(config), "--out", str(third), "--resume", str(checkpoint), "--quiet"]) == 0
     assert PPO.load(third / "model.zip").num_timesteps > 64
     # A checkpoint is evaluated with its own observation statistics, not raw observations.
-    from training.evaluate import ResidualPolicy
+    from training.policy_files import load_policy
 
-    assert ResidualPolicy(checkpoint).obs_rms is not None
+    assert load_policy(checkpoint).vecnormalize is not None
 
 
 def test_a_resumed_curve_is_cut_at_the_models_step():
