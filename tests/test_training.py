@@ -144,7 +144,7 @@ def stopped_run(tmp_path_factory):
 def test_sigterm_saves_the_model_and_its_statistics_and_exits_cleanly(stopped_run):
     import numpy as np
 
-    from atlas_env.envs.atlas_walk import ACTION_SIZE, AtlasWalkEnv
+    from atlas_env.envs.atlas_walk import AtlasWalkV0Env
     from training.policy_files import load_policy
 
     run = stopped_run["run"]
@@ -154,10 +154,10 @@ def test_sigterm_saves_the_model_and_its_statistics_and_exits_cleanly(stopped_ru
     assert (run / "training_curve.json").is_file()
     policy = load_policy(run)
     assert policy.vecnormalize is not None and policy.model.num_timesteps > 0
-    env = AtlasWalkEnv(episode_s=0.4)
+    env = AtlasWalkV0Env(episode_s=0.4)  # the env of the tiny config (training/configs/ppo_residual.yaml)
     obs, _ = env.reset(seed=3)
     action = policy(obs)
-    assert action.shape == (ACTION_SIZE,) and np.isfinite(action).all()
+    assert action.shape == env.action_space.shape and np.isfinite(action).all()
 
 
 @pytest.mark.slow
