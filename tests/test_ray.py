@@ -15,11 +15,8 @@ ray = pytest.importorskip("ray", reason="the Ray tests need the 'cluster' extra 
 from training.backends import LocalBackend, RayBackend  # noqa: E402
 from training.evaluate import evaluate  # noqa: E402
 
-# Episodes are not bit-identical across runs today: proxsuite's AVX-512 kernels round differently with
-# the alignment of the memory they get, so the same seeded episode can differ in the last bits, and the
-# difference grows with the episode (relative 3e-7 in the return after 1 s, 1e-4 after 3 s, up to 1e-2
-# after 2 s in one case). Outcomes (falls, steps) are compared exactly, the numbers to this tolerance.
-EPISODE_RTOL = 1e-5
+# Each episode is a pure function of its seed and kwargs, and with the compiled core it is bit-identical in
+# any process: the backends must agree exactly, not to a tolerance.
 
 
 @pytest.fixture(scope="module")
@@ -32,14 +29,12 @@ def local_ray():
 def _episodes_match(a: dict, b: dict) -> None:
     assert [e["seed"] for e in a["episodes_detail"]] == [e["seed"] for e in b["episodes_detail"]]
     for x, y in zip(a["episodes_detail"], b["episodes_detail"]):
-        assert (x["fell"], x["steps_taken"]) == (y["fell"], y["steps_taken"])
-        for key in ("episode_return", "icp_tracking_error_mean_m", "distance_m", "seconds"):
-            assert x[key] == pytest.approx(y[key], rel=EPISODE_RTOL), key
+        assert x == y
 
 
 @pytest.mark.slow
 def test_ray_backend_equals_the_process_pool_on_the_same_seeds(local_ray):
-    kwargs = {"episode_s": 1.0}  # the training effects (randomized): the seed decides each episode
+    kwargs = {"episode_s": 2.0}  # the training effects (randomized): the seed decides each episode
     on_ray = evaluate(None, kwargs, 4, 1000, backend=RayBackend())["baseline"]
     in_pool = evaluate(None, kwargs, 4, 1000, backend=LocalBackend(2))["baseline"]
     _episodes_match(on_ray, in_pool)
