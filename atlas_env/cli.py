@@ -229,7 +229,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from training.backends import Progress, import_ray, make_backend
     from training.evaluate import evaluate, evaluation_env, write_summary
 
-    env_id, env_kwargs = evaluation_env(args.config, args.env, args.env_kwargs, args.episode_s, args.nominal)
+    env_id, env_kwargs = evaluation_env(args.config, args.env, args.env_kwargs, args.episode_s, args.nominal,
+                                        args.randomization)
     backend = make_backend(args.backend, workers=args.workers, address=args.address)
     if args.backend == "ray":
         try:
@@ -246,6 +247,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
               f"mean steps {s['mean_steps']:.1f}, mean ICP tracking error {100 * s['icp_tracking_error_mean_m']:.2f} cm")
     if args.json:
         write_summary(summary, args.json)
+    if args.plot:
+        from training.evaluate import plot_outcomes
+
+        print(f"plot: {plot_outcomes(summary, args.plot)}")
     return 0
 
 
@@ -330,7 +335,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=10)
     ev.add_argument("--seed", type=int, default=1000)
     ev.add_argument("--episode-s", type=float, default=None, help="episode length (default: the env's)")
-    ev.add_argument("--nominal", action="store_true", help="no randomized effects")
+    ev.add_argument("--nominal", action="store_true", help="no randomized effects (AtlasWalk-v0)")
+    ev.add_argument("--randomization", choices=("none", "nominal", "hard"),
+                    help="the randomization level (AtlasWalk-v1, AtlasStand-v0)")
+    ev.add_argument("--plot", metavar="PNG", help="each episode's outcome against its randomization draws")
     ev.add_argument("--backend", choices=("local", "ray"), default="local",
                     help="local: a process pool (default); ray: episodes as Ray tasks (the 'cluster' extra)")
     ev.add_argument("--workers", type=int, default=None,

@@ -378,3 +378,14 @@ def test_info_metrics_average_reward_terms_per_step_and_randomization_per_episod
     assert logged["knobs/kp_parallel/1"] == 4.0
     assert logged["episodes/falls"] == 1 and logged["episodes/fall_rate"] == 1.0
     assert not any(k.startswith("info/true_pelvis_xy") for k in logged)  # top-level arrays are state
+
+
+def test_evaluate_takes_a_randomization_level_and_plots_outcomes_against_the_draws(tmp_path):
+    out, plot = tmp_path / "eval.json", tmp_path / "outcomes.png"
+    assert main(["evaluate", "--env", "AtlasWalk-v1", "--randomization", "hard", "--episodes", "2",
+                 "--episode-s", "0.4", "--workers", "1", "--quiet", "--json", str(out), "--plot", str(plot)]) == 0
+    baseline = json.loads(out.read_text())["baseline"]
+    assert baseline["env_kwargs"]["randomization"] == "hard"
+    draws = [e["randomization"] for e in baseline["episodes_detail"]]
+    assert all("friction" in d and "terrain" in d for d in draws) and draws[0] != draws[1]  # each seed its own
+    assert plot.stat().st_size > 10_000

@@ -111,9 +111,11 @@ def _listed(interval: tuple[float, float] | None) -> list[float] | None:
 
 
 def evaluation_env(config: str | Path | None = None, env_id: str | None = None, env_kwargs_json: str | None = None,
-                   episode_s: float | None = None, nominal: bool = False) -> tuple[str, dict]:
+                   episode_s: float | None = None, nominal: bool = False,
+                   randomization: str | None = None) -> tuple[str, dict]:
     """The env id and kwargs a command line asks for: a training config's ``env_id`` and ``env``, then an
-    explicit id, a JSON object of kwargs, ``episode_s`` and ``nominal`` (no randomized effects) over them."""
+    explicit id, a JSON object of kwargs, ``episode_s``, ``nominal`` (v0: no randomized effects) and
+    ``randomization`` (v1 and the stand env: a level name) over them."""
     kwargs: dict = {}
     if config is not None:
         from .train import TrainConfig
@@ -132,6 +134,8 @@ def evaluation_env(config: str | Path | None = None, env_id: str | None = None, 
         kwargs["episode_s"] = episode_s
     if nominal:
         kwargs["randomize"] = False
+    if randomization is not None:
+        kwargs["randomization"] = randomization
     return env_id or DEFAULT_ENV_ID, kwargs
 
 
@@ -139,4 +143,40 @@ def write_summary(summary: dict, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    return path
+
+
+def plot_outcomes(summary: dict, path: str | Path) -> Path:
+    """Each episode's outcome against the conditions it met (from its randomization draws): friction and the
+    largest push, and the terrain's step height where there is terrain; one panel per evaluated side
+    (baseline, policy), falls in red."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [n for n in ("baseline", "policy") if n in summary]
+    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.2), squeeze=False, sharey=True)
+    for ax, name in zip(axes[0], names):
+        rows = summary[name]["episodes_detail"]
+        friction = [r["randomization"].get("friction", np.nan) for r in rows]
+        push = [r["randomization"].get("max_push_n", 0.0) for r in rows]
+        fell = np.array([r["fell"] for r in rows])
+        for mask, colour, label in ((~fell, "tab:green", "no fall"), (fell, "tab:red", "fell")):
+            ax.scatter(np.asarray(friction, dtype=float)[mask], np.asarray(push, dtype=float)[mask], c=colour,
+                       label=f"{label} ({int(mask.sum())})", s=28, alpha=0.8)
+        low, high = summary[name]["success_ci95"]
+        ax.set_title(f"{name}: success {100 * summary[name]['success_rate']:.0f} % "
+                     f"[{100 * low:.0f}, {100 * high:.0f}], {len(rows)} episodes")
+        ax.set_xlabel("foot friction coefficient (drawn)")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[0][0].set_ylabel("largest push in the episode (N)")
+    first = summary[names[0]]
+    fig.suptitle(f"{first['env_id']} {first['env_kwargs']}", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
     return path
