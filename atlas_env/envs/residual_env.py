@@ -21,14 +21,12 @@ from ..constants import GRAVITY_MPS2, PHYSICS_RATE_HZ
 from ..robot import load_robot_model
 from .commands import CommandRanges
 from .randomization import EpisodeDraw, RandomizationConfig, draw_episode, randomization_config
-from .standing import ControllerConfigSource, controller_config, make_run, yaw_of_quat_xyzw
+from .standing import ControllerConfigSource, make_run, yaw_of_quat_xyzw
+from .standing import controller_config as load_controller_config  # the kwarg's name is the user's
 
 # Observations are raw values divided by their entry's scale, clipped to +-OBSERVATION_BOUND: the scales
 # put normal walking and standing within about +-1, so the bound only binds in a fall.
 OBSERVATION_BOUND = 5.0
-
-
-_controller_config = controller_config  # (the constructor's argument has the same name)
 
 
 @dataclass(frozen=True)
@@ -132,7 +130,7 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         self.policy_ticks = int(round(ticks))
         self.max_episode_steps = int(round(steps))
         # The base controller (a dict or a YAML path: a tuned controller shipped beside a policy); read once.
-        self.controller_config = _controller_config(controller_config)
+        self.controller_config = load_controller_config(controller_config)
         self.qp_rate_hz = self.controller_config.qp_rate_hz if qp_rate_hz is None else float(qp_rate_hz)
         self.render_mode, self.width, self.height, self.camera = render_mode, int(width), int(height), camera
         self.privileged_observation = privileged_observation
