@@ -248,13 +248,24 @@ def largest_push(survives, low_n: float = 0.0, high_n: float = 2000.0, tolerance
     return low_n
 
 
+# The bisection's upper bound for standing pushes (N): above the capture step's limits.
+STANDING_PUSH_BISECTION_HIGH_N = 3000.0
+
+
 def standing_push_survived(direction_xy: tuple[float, float], force_n: float, effects: str = "none",
-                           seed: int = 0) -> bool:
+                           seed: int = 0, capture_step: bool = False) -> bool:
+    """A 0.1 s push on the pelvis 1 s into a 4 s stand; ``capture_step``: with the recovery step (the
+    controller's default) or the ankle strategy alone."""
+    from dataclasses import replace
+
+    from .controller.controller import ControllerConfig
     from .envs.simulation import Push
     from .envs.standing import run_standing
 
+    default = ControllerConfig()
+    config = replace(default, capture_step=replace(default.capture_step, enabled=capture_step))
     push = Push((direction_xy[0] * force_n, direction_xy[1] * force_n, 0.0), 1.0, 0.1)
-    return not run_standing(seconds=4.0, pushes=(push,), effects=effects, seed=seed).fell
+    return not run_standing(seconds=4.0, pushes=(push,), effects=effects, seed=seed, config=config).fell
 
 
 def walking_push_survived(direction_y: float, force_n: float, step_adjustment: bool = True, effects: str = "none",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 
@@ -51,6 +52,8 @@ def cmd_stand(args: argparse.Namespace) -> int:
 
         recorder = VideoRecorder(args.video)
     config = _controller_config(args)
+    if args.capture_step is not None:
+        config = replace(config, capture_step=replace(config.capture_step, enabled=args.capture_step))
     result = run_standing(seconds=args.seconds, task=args.task, pushes=pushes, qp_rate_hz=args.qp_rate_hz,
                           frame_callback=recorder, progress=None if args.quiet else _progress("stand"),
                           effects=args.effects, seed=args.seed, config=config)
@@ -163,10 +166,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(f"conditions: {condition}")
         payload["effects"] = effects
         directions = {"forward": (1, 0), "backward": (-1, 0), "left": (0, 1), "right": (0, -1)}
-        for name, d in directions.items():
-            force = b.largest_push(lambda f, d=d: b.standing_push_survived(d, f, effects))
-            print(f"standing, no stepping, {name:8s}: survives {force:6.0f} N x 0.1 s")
-            payload[f"standing_{name}_n"] = force
+        for capture in (False, True):
+            label = "with the capture step" if capture else "no stepping"
+            for name, d in directions.items():
+                force = b.largest_push(lambda f, d=d, c=capture: b.standing_push_survived(d, f, effects, capture_step=c),
+                                       high_n=b.STANDING_PUSH_BISECTION_HIGH_N)
+                print(f"standing, {label}, {name:8s}: survives {force:6.0f} N x 0.1 s")
+                payload[f"standing_{name}{'_capture_step' if capture else ''}_n"] = force
         for name, dy in (("left", 1.0), ("right", -1.0)):
             for adjust in (False, True):
                 force = b.largest_push(lambda f, dy=dy, a=adjust: b.walking_push_survived(dy, f, a, effects),
@@ -299,6 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
     stand = sub.add_parser("stand", help="stand (and optionally do a whole-body task or take pushes)")
     stand.add_argument("--seconds", type=float, default=5.0)
     stand.add_argument("--task", choices=("chest", "scratch-head", "reach-torus"), default=None)
+    stand.add_argument("--capture-step", action=argparse.BooleanOptionalAction, default=None,
+                       help="take a recovery step when the ICP is about to leave the feet (default: the controller "
+                            "config's capture_step.enabled, on)")
     _add_run_options(stand, push_at_s=1.0, plot_help="CoM, CoP and ICP over time (PNG)")
     stand.set_defaults(func=cmd_stand)
 

@@ -4,7 +4,8 @@ One call of :meth:`AtlasController.tick` per physics step (1 kHz):
 
     readings --estimator--> estimated q, v
     every QP period (:meth:`AtlasController._qp_tick`):
-        formulate: whole-body terms --walking (WalkingInput -> WalkingOutput)
+        formulate: whole-body terms --standing: the capture step's decision (a recovery step starts a walk)
+                   --walking (WalkingInput -> WalkingOutput)
                    --balance (BalanceInput -> BalanceOutput)--> motion tasks stacked into rows
         solve:     WholeBodyQP.solve (plain arrays in and out): momentum QP --> vdot, rho
                    --inverse dynamics--> tau_ff
@@ -25,6 +26,7 @@ import numpy as np
 
 from ..constants import PHYSICS_DT_S
 from ..robot import FOOT_FRAMES, SIDES, RobotModel
+from .capture_step import CaptureStep, CaptureStepConfig, CaptureStepKnobs
 from .balance import (CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, BalanceInput, BalanceOutput, ChestRotationGoal,
                       HandGoal, StandingBalance)
 from .dynamics import WholeBodyTerms, compute_terms
@@ -51,6 +53,7 @@ class ControllerConfig(ConfigIO):
     servo: JointServoGains = JointServoGains()
     estimator: EstimatorConfig = EstimatorConfig()
     walking: WalkingConfig = WalkingConfig()
+    capture_step: CaptureStepConfig = CaptureStepConfig()  # recovery steps from standing (on by default)
     # Off by default: the simulated sensors are ideal unless effects are on; runs with effects use
     # atlas_env.envs.effects.matching_sensor_processing(effects).
     sensor_processing: SensorProcessingConfig = SensorProcessingConfig.disabled()
@@ -89,6 +92,7 @@ class TickDiagnostics:
     icp_des: np.ndarray = field(default_factory=lambda: np.zeros(2))
     cmp_des: np.ndarray = field(default_factory=lambda: np.zeros(2))
     cop: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    capture_steps: int = 0  # capture steps started since reset
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
@@ -127,6 +131,7 @@ class AtlasController:
         self.estimator = StateEstimator(robot, config.physics_dt_s, config.estimator)
         self.balance = StandingBalance(robot, config.balance)
         self.walking = WalkingController(robot, config.walking)
+        self.capture_step = CaptureStep(config.capture_step, config.walking.limits, config.balance.support_margin_m)
         self.whole_body = make_whole_body_qp(config.core, robot, config.qp, config.balance.friction_coefficient)
         self.servo = JointServo(config.servo)
         self.sensor_processor = SensorProcessor(config.sensor_processing)
@@ -150,6 +155,7 @@ class AtlasController:
         self.terms = self._compute_terms(self.state)
         self.balance.reset(self.terms)
         self.walking.reset_state()
+        self.capture_step.reset()
         self.whole_body.reset()
         self.diagnostics = TickDiagnostics()
         self.last_qp_tick = None
@@ -172,6 +178,10 @@ class AtlasController:
     def set_knobs(self, knobs: WalkingKnobs) -> None:
         """The residual's knobs: ICP feedback gains and step timing."""
         self.walking.set_knobs(knobs)
+
+    def set_capture_knobs(self, knobs: CaptureStepKnobs) -> None:
+        """The residual's knobs on the capture step: its swing duration and trigger margin."""
+        self.capture_step.set_knobs(knobs)
 
     @property
     def time_s(self) -> float:
@@ -242,6 +252,8 @@ class AtlasController:
 
     def _formulate(self, terms: WholeBodyTerms, t: float) -> tuple[QPTickInput, WalkingOutput, BalanceOutput]:
         """Walking, then balance: their motion tasks stacked into the QP's rows."""
+        if self.config.capture_step.enabled:
+            self._capture_step_tick(terms, t)
         walking = self.walking.tick(WalkingInput(terms, self.state.foot_load_n, t, self._dt_qp, self.balance.omega0))
         if walking.stand_at_xy is not None:
             self.balance.stand_at(walking.stand_at_xy)
@@ -256,6 +268,27 @@ class AtlasController:
         jacobian, target, weight = stack_tasks(tasks)
         return QPTickInput(terms, t, walking.feet_in_contact, jacobian, target, weight), walking, balance
 
+    def _capture_step_tick(self, terms: WholeBodyTerms, t: float) -> None:
+        """Standing: start a capture step when the capture step's rule asks for one; in its swing: move the
+        footstep to the capture point predicted now."""
+        walking, capture = self.walking, self.capture_step
+        if walking.walking and not (walking.capturing and walking.swing is not None):
+            return
+        omega0 = self.balance.omega0
+        icp = terms.com[:2] + terms.com_velocity[:2] / omega0
+        if not walking.walking:
+            if capture.fires(icp, terms.contact_points, t, omega0):
+                decision = capture.plan(icp, terms.contact_points, walking.feet_from_terms(terms), t, omega0)
+                walking.start_capture_step(decision.step, terms, t, icp, decision.swing_duration_s,
+                                           decision.transfer_duration_s)
+            return
+        swing = walking.swing
+        stance_side = "r" if swing.side == "l" else "l"
+        step = capture.retarget(icp, walking.stance_feet[stance_side], terms.contact_points[stance_side][:, :2],
+                                swing.step, swing.planned_end_time - t, omega0)
+        if step is not None:
+            walking.move_swing_step(terms, t, step)
+
     def _actuate(self, readings: SensorReadings, in_contact: tuple[bool, bool], sol: WholeBodySolution) -> None:
         """Re-reference the joint servo: the QP's joint accelerations and the inverse dynamics' torques."""
         self.servo.set_support_ankles(in_contact)
@@ -266,6 +299,7 @@ class AtlasController:
         t0, t_est, t_kin, t_tasks, t_id = stamps
         d = self.diagnostics
         d.time_s = inp.time_s
+        d.capture_steps = self.capture_step.steps_taken
         d.qp_solved, d.qp_status, d.qp_iterations = sol.solved, sol.status, sol.iterations
         if sol.solved:
             d.qp_consecutive_failures = 0

@@ -40,11 +40,15 @@ __all__ = [
     "wrap_angle",
     "relative_pose",
     "other_side",
+    "reachable_step",
+    "STEP_DURATION_RANGE_S",
 ]
 
 _SIDES = {"l": "l", "r": "r", "left": "l", "right": "r"}
 # Slack for limit checks (m, rad), so that a step generated exactly at a limit passes.
 _LIMIT_TOL = 1e-9
+# The durations (s) a swing or a transfer may be given at run time (the walking and capture-step knobs).
+STEP_DURATION_RANGE_S = (0.05, 3.0)
 
 
 def _side(value: Any, name: str = "side") -> str:
@@ -307,12 +311,37 @@ def _place(stance: Footstep, side: str, forward_m: float, extra_width_m: float,
     midpoint = np.array([0.0, sign * half])  # in the stance frame
     lateral_new = _rot2(d_yaw_rad) @ np.array([0.0, sign * (half + extra_width_m)])
     rel = midpoint + _rot2(0.5 * d_yaw_rad) @ np.array([forward_m, 0.0]) + lateral_new
+    return _within_reach(stance, side, rel, d_yaw_rad, limits)
+
+
+def _within_reach(stance: Footstep, side: str, rel_xy: np.ndarray, d_yaw_rad: float,
+                  limits: FootstepLimits) -> Footstep:
+    """The ``side`` foot's step at ``rel_xy`` in the frame of ``stance``, turned by ``d_yaw_rad``, with its
+    length and width clamped to the limits (the yaw is the caller's to bound)."""
+    sign = _sign(side)
+    rel = np.array(rel_xy, dtype=float)
     rel[0] = np.clip(rel[0], -limits.max_step_backward_m, limits.max_step_forward_m)
     width = np.clip(sign * rel[1], limits.min_stance_width_m, limits.max_stance_width_m)
     rel[1] = sign * width
     xy = stance.position[:2] + _rot2(stance.yaw_rad) @ rel
     return Footstep(side, np.array([xy[0], xy[1], stance.position[2]]),
                     wrap_angle(stance.yaw_rad + d_yaw_rad))
+
+
+def reachable_step(stance: Footstep, side: str, target_xy: np.ndarray,
+                   limits: FootstepLimits | None = None) -> Footstep:
+    """The ``side`` foot's step nearest ``target_xy`` (world, m) that the leg reaches from ``stance``:
+    parallel to the stance foot, its length and width in the stance frame clamped to ``limits`` (so it never
+    crosses the stance foot). The capture step's placement."""
+    limits = FootstepLimits() if limits is None else limits
+    side = _side(side)
+    if side == stance.side:
+        raise ValueError(f"a step of the {side} foot cannot be taken from the {stance.side} foot")
+    target = np.asarray(target_xy, dtype=float)
+    if target.shape != (2,) or not np.isfinite(target).all():
+        raise ValueError(f"target_xy must be a finite (2,) point, got {target_xy!r}")
+    rel = _rot2(stance.yaw_rad).T @ (target - stance.position[:2])
+    return _within_reach(stance, side, rel, 0.0, limits)
 
 
 def footsteps_from_list(

@@ -31,7 +31,7 @@ import numpy as np
 from ..constants import GRAVITY_MPS2
 from ..robot import FOOT_FRAMES, SIDES, RobotModel
 from .dynamics import WholeBodyTerms
-from .footsteps import Footstep, FootstepLimits, FootstepPlan, other_side
+from .footsteps import STEP_DURATION_RANGE_S, Footstep, FootstepLimits, FootstepPlan, other_side
 from .icp import IcpFeedbackGains, SwingPhase, TransferPhase, plan_icp
 from .step_adjustment import StepAdjustmentConfig, StepAdjustmentTrigger
 from .tasks import AccelerationLimiter, MotionTask, PDGains, constant_weights, pd_acceleration, spatial_task
@@ -60,10 +60,11 @@ class WalkingKnobs(ConfigIO):
     swing_remaining_s: float | None = None
 
     def __post_init__(self) -> None:
+        low, high = STEP_DURATION_RANGE_S
         for name in ("swing_duration_s", "transfer_duration_s"):
             value = getattr(self, name)
-            if not (np.isfinite(value) and 0.05 <= value <= 3.0):
-                raise ValueError(f"{name} must be in [0.05, 3] s, got {value}")
+            if not (np.isfinite(value) and low <= value <= high):
+                raise ValueError(f"{name} must be in [{low:g}, {high:g}] s, got {value}")
         if self.swing_remaining_s is not None and not (np.isfinite(self.swing_remaining_s)
                                                        and self.swing_remaining_s >= 0.0):
             raise ValueError(f"swing_remaining_s must be >= 0, got {self.swing_remaining_s}")
@@ -171,6 +172,7 @@ class WalkingController:
         self.footprints: list[Footstep] = []
         self.step_adjustments: list[tuple[float, np.ndarray]] = []
         self._step_trigger = StepAdjustmentTrigger(self.config.step_adjustment)
+        self._capture_timing: tuple[float, float] | None = None  # (swing, transfer) s of a capture step
 
     # ---- commands ----------------------------------------------------------------------------------
     def feet_from_terms(self, terms: WholeBodyTerms) -> dict[str, Footstep]:
@@ -188,12 +190,40 @@ class WalkingController:
         standing needs, else None."""
         self.plan.replace(steps)
         if self.state is WalkingState.STANDING and len(self.plan):
-            self.stance_feet = self.feet_from_terms(terms)
-            self.footprints = list(self.stance_feet.values())
-            self.icp_des = np.array(icp_xy, dtype=float)
-            self._begin_transfer(time_s)
+            self._capture_timing = None
+            self._leave_standing(terms, time_s, icp_xy)
             return PelvisHeightChange(self.config.pelvis_lowering_m, self.config.pelvis_height_change_s)
         return None
+
+    def start_capture_step(self, step: Footstep, terms: WholeBodyTerms, time_s: float, icp_xy: np.ndarray,
+                           swing_duration_s: float, transfer_duration_s: float) -> None:
+        """From standing, take one recovery step (:mod:`~atlas_env.controller.capture_step` decides it) with
+        its own timing and at the standing height: the desired ICP starts at ``icp_xy``, where the ICP is, and
+        the step adjustment stays off (the step already goes where the ICP will be)."""
+        if self.state is not WalkingState.STANDING:
+            raise RuntimeError("a capture step starts from standing")
+        self.plan.replace([step])
+        self._capture_timing = (float(swing_duration_s), float(transfer_duration_s))
+        self._leave_standing(terms, time_s, icp_xy)
+
+    def _leave_standing(self, terms: WholeBodyTerms, time_s: float, icp_xy: np.ndarray) -> None:
+        """The first transfer of a walk: from the feet as they stand, the desired ICP from ``icp_xy``."""
+        self.stance_feet = self.feet_from_terms(terms)
+        self.footprints = list(self.stance_feet.values())
+        self.icp_des = np.array(icp_xy, dtype=float)
+        self._begin_transfer(time_s)
+
+    @property
+    def capturing(self) -> bool:
+        """Whether the walk under way is a capture step."""
+        return self._capture_timing is not None
+
+    @property
+    def step_timing(self) -> tuple[float, float]:
+        """(swing, transfer) durations of the walk, s: a capture step's own, else the knobs'."""
+        if self._capture_timing is not None:
+            return self._capture_timing
+        return self.knobs.swing_duration_s, self.knobs.transfer_duration_s
 
     def set_knobs(self, knobs: WalkingKnobs) -> None:
         if not isinstance(knobs, WalkingKnobs):
@@ -221,7 +251,7 @@ class WalkingController:
         foot = terms.frames[FOOT_FRAMES[step.side]]
         goal_pos, goal_rot = _sole_to_foot(self.robot, step)
         start_pos = foot.position.copy()
-        duration = self.knobs.swing_duration_s
+        duration = self.step_timing[0]
         traj = plan_swing(start_pos, foot.rotation, goal_pos, goal_rot, duration,
                           swing_height_m=self.config.swing_height_m,
                           touchdown_velocity_mps=self.config.touchdown_velocity_mps)
@@ -257,7 +287,7 @@ class WalkingController:
         ended the walk, else None."""
         c = self.config
         if self.state is WalkingState.TRANSFER:
-            if time_s - self.state_start_time >= self.knobs.transfer_duration_s - 1e-9:
+            if time_s - self.state_start_time >= self.step_timing[1] - 1e-9:
                 if len(self.plan):
                     self._begin_swing(terms, time_s)
                 else:
@@ -284,6 +314,7 @@ class WalkingController:
     def _finish(self) -> np.ndarray:
         """Stand again; returns where: the final transfer brought the ICP between the feet as placed."""
         self.state = WalkingState.STANDING
+        self._capture_timing = None
         self.icp_des = None
         self.icp_rate_des = np.zeros(2)
         return 0.5 * (self.stance_feet["l"].position[:2] + self.stance_feet["r"].position[:2])
@@ -315,13 +346,13 @@ class WalkingController:
             phase = SwingPhase(max(self.swing.planned_end_time - time_s, 0.0))
         else:
             phase = TransferPhase(time_s - self.state_start_time, *self._transfer_start)
-        return plan_icp(cmps, final, omega0, self.knobs.swing_duration_s, self.knobs.transfer_duration_s, phase)
+        return plan_icp(cmps, final, omega0, *self.step_timing, phase)
 
     # ---- push recovery --------------------------------------------------------------------------------
     def _maybe_adjust_step(self, terms: WholeBodyTerms, time_s: float, omega0: float) -> None:
         """Shorten the swing and move the footstep when the ICP will land far from its plan."""
         c, swing = self.config, self.swing
-        if swing.adjusted or self.icp_des is None:
+        if swing.adjusted or self.icp_des is None or self._capture_timing is not None:
             return
         icp = terms.com[:2] + terms.com_velocity[:2] / omega0
         remaining = max(swing.planned_end_time - time_s, 0.0)
@@ -359,10 +390,17 @@ class WalkingController:
 
     def _retime_swing(self, terms: WholeBodyTerms, time_s: float, remaining_s: float) -> None:
         swing = self.swing
-        remaining_s = float(np.clip(remaining_s, 0.1, 2.0 * self.knobs.swing_duration_s))
+        remaining_s = float(np.clip(remaining_s, 0.1, 2.0 * self.step_timing[0]))
         current = swing.planned_end_time - time_s
         if abs(current - remaining_s) > 0.02:
             self._replan_swing_to(terms, time_s, remaining_s, swing.step)
+
+    def move_swing_step(self, terms: WholeBodyTerms, time_s: float, step: Footstep) -> None:
+        """Move the current swing's footstep (same side), landing at the planned time."""
+        swing = self.swing
+        if swing is None or step.side != swing.side:
+            raise ValueError("move_swing_step needs a swing and a footstep of the swing foot")
+        self._replan_swing_to(terms, time_s, max(swing.planned_end_time - time_s, 0.0), step)
 
     def _replan_swing_to(self, terms: WholeBodyTerms, time_s: float, remaining_s: float, step: Footstep) -> None:
         swing = self.swing

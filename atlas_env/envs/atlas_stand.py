@@ -8,9 +8,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from gymnasium.utils import EzPickle
 
+from ..controller.capture_step import CaptureStepKnobs
 from .residual_env import AtlasResidualEnv, ObservationEntry, layout_table, scaled, scales_from
 
-STAND_ACTIONS = ("icp_kp", "icp_ki")
+STAND_ACTIONS = ("icp_kp", "icp_ki", "capture_swing_duration", "capture_trigger_margin")
 STAND_LAYOUT = (
     ObservationEntry("icp_error_m", 2, 0.1, "estimated ICP - its set point, world (controller's frame)"),
     ObservationEntry("com_offset_m", 2, 0.1, "estimated CoM - its set point, world"),
@@ -18,7 +19,7 @@ STAND_LAYOUT = (
     ObservationEntry("pelvis_roll_pitch_rad", 2, 0.5, "estimated pelvis roll and pitch"),
     ObservationEntry("pelvis_angular_velocity_radps", 3, 2.0, "estimated pelvis angular velocity, pelvis frame"),
     ObservationEntry("foot_load_fraction", 2, 1.0, "left and right foot load / the robot's weight (estimator)"),
-    ObservationEntry("last_action", 2, 1.0, "the previous action (zeros with residual=False)"),
+    ObservationEntry("last_action", len(STAND_ACTIONS), 1.0, "the previous action (zeros with residual=False)"),
 )
 
 
@@ -37,6 +38,8 @@ class StandRewardScales:
 class StandResidualScales:
     kp_fraction: float = 0.5  # kp = nominal * (1 + kp_fraction * a)
     ki_fraction: float = 1.0  # ki = max(nominal * (1 + ki_fraction * a), 0)
+    capture_swing_fraction: float = 0.3  # capture swing = nominal * (1 + capture_swing_fraction * a)
+    capture_margin_fraction: float = 0.5  # capture trigger margin = nominal * (1 + capture_margin_fraction * a)
 
 
 class AtlasStandEnv(AtlasResidualEnv):
@@ -47,15 +50,22 @@ class AtlasStandEnv(AtlasResidualEnv):
     Version history:
 
     * v0: ICP proportional and integral gains (standing, the ICP gain is isotropic: there is no direction
-      of motion to split it along). The capture step (a recovery step toward the capture point, a
-      controller capability not yet built) and its step-timing knob are not in v0's action: they will
-      come as v1, with a larger action space, since they change the task's dynamics.
+      of motion to split it along), and the capture step's timing: the controller takes a recovery step
+      toward the capture point when the ICP is about to leave the feet
+      (:mod:`~atlas_env.controller.capture_step`, on by default), and the residual scales that step's swing
+      duration and its trigger margin (actions 2 and 3, added before any policy was trained on v0).
 
     Action (a in [-1, 1], float32), applied at ``policy_rate_hz``:
 
         index  knob                      mapping
         0      ICP proportional gain     kp_parallel = kp_perpendicular = nominal * (1 + kp_fraction * a)
         1      ICP integral gain         ki = max(nominal * (1 + ki_fraction * a), 0)
+        2      capture swing duration    swing_duration_s = nominal * (1 + capture_swing_fraction * a)
+        3      capture trigger margin    trigger_margin_m = nominal * (1 + capture_margin_fraction * a)
+
+    The nominal values are the controller config's (``capture_step``: 0.4 s, 0.02 m); the capture knobs
+    apply from the next capture step (a step under way keeps its timing). During a capture step the ICP
+    feedback uses the walking gains, as in any step.
 
     Observation (float32, from the controller's estimated state only; raw / scale, clipped to +-5;
     ``env.observation_structure``):
@@ -92,9 +102,17 @@ class AtlasStandEnv(AtlasResidualEnv):
                          controller_config=controller_config)
         self.reward_scales = scales_from(StandRewardScales, reward_scales, "reward_scales")
         self.residual_scales = scales_from(StandResidualScales, residual_scales, "residual_scales")
+        r, nominal = self.residual_scales, CaptureStepKnobs.of(self.controller_config.capture_step)
+        for a in (-1.0, 1.0):  # the action's extremes must give valid knobs: an error now, not mid-episode
+            try:
+                CaptureStepKnobs(nominal.swing_duration_s * (1 + r.capture_swing_fraction * a),
+                                 nominal.trigger_margin_m * (1 + r.capture_margin_fraction * a))
+            except ValueError as e:
+                raise ValueError(f"residual_scales: an action of {a:+g} would give {e}") from None
 
     def _start_task(self) -> None:
         self._nominal_gains = self.controller.balance.icp_gains
+        self._nominal_capture = CaptureStepKnobs.of(self.controller.config.capture_step)
         self._com_start = self.sim.com_state()[0][:2].copy()
 
     def _apply_action(self, a: np.ndarray) -> None:
@@ -103,6 +121,10 @@ class AtlasStandEnv(AtlasResidualEnv):
         self.controller.balance.icp_gains = replace(
             g, kp_parallel=g.kp_parallel * kp_scale, kp_perpendicular=g.kp_perpendicular * kp_scale,
             ki=max(g.ki * (1 + r.ki_fraction * float(a[1])), 0.0))
+        c = self._nominal_capture
+        self.controller.set_capture_knobs(CaptureStepKnobs(
+            swing_duration_s=c.swing_duration_s * (1 + r.capture_swing_fraction * float(a[2])),
+            trigger_margin_m=c.trigger_margin_m * (1 + r.capture_margin_fraction * float(a[3]))))
 
     def _reward_terms(self, used, velocity_heading, yaw_rate, displacement_xy, icp_error) -> dict[str, float]:
         s = self.reward_scales

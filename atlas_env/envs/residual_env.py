@@ -317,7 +317,8 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         w = self.controller.walking
         info = {"fell": self._fell, "icp_tracking_error_m": icp_error,
                 "localization_error_m": self._localization_error_m(), "slip_m": self._slip_m,
-                "steps_taken": int(w.steps_taken), "step_adjustments": len(w.step_adjustments)}
+                "steps_taken": int(w.steps_taken), "step_adjustments": len(w.step_adjustments),
+                "capture_steps": self.controller.capture_step.steps_taken}
         info.update(self._task_info())
         if self.privileged_observation:
             info["privileged_observation"] = self._privileged()

@@ -98,12 +98,14 @@ class StandResult:
     roll_pitch_error_max_rad: float  # |estimated - true pelvis roll| and pitch, largest over the run
     icp_tracking_error_rms_m: float  # |estimated ICP - desired ICP| RMS after the first second (controller frame)
     localization_error_m: float  # |estimated - true pelvis|, horizontal, at the end
+    capture_steps: int  # recovery steps the controller took (the capture step, when enabled)
     log: RunLog
 
     def metrics(self) -> dict:
         keys = ("fell", "seconds", "effects", "com_xy_max_dev_m", "com_xy_final_dev_m", "task", "task_error_m",
                 "task_error_rad", "task_converged_s", "yaw_error_max_rad", "roll_pitch_error_max_rad",
-                "icp_tracking_error_rms_m", "localization_error_m", "qp_failures", "qp_rate_hz", "realtime_factor")
+                "icp_tracking_error_rms_m", "localization_error_m", "capture_steps", "qp_failures", "qp_rate_hz",
+                "realtime_factor")
         return {k: getattr(self, k) for k in keys}
 
 
@@ -183,7 +185,8 @@ def run_standing(seconds: float = 5.0, task: str | None = None, pushes: tuple[Pu
         qp_failures=controller.diagnostics.qp_failures,
         roll_pitch_error_max_rad=float(np.abs(wrapped(log.roll_pitch_est - log.roll_pitch)).max()),
         icp_tracking_error_rms_m=rms(np.linalg.norm(log.icp - log.icp_des, axis=1)[log.time_s >= 1.0]),
-        localization_error_m=float(np.hypot(*localization_error(log.pelvis_est, log.pelvis)[-1, :2])), log=log,
+        localization_error_m=float(np.hypot(*localization_error(log.pelvis_est, log.pelvis)[-1, :2])),
+        capture_steps=controller.capture_step.steps_taken, log=log,
     )
 
 
