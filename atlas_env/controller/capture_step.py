@@ -18,9 +18,12 @@ polygon the offset is exactly zero, so sensor noise on an ICP standing over the 
 was pushed to (a step with the other foot would have to cross); the stance foot's best CMP is the
 projection of the ICP into that sole, shrunk likewise; the step goes to the predicted ICP at touchdown,
 ``cmp + exp(omega0 (transfer + swing)) (xi0 - cmp)``, the capture point of the step, clamped to the leg's
-reach (:func:`~atlas_env.controller.footsteps.reachable_step`, walking's footstep limits). The ICP then lands
-over the new foot, inside the new support polygon; clamped by reach, it lands short of it and the next
-capture step follows.
+reach (:func:`~atlas_env.controller.footsteps.reachable_step`, ``CaptureStepConfig.limits``). The ICP then
+lands over the new foot, inside the new support polygon; clamped by reach, it lands short of it and the next
+capture step follows. The step is declined when it would leave the ICP farther outside the CMP's reach at
+touchdown than standing would (pushed sideways past the outer foot: that foot must be unloaded first, and
+the ICP runs from the other); the trigger may fire again later. During the swing the capture point is
+predicted again every QP tick and the footstep follows it (:meth:`CaptureStep.retarget`).
 
 **How**: :meth:`~atlas_env.controller.walking.WalkingController.start_capture_step` walks a one-step plan
 with the capture step's own timing: the same transfer, swing trajectory, touchdown detection and ICP plan
@@ -85,10 +88,13 @@ class CaptureStepConfig(ConfigIO):
     prediction_horizon_s: float = 0.2
     release_fraction: float = 0.5
     filter_break_frequency_hz: float = 10.0
-    swing_duration_s: float = 0.4
+    swing_duration_s: float = 0.3  # 0.4 and 0.5 s fell at pushes that 0.3 s survives (forward 1400 N)
     transfer_duration_s: float = 0.1
     retarget_threshold_m: float = 0.02
     retarget_until_remaining_s: float = 0.1
+    # The leg's reach for a recovery step (walking's limits but the longer backward step: walking keeps
+    # backward steps short for a steady gait, the leg reaches farther).
+    limits: FootstepLimits = FootstepLimits(max_step_backward_m=0.4)
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -174,10 +180,10 @@ def capture_footstep(icp_xy: np.ndarray, stance: Footstep, stance_sole_xy: np.nd
 class CaptureStep:
     """Per-run state of the capture step: the trigger, the knobs and the steps taken (module docstring)."""
 
-    def __init__(self, config: CaptureStepConfig, limits: FootstepLimits, cmp_margin_m: float):
+    def __init__(self, config: CaptureStepConfig, cmp_margin_m: float):
         if not isinstance(config, CaptureStepConfig):
             raise TypeError("config must be a CaptureStepConfig")
-        self.config, self.limits = config, limits
+        self.config, self.limits = config, config.limits
         self.cmp_margin_m = _non_negative(cmp_margin_m, "cmp_margin_m")
         self.reset()
 
@@ -189,6 +195,8 @@ class CaptureStep:
             release_fraction=c.release_fraction))
         self.decisions: list[CaptureDecision] = []
         self.retargets = 0  # swing targets moved during capture steps
+        self.declined = 0  # firings when standing was the better choice (module docstring)
+        self._trigger_index = 0  # the trigger fires at most once per index
 
     @property
     def steps_taken(self) -> int:
@@ -208,14 +216,14 @@ class CaptureStep:
             self._trigger.config = replace(self._trigger.config, threshold_m=knobs.trigger_margin_m)
 
     def fires(self, icp_xy: np.ndarray, sole_corners: dict[str, np.ndarray], time_s: float, omega0: float) -> bool:
-        """One QP tick while standing on both feet: whether a capture step must start now (then ask
+        """One QP tick while standing on both feet: whether a capture step is called for now (then ask
         :meth:`plan` for it). ``icp_xy``: the estimated ICP (finite, (2,)); ``sole_corners``: side -> the
         sole's corners (N, 2 or 3), world; ``omega0``: the LIP frequency, 1/s."""
         if not self.config.enabled:
             return False
         icp = np.asarray(icp_xy, dtype=float)
         ex, ey = (icp - self._best_cmp(icp, sole_corners)).tolist()
-        return self._trigger.update(self.steps_taken, time_s, (ex, ey), self.config.prediction_horizon_s, omega0)
+        return self._trigger.update(self._trigger_index, time_s, (ex, ey), self.config.prediction_horizon_s, omega0)
 
     def _best_cmp(self, icp: np.ndarray, sole_corners: dict[str, np.ndarray]) -> np.ndarray:
         """The CMP's best point for the ICP: its projection into both soles' polygon, shrunk by the margin."""
@@ -238,15 +246,28 @@ class CaptureStep:
         return step
 
     def plan(self, icp_xy: np.ndarray, sole_corners: dict[str, np.ndarray], feet: dict[str, Footstep],
-             time_s: float, omega0: float) -> CaptureDecision:
-        """The capture step to take now (:func:`capture_footstep` with the knobs' timing), counted as taken.
-        ``feet``: side -> the sole centre as a footstep; the rest as for :meth:`fires`."""
+             time_s: float, omega0: float) -> CaptureDecision | None:
+        """The capture step to take now (:func:`capture_footstep` with the knobs' timing), counted as taken;
+        or None, declined, when standing leaves the ICP nearer the CMP's reach at the touchdown time than the
+        step would (a step on the push's side must first unload that foot: past the reach, it makes the
+        ICP run faster). ``feet``: side -> the sole centre as a footstep; the rest as for :meth:`fires`."""
+        self._trigger_index += 1  # fired: the next firing is for another step (or another try)
         icp = np.asarray(icp_xy, dtype=float)
-        side = swing_side(icp - self._best_cmp(icp, sole_corners), feet)
+        best_cmp = self._best_cmp(icp, sole_corners)
+        side = swing_side(icp - best_cmp, feet)
         stance_side = "r" if side == "l" else "l"
         swing_s, transfer_s = self.knobs.swing_duration_s, self.config.transfer_duration_s
-        step, predicted = capture_footstep(icp, feet[stance_side], np.asarray(sole_corners[stance_side])[:, :2], side,
-                                           omega0, transfer_s + swing_s, self.cmp_margin_m, self.limits)
+        stance_xy = np.asarray(sole_corners[stance_side], dtype=float)[:, :2]
+        step, predicted = capture_footstep(icp, feet[stance_side], stance_xy, side, omega0, transfer_s + swing_s,
+                                           self.cmp_margin_m, self.limits)
+        # where the CMP can reach after touchdown: both soles, the new one parallel to the stance one
+        moved = stance_xy + (step.position[:2] - feet[stance_side].position[:2])
+        landed = SupportPolygon.from_points(np.concatenate([stance_xy, moved])).project(predicted, self.cmp_margin_m)[0]
+        stepping_m = float(np.hypot(*(predicted - landed)))
+        standing_m = math.exp(omega0 * (transfer_s + swing_s)) * float(np.hypot(*(icp - best_cmp)))
+        if stepping_m >= standing_m:
+            self.declined += 1
+            return None
         decision = CaptureDecision(time_s, step, swing_s, transfer_s, icp.copy(), predicted)
         self.decisions.append(decision)
         return decision

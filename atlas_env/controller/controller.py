@@ -131,7 +131,7 @@ class AtlasController:
         self.estimator = StateEstimator(robot, config.physics_dt_s, config.estimator)
         self.balance = StandingBalance(robot, config.balance)
         self.walking = WalkingController(robot, config.walking)
-        self.capture_step = CaptureStep(config.capture_step, config.walking.limits, config.balance.support_margin_m)
+        self.capture_step = CaptureStep(config.capture_step, config.balance.support_margin_m)
         self.whole_body = make_whole_body_qp(config.core, robot, config.qp, config.balance.friction_coefficient)
         self.servo = JointServo(config.servo)
         self.sensor_processor = SensorProcessor(config.sensor_processing)
@@ -279,8 +279,9 @@ class AtlasController:
         if not walking.walking:
             if capture.fires(icp, terms.contact_points, t, omega0):
                 decision = capture.plan(icp, terms.contact_points, walking.feet_from_terms(terms), t, omega0)
-                walking.start_capture_step(decision.step, terms, t, icp, decision.swing_duration_s,
-                                           decision.transfer_duration_s)
+                if decision is not None:
+                    walking.start_capture_step(decision.step, terms, t, icp, decision.swing_duration_s,
+                                               decision.transfer_duration_s)
             return
         swing = walking.swing
         stance_side = "r" if swing.side == "l" else "l"
