@@ -132,11 +132,15 @@ def test_the_residual_moves_the_standing_icp_gains():
     env = AtlasStandEnv(randomization="none", episode_s=1.0)
     env.reset(seed=0)
     nominal = env.controller.balance.icp_gains
-    env.step(np.array([1.0, -0.5], np.float32))
+    capture = env.controller.config.capture_step
+    env.step(np.array([1.0, -0.5, -1.0, 1.0], np.float32))
     gains = env.controller.balance.icp_gains
     assert gains.kp_parallel == pytest.approx(nominal.kp_parallel * 1.5)
     assert gains.kp_perpendicular == pytest.approx(nominal.kp_perpendicular * 1.5)
     assert gains.ki == pytest.approx(nominal.ki * 0.5)
+    knobs = env.controller.capture_step.knobs  # the capture step's timing and trigger
+    assert knobs.swing_duration_s == pytest.approx(capture.swing_duration_s * 0.7)
+    assert knobs.trigger_margin_m == pytest.approx(capture.trigger_margin_m * 1.5)
 
 
 def test_swing_is_retimed_at_most_once():
