@@ -179,11 +179,12 @@ def test_no_capture_step_standing_10_s_with_the_default_effects(seed):
 
 
 @pytest.mark.slow
-def test_the_step_lands_where_the_capture_point_rule_says(robot):
-    """900 N forward: the swing foot lands on its capture-point footstep, and the true ICP at touchdown is
-    inside the new support polygon (what the rule is for)."""
+@pytest.mark.parametrize("force_n", [900.0, -900.0], ids=["forward", "backward"])
+def test_the_step_lands_where_the_capture_point_rule_says(robot, force_n):
+    """The swing foot lands where the rule, given the ICP that actually came at touchdown, puts a step
+    (the ICP over the new foot, within reach), and that true ICP is inside the new support polygon."""
     _, sim, controller = make_run("none", 0, None, robot, ControllerConfig(), episode_length_s=3.0)
-    sim.pushes = [Push((900.0, 0.0, 0.0), 1.0, 0.1)]
+    sim.pushes = [Push((force_n, 0.0, 0.0), 1.0, 0.1)]
     data = robot.model.createData()
     walking = controller.walking
     touchdown = None
@@ -192,15 +193,15 @@ def test_the_step_lands_where_the_capture_point_rule_says(robot):
         if controller.qp_ticked and walking.touchdowns and touchdown is None:
             truth = sim.truth()
             touchdown = (compute_terms(robot, data, truth.q, truth.v, CONTROLLED_FRAMES, POINT_FRAMES), truth,
-                         walking.footprints[-1])
+                         walking.footprints[-1].side)
     assert controller.capture_step.steps_taken == 1 and not sim.has_fallen(sim.truth().com[2])
-    terms, truth, footstep = touchdown
-    decision = controller.capture_step.decisions[0]
-    assert footstep.side == decision.step.side
-    true_feet = walking.feet_from_terms(terms)  # (the true state's kinematics)
-    assert np.linalg.norm(true_feet[footstep.side].position[:2] - footstep.position[:2]) < 0.03
-    polygon = SupportPolygon.from_points(np.concatenate([terms.contact_points[s][:, :2] for s in ("l", "r")]))
+    terms, truth, side = touchdown
+    feet = walking.feet_from_terms(terms)  # the true soles (the true state's kinematics)
     icp = truth.com[:2] + truth.com_velocity[:2] / controller.balance.omega0
+    rule = reachable_step(feet["l" if side == "r" else "r"], side, icp, controller.config.capture_step.limits)
+    assert np.linalg.norm(feet[side].position[:2] - rule.position[:2]) < 0.03
+    assert np.sign(feet[side].position[0]) == np.sign(force_n)  # stepped along the push
+    polygon = SupportPolygon.from_points(np.concatenate([terms.contact_points[s][:, :2] for s in ("l", "r")]))
     projected, outside = polygon.project(icp, 0.0)
     assert not outside, f"true ICP {icp} at touchdown is {np.linalg.norm(icp - projected):.3f} m outside"
 
