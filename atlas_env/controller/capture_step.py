@@ -47,6 +47,9 @@ from .validation import finite_float
 
 # Feet closer than this along the heading (m) count as level when the swing side is chosen.
 _LEVEL_FEET_M = 0.05
+# The trigger's support polygon is reused while no sole corner has moved farther than this (m): far below
+# the trigger margin.
+_POLYGON_REUSE_M = 1e-3
 
 def _duration(value: object, name: str) -> float:
     out = finite_float(value, name)
@@ -197,6 +200,7 @@ class CaptureStep:
         self.retargets = 0  # swing targets moved during capture steps
         self.declined = 0  # firings when standing was the better choice (module docstring)
         self._trigger_index = 0  # the trigger fires at most once per index
+        self._polygon: tuple[tuple, SupportPolygon, list] | None = None  # (the marks it was built at, it, planes)
 
     @property
     def steps_taken(self) -> int:
@@ -221,14 +225,36 @@ class CaptureStep:
         sole's corners (N, 2 or 3), world; ``omega0``: the LIP frequency, 1/s."""
         if not self.config.enabled:
             return False
-        icp = np.asarray(icp_xy, dtype=float)
-        ex, ey = (icp - self._best_cmp(icp, sole_corners)).tolist()
+        ex, ey = self._offset_from_reach(np.asarray(icp_xy, dtype=float), sole_corners)
         return self._trigger.update(self._trigger_index, time_s, (ex, ey), self.config.prediction_horizon_s, omega0)
 
     def _best_cmp(self, icp: np.ndarray, sole_corners: dict[str, np.ndarray]) -> np.ndarray:
         """The CMP's best point for the ICP: its projection into both soles' polygon, shrunk by the margin."""
-        points = np.concatenate([np.asarray(sole_corners[s], dtype=float)[:, :2] for s in ("l", "r")])
-        return SupportPolygon.from_points(points).project(icp, self.cmp_margin_m)[0]
+        return self._support(sole_corners)[0].project(icp, self.cmp_margin_m)[0]
+
+    def _offset_from_reach(self, icp: np.ndarray, sole_corners: dict[str, np.ndarray]) -> tuple[float, float]:
+        """The ICP minus its best CMP: zero while it is inside the CMP's reach (then in plain floats: this runs
+        every QP tick of standing)."""
+        polygon, planes = self._support(sole_corners)
+        x, y = icp.tolist()
+        if min(nx * x + ny * y - b for nx, ny, b in planes) >= 0.0:
+            return 0.0, 0.0
+        cx, cy = polygon.project(icp, self.cmp_margin_m)[0].tolist()
+        return x - cx, y - cy
+
+    def _support(self, sole_corners: dict[str, np.ndarray]) -> tuple[SupportPolygon, list]:
+        """Both soles' polygon and its half-planes shrunk by the margin (``n . p >= b``). Rebuilt only when a
+        sole has moved more than ``_POLYGON_REUSE_M`` (two opposite corners of each tell a shift or a turn):
+        feet standing still move by about 1e-8 m a tick, and the hull costs many times the check."""
+        left, right = sole_corners["l"], sole_corners["r"]
+        marks = (*left[0, :2].tolist(), *left[-1, :2].tolist(), *right[0, :2].tolist(), *right[-1, :2].tolist())
+        cached = self._polygon
+        if cached is None or max(abs(a - b) for a, b in zip(marks, cached[0])) > _POLYGON_REUSE_M:
+            polygon = SupportPolygon.from_points(np.concatenate((left[:, :2], right[:, :2])))
+            planes = [] if polygon.normals is None else [
+                (nx, ny, b + self.cmp_margin_m) for (nx, ny), b in zip(polygon.normals.tolist(), polygon.offsets.tolist())]
+            cached = self._polygon = (marks, polygon, planes)
+        return cached[1], cached[2]
 
     def retarget(self, icp_xy: np.ndarray, stance: Footstep, stance_sole_xy: np.ndarray, target: Footstep,
                  remaining_s: float, omega0: float) -> Footstep | None:
