@@ -28,7 +28,8 @@ HALF_LENGTH_M, HALF_WIDTH_M = 0.13, 0.06  # a sole about Atlas's
 
 def _sole(centre_xy) -> np.ndarray:
     x, y = centre_xy
-    return np.array([[x + dx, y + dy] for dx in (-HALF_LENGTH_M, HALF_LENGTH_M) for dy in (-HALF_WIDTH_M, HALF_WIDTH_M)])
+    return np.array([[x + dx, y + dy] for dx in (-HALF_LENGTH_M, HALF_LENGTH_M)
+                     for dy in (-HALF_WIDTH_M, HALF_WIDTH_M)])
 
 
 def _feet(left_xy=(0.0, 0.125), right_xy=(0.0, -0.125)):

@@ -252,7 +252,8 @@ class CaptureStep:
         if cached is None or max(abs(a - b) for a, b in zip(marks, cached[0])) > _POLYGON_REUSE_M:
             polygon = SupportPolygon.from_points(np.concatenate((left[:, :2], right[:, :2])))
             planes = [] if polygon.normals is None else [
-                (nx, ny, b + self.cmp_margin_m) for (nx, ny), b in zip(polygon.normals.tolist(), polygon.offsets.tolist())]
+                (nx, ny, b + self.cmp_margin_m)
+                for (nx, ny), b in zip(polygon.normals.tolist(), polygon.offsets.tolist())]
             cached = self._polygon = (marks, polygon, planes)
         return cached[1], cached[2]
 

@@ -107,7 +107,7 @@ class AtlasWalkEnv(AtlasResidualEnv):
     ``commanded_distance_m``, ``speed_mps`` (true forward CoM speed this step), ``command``,
     ``icp_tracking_error_m`` (the controller's, this step; NaN at reset), ``localization_error_m`` (|estimated - true
     pelvis|), ``slip_m`` (horizontal travel of loaded feet so far), ``steps_taken``, ``step_adjustments``,
-    ``reward_terms``; optionally ``privileged_observation`` (true state and the episode's physical
+    ``capture_steps`` (recovery steps from standing), ``reward_terms``; optionally ``privileged_observation`` (true state and the episode's physical
     parameters, for an asymmetric critic; ``env.privileged_observation_structure``). At reset and at the
     episode's end ``randomization`` (the episode's draws); at the end ``is_success`` (no fall and at least
     80 % of the commanded distance) and ``icp_tracking_error_rms_m``.
