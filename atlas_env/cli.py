@@ -169,7 +169,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
         for capture in (False, True):
             label = "with the capture step" if capture else "no stepping"
             for name, d in directions.items():
-                survives = lambda f, d=d, c=capture: b.standing_push_survived(d, f, effects, capture_step=c)  # noqa: E731
+                def survives(force_n: float, d=d, c=capture) -> bool:
+                    return b.standing_push_survived(d, force_n, effects, capture_step=c)
+
                 force = b.largest_push(survives, high_n=b.STANDING_PUSH_BISECTION_HIGH_N)
                 print(f"standing, {label}, {name:8s}: survives {force:6.0f} N x 0.1 s")
                 payload[f"standing_{name}{'_capture_step' if capture else ''}_n"] = force

@@ -43,26 +43,20 @@ from .config_io import ConfigIO
 from .footsteps import STEP_DURATION_RANGE_S, Footstep, FootstepLimits, reachable_step
 from .step_adjustment import StepAdjustmentConfig, StepAdjustmentTrigger
 from .support_polygon import SupportPolygon
-from .validation import finite_float
+from .validation import finite_float, non_negative_float
 
 # Feet closer than this along the heading (m) count as level when the swing side is chosen.
 _LEVEL_FEET_M = 0.05
-# The trigger's support polygon is reused while no sole corner has moved farther than this (m): far below
+# The trigger's support polygon is reused while neither sole has moved farther than this (m): far below
 # the trigger margin.
 _POLYGON_REUSE_M = 1e-3
+
 
 def _duration(value: object, name: str) -> float:
     out = finite_float(value, name)
     low, high = STEP_DURATION_RANGE_S
     if not low <= out <= high:
         raise ValueError(f"{name} must be in [{low}, {high}] s, got {value!r}")
-    return out
-
-
-def _non_negative(value: object, name: str) -> float:
-    out = finite_float(value, name)
-    if out < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
     return out
 
 
@@ -102,16 +96,16 @@ class CaptureStepConfig(ConfigIO):
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
             raise ValueError(f"CaptureStepConfig.enabled must be True or False, got {self.enabled!r}")
-        _non_negative(self.trigger_margin_m, "CaptureStepConfig.trigger_margin_m")
-        _non_negative(self.prediction_horizon_s, "CaptureStepConfig.prediction_horizon_s")
-        _non_negative(self.filter_break_frequency_hz, "CaptureStepConfig.filter_break_frequency_hz")
+        non_negative_float(self.trigger_margin_m, "CaptureStepConfig.trigger_margin_m")
+        non_negative_float(self.prediction_horizon_s, "CaptureStepConfig.prediction_horizon_s")
+        non_negative_float(self.filter_break_frequency_hz, "CaptureStepConfig.filter_break_frequency_hz")
         fraction = finite_float(self.release_fraction, "CaptureStepConfig.release_fraction")
         if not 0.0 <= fraction <= 1.0:
             raise ValueError(f"CaptureStepConfig.release_fraction must be in [0, 1], got {self.release_fraction!r}")
         _duration(self.swing_duration_s, "CaptureStepConfig.swing_duration_s")
         _duration(self.transfer_duration_s, "CaptureStepConfig.transfer_duration_s")
-        _non_negative(self.retarget_threshold_m, "CaptureStepConfig.retarget_threshold_m")
-        _non_negative(self.retarget_until_remaining_s, "CaptureStepConfig.retarget_until_remaining_s")
+        non_negative_float(self.retarget_threshold_m, "CaptureStepConfig.retarget_threshold_m")
+        non_negative_float(self.retarget_until_remaining_s, "CaptureStepConfig.retarget_until_remaining_s")
 
 
 @dataclass(frozen=True)
@@ -124,7 +118,7 @@ class CaptureStepKnobs:
 
     def __post_init__(self) -> None:
         _duration(self.swing_duration_s, "CaptureStepKnobs.swing_duration_s")
-        _non_negative(self.trigger_margin_m, "CaptureStepKnobs.trigger_margin_m")
+        non_negative_float(self.trigger_margin_m, "CaptureStepKnobs.trigger_margin_m")
 
     @classmethod
     def of(cls, config: CaptureStepConfig) -> CaptureStepKnobs:
@@ -187,7 +181,7 @@ class CaptureStep:
         if not isinstance(config, CaptureStepConfig):
             raise TypeError("config must be a CaptureStepConfig")
         self.config, self.limits = config, config.limits
-        self.cmp_margin_m = _non_negative(cmp_margin_m, "cmp_margin_m")
+        self.cmp_margin_m = non_negative_float(cmp_margin_m, "cmp_margin_m")
         self.reset()
 
     def reset(self) -> None:
