@@ -252,7 +252,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         low, high = s["success_ci95"]
         print(f"{name:9s}: success {100 * s['success_rate']:.0f} % [{100 * low:.0f}, {100 * high:.0f}] "
               f"(Wilson 95 %), falls {s['falls']}/{s['episodes']}, mean return {s['mean_return']:8.2f}, "
-              f"mean steps {s['mean_steps']:.1f}, mean ICP tracking error {100 * s['icp_tracking_error_mean_m']:.2f} cm")
+              f"mean steps {s['mean_steps']:.1f} (capture steps {s['mean_capture_steps']:.2f}), "
+              f"mean ICP tracking error {100 * s['icp_tracking_error_mean_m']:.2f} cm")
     if args.json:
         write_summary(summary, args.json)
     if args.plot:

@@ -18,6 +18,7 @@ class EpisodeResult:
     fell: bool
     is_success: bool  # the env's own test at the episode's end (no fall and, for walking, the command tracked)
     steps_taken: int
+    capture_steps: int  # recovery steps the controller took from standing
     icp_tracking_error_mean_m: float  # the controller's own ICP tracking error (its frame), per policy step
     distance_m: float
     seconds: float
@@ -58,7 +59,7 @@ def run_episode(job: EpisodeJob) -> EpisodeResult:
             done = terminated or truncated
         fell = bool(info["fell"])
         return EpisodeResult(job.seed, float(total), fell, bool(info.get("is_success", not fell)),
-                             int(info["steps_taken"]), float(np.mean(icp)), float(info.get("distance_m", np.nan)),
+                             int(info["steps_taken"]), int(info["capture_steps"]), float(np.mean(icp)), float(info.get("distance_m", np.nan)),
                              float(env.sim.time), dict(reset_info.get("randomization", {})))
     finally:
         env.close()
@@ -102,6 +103,7 @@ def summarize(rows: list[EpisodeResult], env_id: str, env_kwargs: dict) -> dict:
             "mean_distance_m": float(np.mean([r.distance_m for r in rows])),
             "mean_return": float(np.mean(returns)), "mean_return_ci95": _listed(mean_interval(returns)),
             "mean_steps": float(np.mean([r.steps_taken for r in rows])),
+            "mean_capture_steps": float(np.mean([r.capture_steps for r in rows])),
             "icp_tracking_error_mean_m": float(np.mean([r.icp_tracking_error_mean_m for r in rows])),
             "episodes_detail": [vars(r) for r in rows]}
 
