@@ -250,12 +250,15 @@ def largest_push(survives, low_n: float = 0.0, high_n: float = 2000.0, tolerance
 
 # The bisection's upper bound for standing pushes (N): above the capture step's limits.
 STANDING_PUSH_BISECTION_HIGH_N = 3000.0
+# A stand survived a push when it has not fallen and its true CoM moves slower than this at the end (m/s):
+# a robot still falling slowly (an ICP hovering past the feet's edge, a step that delays the fall) has not.
+STANDING_STILL_MPS = 0.05
 
 
 def standing_push_survived(direction_xy: tuple[float, float], force_n: float, effects: str = "none",
                            seed: int = 0, capture_step: bool = False) -> bool:
-    """A 0.1 s push on the pelvis 1 s into a 4 s stand; ``capture_step``: with the recovery step (the
-    controller's default) or the ankle strategy alone."""
+    """A 0.1 s push on the pelvis 1 s into a 4 s stand, survived: not fallen and standing still at the end (its
+    last 0.1 s); ``capture_step``: with the recovery step (the controller's default) or the ankle strategy alone."""
     from dataclasses import replace
 
     from .controller.controller import ControllerConfig
@@ -265,7 +268,13 @@ def standing_push_survived(direction_xy: tuple[float, float], force_n: float, ef
     default = ControllerConfig()
     config = replace(default, capture_step=replace(default.capture_step, enabled=capture_step))
     push = Push((direction_xy[0] * force_n, direction_xy[1] * force_n, 0.0), 1.0, 0.1)
-    return not run_standing(seconds=4.0, pushes=(push,), effects=effects, seed=seed, config=config).fell
+    result = run_standing(seconds=4.0, pushes=(push,), effects=effects, seed=seed, config=config)
+    if result.fell:
+        return False
+    t, com = result.log.time_s, result.log.com
+    last = t >= t[-1] - 0.1
+    speed = np.linalg.norm(com[last][-1, :2] - com[last][0, :2]) / (t[last][-1] - t[last][0])
+    return bool(speed < STANDING_STILL_MPS)
 
 
 def walking_push_survived(direction_y: float, force_n: float, step_adjustment: bool = True, effects: str = "none",
