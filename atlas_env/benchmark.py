@@ -268,7 +268,12 @@ def standing_push_survived(direction_xy: tuple[float, float], force_n: float, ef
     default = ControllerConfig()
     config = replace(default, capture_step=replace(default.capture_step, enabled=capture_step))
     push = Push((direction_xy[0] * force_n, direction_xy[1] * force_n, 0.0), 1.0, 0.1)
-    result = run_standing(seconds=4.0, pushes=(push,), effects=effects, seed=seed, config=config)
+    return stands_still(run_standing(seconds=4.0, pushes=(push,), effects=effects, seed=seed, config=config))
+
+
+def stands_still(result) -> bool:
+    """Whether a stand (a :class:`~atlas_env.envs.standing.StandResult`) ended standing: not fallen, and its
+    true CoM slower than ``STANDING_STILL_MPS`` over the last 0.1 s."""
     if result.fell:
         return False
     t, com = result.log.time_s, result.log.com

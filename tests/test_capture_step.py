@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from atlas_env.benchmark import stands_still
 from atlas_env.cli import main
 from atlas_env.controller.capture_step import (CaptureStep, CaptureStepConfig, CaptureStepKnobs, capture_footstep,
                                                swing_side)
@@ -162,7 +163,7 @@ def test_a_push_the_ankles_cannot_hold_is_survived_with_a_capture_step(force_n):
     without = run_standing(seconds=4.0, pushes=(push,), config=_config(False))
     with_step = run_standing(seconds=4.0, pushes=(push,), config=_config(True))
     assert without.fell and without.capture_steps == 0
-    assert not with_step.fell and with_step.capture_steps >= 1
+    assert stands_still(with_step) and with_step.capture_steps >= 1  # not fallen, and not still falling
 
 
 @pytest.mark.slow
