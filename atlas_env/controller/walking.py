@@ -18,6 +18,10 @@ touchdown), up to ``max_late_s``, after which contact is assumed.
 
 Push recovery (step adjustment): while swinging, if the predicted ICP at touchdown is far from its plan,
 the remaining swing is shortened and the footstep moved toward the predicted ICP (within reach).
+
+Capture steps (:meth:`WalkingController.start_capture_step`, decided by
+:mod:`~atlas_env.controller.capture_step`): a one-step walk from standing with the capture step's own
+timing, at the standing height, without the step adjustment (the capture step moves its footstep itself).
 """
 
 from __future__ import annotations
