@@ -189,14 +189,17 @@ def test_the_step_lands_where_the_capture_point_rule_says(robot, force_n):
     sim.pushes = [Push((force_n, 0.0, 0.0), 1.0, 0.1)]
     data = robot.model.createData()
     walking = controller.walking
-    touchdown = None
+    touchdown = swing_s = None
     for _ in range(3000):
         sim.step(controller.tick(sim.readings()).torque)
+        if walking.swing is not None and swing_s is None:
+            swing_s = walking.swing.planned_end_time - walking.state_start_time
         if controller.qp_ticked and walking.touchdowns and touchdown is None:
             truth = sim.truth()
             touchdown = (compute_terms(robot, data, truth.q, truth.v, CONTROLLED_FRAMES, POINT_FRAMES), truth,
                          walking.footprints[-1].side)
     assert controller.capture_step.steps_taken == 1 and not sim.has_fallen(sim.truth().com[2])
+    assert swing_s == pytest.approx(controller.capture_step.decisions[0].swing_duration_s)  # its own timing
     terms, truth, side = touchdown
     feet = walking.feet_from_terms(terms)  # the true soles (the true state's kinematics)
     icp = truth.com[:2] + truth.com_velocity[:2] / controller.balance.omega0
