@@ -90,13 +90,15 @@ def test_the_trigger_ignores_an_icp_over_the_feet_and_fires_when_it_leaves_them(
 
 
 def test_a_step_that_would_make_things_worse_is_declined():
-    """Pushed sideways past the outer foot, the step must first unload that foot: the ICP would run from the
-    other foot, farther than standing lets it."""
+    """Pushed sideways past the outer foot, the step must first unload that foot: with a slow step the ICP
+    would run from the other foot farther than standing lets it (the default 0.05 + 0.2 s step reaches)."""
     feet, soles = _feet()
-    capture = CaptureStep(CaptureStepConfig(), cmp_margin_m=0.01)
+    capture = CaptureStep(CaptureStepConfig(swing_duration_s=0.4, transfer_duration_s=0.1), cmp_margin_m=0.01)
     icp = np.array([0.0, 0.125 + HALF_WIDTH_M + 0.01])
     assert capture.plan(icp, soles, feet, 0.0, OMEGA0) is None
     assert capture.declined == 1 and capture.steps_taken == 0
+    fast = CaptureStep(CaptureStepConfig(), cmp_margin_m=0.01).plan(icp, soles, feet, 0.0, OMEGA0)
+    assert fast is not None and fast.step.side == "l" and fast.step.position[1] > 0.4
     forward = capture.plan(np.array([HALF_LENGTH_M + 0.01, 0.0]), soles, feet, 0.0, OMEGA0)
     assert forward is not None and forward.step.position[0] > HALF_LENGTH_M
 
@@ -144,7 +146,7 @@ def test_bad_config_files_and_knobs_are_clear_errors():
     with pytest.raises(ValueError, match="CaptureStepKnobs.swing_duration_s"):
         CaptureStepKnobs(swing_duration_s=-0.3, trigger_margin_m=0.02)
     with pytest.raises(ValueError, match="an action of -1 would give CaptureStepKnobs.swing_duration_s"):
-        AtlasStandEnv(residual_scales={"capture_swing_fraction": 0.9})  # 0.3 s x 0.1 < 0.05 s
+        AtlasStandEnv(residual_scales={"capture_swing_fraction": 0.9})  # 0.2 s x 0.1 < 0.05 s
     with pytest.raises(ValueError, match="cannot be taken from"):
         reachable_step(Footstep("r", np.zeros(3), 0.0), "r", np.zeros(2))
 

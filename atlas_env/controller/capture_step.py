@@ -71,9 +71,9 @@ class CaptureStepConfig(ConfigIO):
     * ``release_fraction``: after a capture step, the next fires above ``release_fraction * trigger_margin_m``
       until the prediction has fallen below that (hysteresis).
     * ``filter_break_frequency_hz``: low-pass on the ICP's offset from its best CMP (sensor noise).
-    * ``swing_duration_s``, ``transfer_duration_s``: the step's timing (shorter than walking's 0.6 and
-      0.25 s: the ICP diverges during the step). The transfer is both the weight shift before lift-off and
-      the return to double support after touchdown.
+    * ``swing_duration_s``, ``transfer_duration_s``: the step's timing (far shorter than walking's 0.6 and
+      0.25 s: the ICP diverges during the step, from the stance foot). The transfer is both the weight shift
+      before lift-off and the return to double support after touchdown.
     * ``retarget_threshold_m``, ``retarget_until_remaining_s``: during the swing the capture point is
       predicted again every QP tick (from the stance foot's best CMP, over the swing time left), and the
       footstep moves there when it has moved more than the threshold, until the swing has less than
@@ -85,8 +85,10 @@ class CaptureStepConfig(ConfigIO):
     prediction_horizon_s: float = 0.2
     release_fraction: float = 0.5
     filter_break_frequency_hz: float = 10.0
-    swing_duration_s: float = 0.3  # 0.4 and 0.5 s fell at pushes that 0.3 s survives (forward 1400 N)
-    transfer_duration_s: float = 0.1
+    # Measured (benchmarks/README.md): 0.2 s and 0.05 s survive 1200 N sideways and 1800 N forward, where a
+    # 0.25 or 0.3 s swing falls; the joints stay within 0.85 of their speed limits and 0.94 of their torques.
+    swing_duration_s: float = 0.2
+    transfer_duration_s: float = 0.05
     retarget_threshold_m: float = 0.02
     retarget_until_remaining_s: float = 0.1
     # The leg's reach for a recovery step (walking's limits but the longer backward step: walking keeps

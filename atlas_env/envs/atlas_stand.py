@@ -63,7 +63,7 @@ class AtlasStandEnv(AtlasResidualEnv):
         2      capture swing duration    swing_duration_s = nominal * (1 + capture_swing_fraction * a)
         3      capture trigger margin    trigger_margin_m = nominal * (1 + capture_margin_fraction * a)
 
-    The nominal values are the controller config's (``capture_step``: 0.3 s, 0.02 m); the capture knobs
+    The nominal values are the controller config's (``capture_step``: 0.2 s, 0.02 m); the capture knobs
     apply from the next capture step (a step under way keeps its timing). During a capture step the ICP
     feedback uses the walking gains, as in any step.
 
