@@ -184,3 +184,77 @@ def test_a_slipping_foot_is_not_trusted(robot):
     # trusting the sliding foot drags the estimate by about half its slide (two feet averaged)
     assert abs(moved_blind[0]) > 0.015
     assert abs(moved[0]) < 0.2 * abs(moved_blind[0])
+
+
+def _gyro_bias_tilt(robot, tilt_correction: bool, seconds: float = 40.0):
+    """A still, level robot standing on both flat feet, seen through the IMU effect's attitude filter with a
+    large gyro bias and nothing else (no noise, no accelerometer bias): the IMU's roll and pitch drift to
+    ~ tau b_g. Returns the worst tilt of the IMU's output over the last 5 s and the estimator's (rad)."""
+    from dataclasses import replace
+
+    from atlas_env.controller.estimation import EstimatorConfig
+    from atlas_env.envs.effects import EffectsConfig, ImuEffect, SensorEffects
+
+    imu = ImuEffect(gyro_noise_std_rad_s=0.0, accelerometer_noise_std_m_s2=0.0, gyro_bias_initial_std_rad_s=2e-3,
+                    gyro_bias_random_walk_rad_s_per_sqrt_s=0.0, accelerometer_bias_m_s2=0.0,
+                    attitude_filter_time_constant_s=10.0)
+    effects = SensorEffects(EffectsConfig(imu=imu))
+    effects.reset(np.random.default_rng(2))
+    est = StateEstimator(robot, 0.001, replace(EstimatorConfig(), tilt_correction=tilt_correction))
+    n = robot.model.nv - 6
+    weight = robot.total_mass * GRAVITY_MPS2
+
+    def readings(k):
+        truth = SensorReadings(k * 0.001, robot.q_nominal[7:], np.zeros(n), np.zeros(n),
+                               np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), np.array([0.0, 0.0, GRAVITY_MPS2]),
+                               np.array([[0, 0, weight / 2]] * 2), np.zeros((2, 3)))
+        return effects.apply(truth, 0.001)
+
+    def tilt(wxyz):  # the angle between the body's z axis and the vertical: the truth is level
+        w, x, y, _ = wxyz
+        return float(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0)))
+
+    est.reset(readings(0))
+    imu_tilt, est_tilt = [], []
+    for k in range(1, int(seconds * 1000) + 1):
+        r = readings(k)
+        q = est.update(r).q
+        if k > (seconds - 5.0) * 1000:
+            imu_tilt.append(tilt(r.imu_orientation_wxyz))
+            est_tilt.append(tilt((q[6], q[3], q[4], q[5])))
+    return max(imu_tilt), max(est_tilt)
+
+
+def test_nominal_pose_has_flat_soles_under_a_level_pelvis(robot):
+    """The tilt test below takes the nominal pose with a level pelvis as the truth: its soles must be flat."""
+    import pinocchio as pin
+
+    from atlas_env.robot import SOLE_FRAMES, SIDES
+
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.q_nominal)
+    for side in SIDES:
+        normal = data.oMf[robot.frame_ids[SOLE_FRAMES[side]]].rotation[:, 2]
+        assert np.linalg.norm(normal[:2]) < 1e-6
+
+
+def test_tilt_correction_removes_a_gyro_bias_tilt_error(robot):
+    """The IMU's attitude filter turns a 2 mrad/s-class gyro bias into ~0.02 rad of roll / pitch error; the
+    estimator's tilt correction from the flat feet takes it out, and without the correction it stays."""
+    imu_tilt, corrected = _gyro_bias_tilt(robot, tilt_correction=True)
+    _, uncorrected = _gyro_bias_tilt(robot, tilt_correction=False)
+    assert imu_tilt > 0.01  # the scripted error is there
+    assert uncorrected == pytest.approx(imu_tilt, rel=1e-6)  # the estimator took the IMU's tilt as it is
+    assert corrected < 0.05 * imu_tilt
+
+
+def test_the_attitude_filter_is_on_in_default_all_and_the_randomization_levels():
+    from atlas_env.envs.effects import ImuEffect, parse_effects
+    from atlas_env.envs.randomization import draw_episode, randomization_config
+
+    assert ImuEffect().attitude_filter_time_constant_s == 10.0
+    for spec in ("default", "all", "imu"):
+        assert parse_effects(spec).imu.attitude_filter_time_constant_s == 10.0
+    for level in ("nominal", "hard"):
+        draw = draw_episode(randomization_config(level), np.random.default_rng(0), 10.0, 150.0)
+        assert draw.effects().imu.attitude_filter_time_constant_s == 10.0

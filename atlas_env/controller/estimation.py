@@ -7,6 +7,19 @@
   (``yaw_correction_rate_per_s``). Gyro and accelerometer biases are learned (slow low-pass of what
   the sensors read minus what a still robot would read) while both feet are trusted and the robot is
   still.
+* Tilt: the IMU's roll and pitch come from its own attitude filter, which integrates the biased gyro and
+  pulls towards the accelerometer's gravity direction; they carry ``tau b_g`` from the gyro bias, the
+  accelerometer bias over g (up to 0.01 rad at 0.1 m/s^2) and what walking's accelerations leave. The
+  accelerometer cannot correct this itself: a tilt and a horizontal accelerometer bias read the same. So,
+  as IHMC's estimator fuses the IMU with the kinematics, the legs give the reference: a trusted foot that
+  does not rotate (world angular velocity, from the gyro and the joint rates, below
+  ``tilt_flat_foot_angular_velocity_radps``) is flat on level ground (terrain tiles have level tops), so its
+  sole normal, seen through the corrected IMU orientation and the joint encoders, should be vertical. A
+  world-frame tilt correction ``c = (c_x, c_y, 0)`` (a rotation vector, prepended to the IMU orientation)
+  integrates the normal's error ``n x e_z`` of those feet (weighted by their loads) at
+  ``tilt_correction_rate_per_s``; with the tilt right, the still-robot accelerometer bias learning
+  separates the bias from tilt. The encoders' errors (backlash 2 mrad, stiffness spread, quantization)
+  are what the correction leaves, a few mrad.
 * Pelvis position and linear velocity: the IMU and leg kinematics fused by the seed's complementary
   filter
 
@@ -53,6 +66,13 @@ class EstimatorConfig(ConfigIO):
     trust_delay_s: float = 0.02
     yaw_drift_compensation: bool = True
     yaw_correction_rate_per_s: float = 2.0
+    tilt_correction: bool = True
+    # 1 / time constant of the tilt correction: slow against the gait (a 1 s swing), so that one foot's
+    # loaded roll-over is averaged out, fast against the IMU's tilt error, which changes over tens of seconds.
+    tilt_correction_rate_per_s: float = 0.5
+    # A foot rotating faster than this is rolling over its heel or toe, not flat. Well above what a still
+    # foot shows through the sensors (joint velocity noise 0.02 rad/s over three pitch joints).
+    tilt_flat_foot_angular_velocity_radps: float = 0.2
     bias_learning: bool = True
     bias_break_frequency_hz: float = 0.05  # ~3 s time constant
     still_joint_velocity_radps: float = 0.05  # "still": every joint slower than this
@@ -69,12 +89,19 @@ class EstimatorConfig(ConfigIO):
         v = self.slip_velocity_mps
         if v is not None and not (math.isfinite(v) and v > 0.0):
             raise ValueError(f"EstimatorConfig.slip_velocity_mps must be > 0 or None, got {v!r}")
+        for name in ("tilt_correction_rate_per_s", "tilt_flat_foot_angular_velocity_radps"):
+            x = getattr(self, name)
+            if not (math.isfinite(x) and x > 0.0):
+                raise ValueError(f"EstimatorConfig.{name} must be > 0, got {x!r}")
+        if self.tilt_correction_rate_per_s * 1e-3 >= 1.0:  # one 1 kHz tick would overshoot
+            raise ValueError("EstimatorConfig.tilt_correction_rate_per_s must be < 1000 /s, "
+                             f"got {self.tilt_correction_rate_per_s!r}")
 
     def for_perfect_imu(self) -> "EstimatorConfig":
         """This configuration for a perfect IMU: it has no drift or bias to learn, and dead reckoning on it is
         exact (the leg kinematics would only add the soft contact's sinking and creep), so the filters hold
         the integrated IMU alone and the estimate equals the truth."""
-        return replace(self, yaw_drift_compensation=False, bias_learning=False,
+        return replace(self, yaw_drift_compensation=False, tilt_correction=False, bias_learning=False,
                        velocity_break_frequency_hz=0.0, position_break_frequency_hz=0.0)
 
 
@@ -149,7 +176,7 @@ class StateEstimator:
         # kinematics by 0: it is IMU dead reckoning. Unless the yaw compensation or the accelerometer bias
         # learning need them, the feet's kinematics are then computed only to anchor a newly trusted foot.
         self._kinematics_every_tick = (
-            self._alpha_v != 1.0 or self._alpha_x != 1.0 or config.yaw_drift_compensation
+            self._alpha_v != 1.0 or self._alpha_x != 1.0 or config.yaw_drift_compensation or config.tilt_correction
             or (config.bias_learning and config.accelerometer_bias_gain_per_s2 > 0.0))
         self._sole_ids = [robot.frame_ids[SOLE_FRAMES[s]] for s in SIDES]
         self._weight = robot.total_mass * GRAVITY_MPS2
@@ -160,10 +187,11 @@ class StateEstimator:
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> EstimatedState:
         """Start at rest with both soles on the ground (z = 0) and the pelvis above ``base_xy``."""
         self.yaw_correction_rad = 0.0
+        self.tilt_correction_rad: tuple[float, float] = (0.0, 0.0)  # (c_x, c_y) of the world-frame rotation vector
         self.gyro_bias: Vec3 = (0.0, 0.0, 0.0)
         self.accelerometer_bias: Vec3 = (0.0, 0.0, 0.0)
         rot = self._set_configuration(readings)
-        rel, _, foot_yaw = self._feet_relative()
+        rel, _, foot_yaw, _, _ = self._feet_relative()
         lowest = min(rel[0][2], rel[1][2])
         self._position: Vec3 = (float(base_xy[0]), float(base_xy[1]), -lowest)
         self._velocity: Vec3 = (0.0, 0.0, 0.0)
@@ -188,6 +216,13 @@ class StateEstimator:
         cz, sz = math.cos(half), math.sin(half)
         # Rz(dpsi) * q_imu, stored (x, y, z, w) as Pinocchio wants it
         x, y, z, w = (cz * x - sz * y, cz * y + sz * x, cz * z + sz * w, cz * w - sz * z)
+        cx, cy = self.tilt_correction_rad
+        angle = math.sqrt(cx * cx + cy * cy)
+        if angle > 0.0:  # Exp((c_x, c_y, 0)) * q, the quaternion (u sin(a/2), cos(a/2)) with u = (ux, uy, 0)
+            s = math.sin(0.5 * angle) / angle
+            ux, uy, c = cx * s, cy * s, math.cos(0.5 * angle)
+            x, y, z, w = (c * x + ux * w + uy * z, c * y + uy * w - ux * z,
+                          c * z + ux * y - uy * x, c * w - ux * x - uy * y)
         norm = math.sqrt(x * x + y * y + z * z + w * w)
         x, y, z, w = x / norm, y / norm, z / norm, w / norm
         q[3:7] = (x, y, z, w)
@@ -197,18 +232,23 @@ class StateEstimator:
         v[6:] = readings.joint_velocity
         return _rotation_of_quat_xyzw(x, y, z, w)
 
-    def _feet_relative(self) -> tuple[list[Vec3], list[Vec3], list[float]]:
-        """Sole positions, velocities and yaws relative to the pelvis origin (world-aligned, with the yaw
-        correction), from one kinematics pass on the scratch configuration."""
+    def _feet_relative(self) -> tuple[list[Vec3], list[Vec3], list[float], list[Vec3], list[float]]:
+        """Sole positions, velocities, yaws, normals (z axes) and angular speeds (world, with the gyro),
+        relative to the pelvis origin (world-aligned, with the yaw and tilt corrections), from one kinematics
+        pass on the scratch configuration."""
         model, data = self.robot.model, self._data
         pin.forwardKinematics(model, data, self._q, self._v)
-        rel, vel, yaw = [], [], []
+        rel, vel, yaw, normal, spin = [], [], [], [], []
         for fid in self._sole_ids:
             m = pin.updateFramePlacement(model, data, fid).homogeneous.tolist()  # one conversion for all
             rel.append((m[0][3], m[1][3], m[2][3]))
             yaw.append(yaw_of(m))
-            vel.append(tuple(pin.getFrameVelocity(model, data, fid, LWA).linear.tolist()))
-        return rel, vel, yaw
+            normal.append((m[0][2], m[1][2], m[2][2]))
+            twist = pin.getFrameVelocity(model, data, fid, LWA)
+            vel.append(tuple(twist.linear.tolist()))
+            wx, wy, wz = twist.angular.tolist()
+            spin.append(math.sqrt(wx * wx + wy * wy + wz * wz))
+        return rel, vel, yaw, normal, spin
 
     def update(self, readings: SensorReadings) -> EstimatedState:
         self.advance(readings)
@@ -233,7 +273,7 @@ class StateEstimator:
                 self._loaded_since[i] = t
             if not self._trusted[i] and t - self._loaded_since[i] >= cfg.trust_delay_s - 1e-9:
                 feet = feet or self._feet_relative()
-                rel, _, foot_yaw = feet
+                rel, foot_yaw = feet[0], feet[2]
                 self._trusted[i] = True
                 self._anchor[i] = _add(self._position, rel[i])  # anchor the foot where we believe it is
                 self._anchor_yaw[i] = foot_yaw[i]
@@ -242,6 +282,8 @@ class StateEstimator:
             errors = [wrap_angle(self._anchor_yaw[i] - foot_yaw[i]) for i in range(2) if self._trusted[i]]
             if errors:
                 self.yaw_correction_rad += cfg.yaw_correction_rate_per_s * self.dt * sum(errors) / len(errors)
+        if cfg.tilt_correction:
+            self._correct_tilt(feet[3], feet[4], load)
         acc = tuple(readings.imu_linear_acceleration.tolist())
         if cfg.bias_learning and self._trusted[0] and self._trusted[1] and self._is_still(readings):
             a = self._alpha_bias
@@ -264,7 +306,7 @@ class StateEstimator:
         w0 = load[0] if self._trusted[0] else 0.0
         w1 = load[1] if self._trusted[1] else 0.0
         if w0 + w1 > 0.0 and self._kinematics_every_tick:
-            rel, vel, _ = feet
+            rel, vel = feet[0], feet[1]
             a0 = w0 / (w0 + w1)  # the feet weighted by their loads
             x_kin = _blend(a0, _sub(self._anchor[0], rel[0]), _sub(self._anchor[1], rel[1]))
             v_kin = _scale(-1.0, _blend(a0, vel[0], vel[1]))
@@ -278,6 +320,19 @@ class StateEstimator:
         else:  # no trusted foot (flight, or both feet slipping), or no kinematics in the filter: dead reckoning
             self._velocity = predicted_v
             self._position = _add_scaled(self._position, self._velocity, dt)
+
+    def _correct_tilt(self, sole_normal: list[Vec3], sole_spin_radps: list[float], load: tuple[float, float]) -> None:
+        """Turn the tilt correction towards making the flat trusted feet's sole normals vertical."""
+        cfg = self.config
+        ex = ey = total = 0.0
+        for i in range(2):
+            if self._trusted[i] and sole_spin_radps[i] < cfg.tilt_flat_foot_angular_velocity_radps:
+                nx, ny, _ = sole_normal[i]
+                ex, ey, total = ex + load[i] * ny, ey - load[i] * nx, total + load[i]  # n x e_z = (n_y, -n_x, 0)
+        if total > 0.0:
+            gain = cfg.tilt_correction_rate_per_s * self.dt / total
+            cx, cy = self.tilt_correction_rad
+            self.tilt_correction_rad = (cx + gain * ex, cy + gain * ey)
 
     def _detect_slip(self, base_velocity: Vec3, sole_velocity_rel: list[Vec3], time_s: float) -> None:
         """Distrust the faster of two trusted feet if its predicted world velocity says it is sliding.

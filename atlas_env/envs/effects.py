@@ -103,9 +103,9 @@ class ImuEffect:
       worst) and the baseline fell on 3 of 4 20-step walks with ``default`` (seeds 0, 1, 0.4 m/s); with
       10 s, 0 falls and no step adjustment on the same walks. ``None``: the older, ideal-tilt model (roll
       and pitch exact, the reported orientation ``Rz(psi) R_true``).
-    * Off by default (``None``) until the estimator corrects its tilt from the accelerometer and the leg
-      kinematics: with the filter on and no such correction, the baseline fell on 1 of 10 20-step walks at
-      0.4 m/s and 4 of 4 at 0.6 m/s with ``all``, a handicap of the baseline rather than a property of it.
+    * On by default: the estimator corrects the tilt error from the leg kinematics of flat, trusted feet
+      (``EstimatorConfig.tilt_correction``). Without that correction the baseline fell on 1 of 10 20-step
+      walks at 0.4 m/s and 4 of 4 at 0.6 m/s with ``all``.
     """
 
     gyro_noise_std_rad_s: float = 2.0e-4
@@ -114,7 +114,7 @@ class ImuEffect:
     gyro_bias_random_walk_rad_s_per_sqrt_s: float = 3.0e-4
     accelerometer_bias_m_s2: float = 0.1
     orientation_yaw_drift: bool = True
-    attitude_filter_time_constant_s: float | None = None  # 10.0 once the estimator corrects tilt
+    attitude_filter_time_constant_s: float | None = 10.0
     attitude_filter_gate_m_s2: float = 1.0
 
     def __post_init__(self) -> None:
