@@ -187,7 +187,7 @@ def test_a_slipping_foot_is_not_trusted(robot):
 
 
 def _gyro_bias_tilt(robot, tilt_correction: bool, seconds: float = 40.0):
-    """A still, level robot standing on both flat feet, seen through the IMU effect's attitude filter with a
+    """A still, level robot (yawed) standing on both flat feet, seen through the IMU effect's attitude filter with a
     large gyro bias and nothing else (no noise, no accelerometer bias): the IMU's roll and pitch drift to
     ~ tau b_g. Returns the worst tilt of the IMU's output over the last 5 s and the estimator's (rad)."""
     from dataclasses import replace
@@ -204,9 +204,13 @@ def _gyro_bias_tilt(robot, tilt_correction: bool, seconds: float = 40.0):
     n = robot.model.nv - 6
     weight = robot.total_mass * GRAVITY_MPS2
 
+    # facing 2.5 rad: a correction applied in the body frame instead of the world frame would turn its axis by
+    # more than 90 degrees and diverge (at small yaws the loop hides such an error)
+    yawed = np.array([np.cos(1.25), 0.0, 0.0, np.sin(1.25)])
+
     def readings(k):
         truth = SensorReadings(k * 0.001, robot.q_nominal[7:], np.zeros(n), np.zeros(n),
-                               np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), np.array([0.0, 0.0, GRAVITY_MPS2]),
+                               yawed, np.zeros(3), np.array([0.0, 0.0, GRAVITY_MPS2]),
                                np.array([[0, 0, weight / 2]] * 2), np.zeros((2, 3)))
         return effects.apply(truth, 0.001)
 
