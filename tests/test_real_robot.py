@@ -262,3 +262,36 @@ def test_the_attitude_filter_is_on_in_default_all_and_the_randomization_levels()
     for level in ("nominal", "hard"):
         draw = draw_episode(randomization_config(level), np.random.default_rng(0), 10.0, 150.0)
         assert draw.effects().imu.attitude_filter_time_constant_s == 10.0
+
+
+def _rolling_foot_tilt(robot, flat_foot_limit_radps: float) -> float:
+    """A still, level robot on both loaded feet; the right ankle pitches at 0.3 rad/s (a foot rolling over its
+    toe, not flat) for 1 s. Returns the estimated tilt at the end (rad); the truth is level."""
+    from dataclasses import replace
+
+    from atlas_env.controller.estimation import EstimatorConfig
+    from atlas_env.robot import JOINT_NAMES
+
+    est = StateEstimator(robot, 0.001, replace(EstimatorConfig(),
+                                               tilt_flat_foot_angular_velocity_radps=flat_foot_limit_radps))
+    n = robot.model.nv - 6
+    ankle = JOINT_NAMES.index("r_leg_aky")
+    weight = robot.total_mass * GRAVITY_MPS2
+
+    def readings(k, rate):
+        q = robot.q_nominal[7:].copy()
+        q[ankle] += rate * k * 0.001
+        return SensorReadings(k * 0.001, q, np.eye(n)[ankle] * rate, np.zeros(n), np.array([1.0, 0.0, 0.0, 0.0]),
+                              np.zeros(3), np.array([0.0, 0.0, GRAVITY_MPS2]), np.array([[0, 0, weight / 2]] * 2),
+                              np.zeros((2, 3)))
+
+    est.reset(readings(0, 0.0))
+    for k in range(1, 1001):
+        q = est.update(readings(k, 0.3)).q
+    x, y = q[3], q[4]
+    return float(np.arccos(1.0 - 2.0 * (x * x + y * y)))
+
+
+def test_tilt_correction_ignores_a_foot_that_rolls(robot):
+    assert _rolling_foot_tilt(robot, 0.2) < 1e-6  # only the flat left foot corrects: it says level
+    assert _rolling_foot_tilt(robot, 1.0) > 0.01  # a gate above the roll rate takes the tilting sole for flat
