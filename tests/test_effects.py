@@ -163,8 +163,9 @@ def test_uncompensated_yaw_drift_over_60_s_is_visible():
     """The default IMU effect's yaw drift over 60 s, across episodes: its std is that of the integrated
     bias, sqrt((sigma_0 T)^2 + sigma^2 dt^3 n (n + 1) (2 n + 1) / 6) for n steps of dt (-> sigma sqrt(T^3 / 3)
     = 0.08 rad for small dt), large enough that an estimator without yaw compensation would show it. Run at
-    0.2 s steps: the effect integrates with the step it is given, so the sum is exact at any step."""
-    imu = ImuEffect()
+    0.2 s steps: the effect integrates with the step it is given, so the sum is exact at any step. The ideal-tilt
+    output (no attitude filter), whose reading is exactly ``Rz(drift) R_true``."""
+    imu = ImuEffect(attitude_filter_time_constant_s=None)
     sigma, sigma0, t_end, dt = imu.gyro_bias_random_walk_rad_s_per_sqrt_s, imu.gyro_bias_initial_std_rad_s, 60.0, 0.2
     n = int(round(t_end / dt))
     r = make_readings()
