@@ -60,9 +60,10 @@ def test_estimator_dead_reckons_with_the_imu_when_no_foot_is_trusted(robot):
 def test_stands_30_s_with_default_effects():
     r = run_standing(seconds=30.0, effects="default", seed=1)
     assert not r.fell
-    # The IMU's attitude filter leaves a roll / pitch error (accelerometer bias / g + tau x gyro bias); the
-    # controller holds its estimated CoM, so the true CoM sits about (CoM height ~1 m) x that error away.
-    assert r.roll_pitch_error_max_rad < 0.03
+    # The IMU's attitude filter leaves a roll / pitch error (accelerometer bias / g + tau x gyro bias, ~0.02
+    # rad) that the estimator's tilt correction from the flat feet takes out to the encoders' few mrad; the
+    # controller holds its estimated CoM, so the true CoM sits about (CoM height ~1 m) x what is left away.
+    assert r.roll_pitch_error_max_rad < 0.01
     assert r.icp_tracking_error_rms_m < 0.005  # what the controller controls: its own frame
     assert r.com_xy_max_dev_m < 0.02 + 1.1 * r.roll_pitch_error_max_rad
     assert r.yaw_error_max_rad < 0.02
