@@ -257,8 +257,9 @@ STANDING_STILL_MPS = 0.05
 
 def standing_push_survived(direction_xy: tuple[float, float], force_n: float, effects: str = "none",
                            seed: int = 0, capture_step: bool = False) -> bool:
-    """A 0.1 s push on the pelvis 1 s into a 4 s stand, survived: not fallen and standing still at the end (its
-    last 0.1 s); ``capture_step``: with the recovery step (the controller's default) or the ankle strategy alone."""
+    """A 0.1 s push on the pelvis 1 s into a 6 s stand, survived: not fallen and standing still at the end (its
+    last 0.1 s; 5 s leave time for a second step to settle); ``capture_step``: with the recovery step (the
+    controller's default) or the ankle strategy alone."""
     from dataclasses import replace
 
     from .controller.controller import ControllerConfig
@@ -268,7 +269,7 @@ def standing_push_survived(direction_xy: tuple[float, float], force_n: float, ef
     default = ControllerConfig()
     config = replace(default, capture_step=replace(default.capture_step, enabled=capture_step))
     push = Push((direction_xy[0] * force_n, direction_xy[1] * force_n, 0.0), 1.0, 0.1)
-    return stands_still(run_standing(seconds=4.0, pushes=(push,), effects=effects, seed=seed, config=config))
+    return stands_still(run_standing(seconds=6.0, pushes=(push,), effects=effects, seed=seed, config=config))
 
 
 def stands_still(result) -> bool:
