@@ -263,7 +263,7 @@ def test_a_solved_qp_resets_the_consecutive_count(robot):
     ctrl.tick(sim.readings())
     assert ctrl.diagnostics.qp_consecutive_failures == 1
     # a QP that may iterate again: the next tick solves
-    ctrl.whole_body = make_whole_body_qp(ctrl.config.core, robot, QPSettings(), ctrl.config.balance.friction_coefficient)
+    ctrl.set_whole_body(make_whole_body_qp(ctrl.config.core, robot, QPSettings(), ctrl.config.balance.friction_coefficient))
     ctrl.tick(sim.readings())
     d = ctrl.diagnostics
     assert d.qp_solved and d.qp_failures == 1 and d.qp_consecutive_failures == 0

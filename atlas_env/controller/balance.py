@@ -14,6 +14,7 @@ the torus" a hand goal in the world frame. Each is reached along a minimum-jerk 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -126,6 +127,22 @@ class BalanceOutput:
     cmp_des_xy: np.ndarray  # in the support polygon shrunk by the margin
     cmp_projected: bool
     support_hull: np.ndarray  # (N, 2) CCW
+
+
+class CoreRequest(NamedTuple):
+    """What the compiled core needs from balance for one QP tick (:meth:`StandingBalance.core_request`): the
+    references and set points Python keeps, and the goals' tasks, which Python still evaluates."""
+
+    icp_des_xy: np.ndarray
+    icp_rate_des_xy: np.ndarray
+    icp_gains: IcpFeedbackGains
+    pelvis_rotation_ref: np.ndarray
+    chest_rotation_ref: np.ndarray
+    pelvis_height_ref: tuple[float, float, float]  # z, zdot, zddot
+    posture_ref: np.ndarray
+    posture_weight: np.ndarray
+    chest_orientation_task: bool  # False: a chest goal's joint task (among goal_tasks) holds the back
+    goal_tasks: list[MotionTask]
 
 
 @dataclass
@@ -393,6 +410,47 @@ class StandingBalance:
             if active.posture_ref is None or time_s - active.start_time >= active.goal.duration_s:
                 tasks.append(self._hand_task(side, terms, time_s, dt_s))
         return BalanceOutput(tasks, *out)
+
+    def core_request(self, inp: BalanceInput) -> CoreRequest:
+        """:meth:`tasks` for the compiled core, which evaluates the pelvis, momentum (ICP law), chest, feet and
+        posture tasks itself (``WholeBodyCore.tick``): the same set points and references, and only the goals'
+        tasks evaluated here. The limiters and the ICP integral of this object are then unused."""
+        terms, time_s, dt_s = inp.terms, inp.time_s, inp.dt_s
+        if inp.heading is not None:
+            self.pelvis_rotation_ref = self.chest_rotation_ref = inp.heading
+        if inp.icp_des_xy is not None:
+            icp_des, icp_rate_des = inp.icp_des_xy, inp.icp_rate_des_xy
+        else:
+            icp_des, icp_rate_des = self.com_setpoint_xy, _ZERO2
+        gains = inp.icp_gains if inp.icp_gains is not None else self.icp_gains
+        goal_tasks = []
+        chest_orientation = self.chest_goal is None
+        if not chest_orientation:
+            goal_tasks += self._chest_tasks(terms, time_s, dt_s)
+        posture_ref = self.posture_ref
+        if self.hand_goals:
+            posture_ref = posture_ref.copy()
+            for active in self.hand_goals.values():
+                if active.posture_path is not None:
+                    ref, _, _ = active.posture_path.evaluate(time_s - active.start_time)
+                    posture_ref[active.posture_slots] = ref
+            for side, active in self.hand_goals.items():
+                if active.posture_ref is None or time_s - active.start_time >= active.goal.duration_s:
+                    goal_tasks.append(self._hand_task(side, terms, time_s, dt_s))
+        return CoreRequest(icp_des, icp_rate_des, gains, self.pelvis_rotation_ref, self.chest_rotation_ref,
+                           self._pelvis_height_reference(time_s), posture_ref, self._posture_weight, chest_orientation,
+                           goal_tasks)
+
+    @property
+    def posture_v_indices(self) -> np.ndarray:
+        """The posture task's joints, as indices in v."""
+        return 6 + self._posture_idx
+
+    @property
+    def task_weights(self) -> dict[str, np.ndarray]:
+        """(6,) weights of the pelvis, chest, foot-hold and momentum tasks."""
+        return {"pelvis": self._pelvis_weight, "chest": self._chest_weight, "foot": self._foot_weight,
+                "momentum": self._momentum_weight}
 
     def _momentum_task(self, terms: WholeBodyTerms, dt_s: float, feet_in_contact: tuple[bool, bool],
                        inp: BalanceInput) -> tuple[MotionTask, tuple]:

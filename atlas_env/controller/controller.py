@@ -25,7 +25,7 @@ import numpy as np
 
 from ..constants import PHYSICS_DT_S
 from ..robot import FOOT_FRAMES, SIDES, RobotModel
-from .balance import (CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, BalanceInput, BalanceOutput, ChestRotationGoal,
+from .balance import (BALANCE_FRAMES, CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, BalanceInput, BalanceOutput, ChestRotationGoal,
                       HandGoal, StandingBalance)
 from .dynamics import WholeBodyTerms, compute_terms
 from .estimation import EstimatorConfig, StateEstimator
@@ -127,7 +127,7 @@ class AtlasController:
         self.estimator = StateEstimator(robot, config.physics_dt_s, config.estimator)
         self.balance = StandingBalance(robot, config.balance)
         self.walking = WalkingController(robot, config.walking)
-        self.whole_body = make_whole_body_qp(config.core, robot, config.qp, config.balance.friction_coefficient)
+        self.set_whole_body(make_whole_body_qp(config.core, robot, config.qp, config.balance.friction_coefficient))
         self.servo = JointServo(config.servo)
         self.sensor_processor = SensorProcessor(config.sensor_processing)
         self.diagnostics = TickDiagnostics()
@@ -151,10 +151,22 @@ class AtlasController:
         self.balance.reset(self.terms)
         self.walking.reset_state()
         self.whole_body.reset()
+        self._core_swing = (None, None)
         self.diagnostics = TickDiagnostics()
         self.last_qp_tick = None
         self._tick = 0
         self._time = readings.time_s
+
+    def set_whole_body(self, whole_body) -> None:
+        """Use ``whole_body`` (from :func:`~atlas_env.controller.whole_body.make_whole_body_qp`) for the QP ticks
+        from now on; the compiled core is configured with this controller's tasks (their state starts over)."""
+        self.whole_body = whole_body
+        if whole_body.evaluates_tasks:  # the compiled core: the per-tick tasks in C++, configured here
+            c = self.config
+            whole_body.configure_tasks(c.balance, c.walking.swing_foot, self.walking.swing_weight,
+                                       self.balance.posture_v_indices, self.balance.task_weights, BALANCE_FRAMES)
+        self.walking.swing_task_in_core = whole_body.evaluates_tasks
+        self._core_swing = (None, None)  # the walking swing and trajectory the core was given
 
     def set_goal(self, goal: ChestRotationGoal | HandGoal) -> None:
         if self.terms is None:
@@ -224,32 +236,74 @@ class AtlasController:
         terms = self._compute_terms(self.state)
         self.terms = terms
         t_kin = time.perf_counter()
-        inp, walking, balance = self._formulate(terms, readings.time_s)
-        t_tasks = time.perf_counter()
-        sol = self.whole_body.solve(
-            terms.q, terms.v, inp.task_jacobian, inp.task_target, inp.task_weight, terms.centroidal_map,
-            terms.centroidal_drift, np.concatenate([terms.contact_points[s] for s in SIDES]), terms.com,
-            inp.in_contact, [terms.frames[FOOT_FRAMES[s]].jacobian for s in SIDES],
-            [terms.frames[FOOT_FRAMES[s]].position for s in SIDES])
+        if self.whole_body.evaluates_tasks:
+            in_contact, sol, walking, balance = self._core_tick(terms, readings.time_s)
+        else:
+            inp, walking, balance = self._formulate(terms, readings.time_s)
+            in_contact = inp.in_contact
+            t_tasks = time.perf_counter()
+            sol = self.whole_body.solve(
+                terms.q, terms.v, inp.task_jacobian, inp.task_target, inp.task_weight, terms.centroidal_map,
+                terms.centroidal_drift, np.concatenate([terms.contact_points[s] for s in SIDES]), terms.com,
+                inp.in_contact, [terms.frames[FOOT_FRAMES[s]].jacobian for s in SIDES],
+                [terms.frames[FOOT_FRAMES[s]].position for s in SIDES])
         t_id = time.perf_counter()
-        self._actuate(readings, inp.in_contact, sol)
+        if self.whole_body.evaluates_tasks:  # the core's task evaluation counts as the tasks stage
+            t_tasks = self._t_formulated + self.whole_body.last_tasks_s
+        self._actuate(readings, in_contact, sol)
         out = QPTickOutput(sol, walking, balance)
         self.last_qp_tick = out
-        self._diagnose(inp, out, (t0, t_est, t_kin, t_tasks, t_id))
+        self._diagnose(terms, readings.time_s, in_contact, out, (t0, t_est, t_kin, t_tasks, t_id))
         d = self.diagnostics
         if d.qp_consecutive_failures >= self.config.max_consecutive_qp_failures:
             raise QPFailure(d.time_s, sol.status, d.qp_consecutive_failures)
 
-    def _formulate(self, terms: WholeBodyTerms, t: float) -> tuple[QPTickInput, WalkingOutput, BalanceOutput]:
-        """Walking, then balance: their motion tasks stacked into the QP's rows."""
+    def _walking_tick(self, terms: WholeBodyTerms, t: float) -> tuple[WalkingOutput, BalanceInput]:
+        """Walking's QP tick and what it asks of balance."""
         walking = self.walking.tick(WalkingInput(terms, self.state.foot_load_n, t, self._dt_qp, self.balance.omega0))
         if walking.stand_at_xy is not None:
             self.balance.stand_at(walking.stand_at_xy)
         if walking.pelvis_height_change is not None:
             change = walking.pelvis_height_change
             self.balance.set_pelvis_lowering(change.lowering_m, change.duration_s, t)
-        balance = self.balance.tasks(BalanceInput(terms, t, self._dt_qp, walking.feet_in_contact, walking.icp_des_xy,
-                                                  walking.icp_rate_des_xy, walking.icp_gains, walking.heading))
+        return walking, BalanceInput(terms, t, self._dt_qp, walking.feet_in_contact, walking.icp_des_xy,
+                                     walking.icp_rate_des_xy, walking.icp_gains, walking.heading)
+
+    def _core_tick(self, terms: WholeBodyTerms, t: float) -> tuple[tuple[bool, bool], WholeBodySolution, WalkingOutput,
+                                                                   BalanceOutput]:
+        """The compiled core's QP tick: walking and balance's references in Python, then one call that evaluates
+        the tasks, solves the QP and computes the torques."""
+        walking, balance_input = self._walking_tick(terms, t)
+        request = self.balance.core_request(balance_input)
+        self._sync_swing()
+        self._t_formulated = time.perf_counter()
+        in_contact = walking.feet_in_contact
+        sol, r = self.whole_body.tick(t, self._dt_qp, self.balance.omega0, in_contact, request)
+        if r is None:  # a non-finite input: the previous solution, and the ICP quantities unknown
+            nan2 = np.full(2, np.nan)
+            balance = BalanceOutput(request.goal_tasks, nan2, np.asarray(request.icp_des_xy, dtype=float), nan2, False,
+                                    np.zeros((0, 2)))
+        else:
+            balance = BalanceOutput(request.goal_tasks, r.icp, r.icp_des, r.cmp_des, r.cmp_projected, r.support_hull)
+        return in_contact, sol, walking, balance
+
+    def _sync_swing(self) -> None:
+        """Give the core walking's swing trajectory when walking (re)planned it (a new swing or a replan)."""
+        swing = self.walking.swing
+        known_swing, known_trajectory = self._core_swing
+        if swing is None:
+            if known_swing is not None:
+                self.whole_body.clear_swing()
+                self._core_swing = (None, None)
+            return
+        if swing is not known_swing or swing.trajectory is not known_trajectory:
+            self.whole_body.set_swing(swing.side, swing.trajectory, swing.start_time, new_swing=swing is not known_swing)
+            self._core_swing = (swing, swing.trajectory)
+
+    def _formulate(self, terms: WholeBodyTerms, t: float) -> tuple[QPTickInput, WalkingOutput, BalanceOutput]:
+        """Walking, then balance: their motion tasks stacked into the QP's rows."""
+        walking, balance_input = self._walking_tick(terms, t)
+        balance = self.balance.tasks(balance_input)
         tasks = balance.tasks
         if walking.swing_task is not None:
             tasks = tasks + [walking.swing_task]
@@ -261,11 +315,12 @@ class AtlasController:
         self.servo.set_support_ankles(in_contact)
         self.servo.set_reference(readings.joint_position, readings.joint_velocity, sol.vdot[6:], sol.joint_torque)
 
-    def _diagnose(self, inp: QPTickInput, out: QPTickOutput, stamps: tuple[float, ...]) -> None:
-        sol, balance, terms = out.solution, out.balance, inp.terms
+    def _diagnose(self, terms: WholeBodyTerms, time_s: float, in_contact: tuple[bool, bool], out: QPTickOutput,
+                  stamps: tuple[float, ...]) -> None:
+        sol, balance = out.solution, out.balance
         t0, t_est, t_kin, t_tasks, t_id = stamps
         d = self.diagnostics
-        d.time_s = inp.time_s
+        d.time_s = time_s
         d.qp_solved, d.qp_status, d.qp_iterations = sol.solved, sol.status, sol.iterations
         if sol.solved:
             d.qp_consecutive_failures = 0
@@ -273,8 +328,8 @@ class AtlasController:
             d.qp_failures += 1
             d.qp_consecutive_failures += 1
         # (ufunc reductions here: the array methods .min/.max/.sum add a Python layer around the same ones)
-        active = self.whole_body.active_mask(inp.in_contact)
-        d.rho_min = float(np.minimum.reduce(sol.rho[active])) if any(inp.in_contact) else 0.0
+        active = self.whole_body.active_mask(in_contact)
+        d.rho_min = float(np.minimum.reduce(sol.rho[active])) if any(in_contact) else 0.0
         d.newton_euler_residual = sol.newton_euler_residual
         base = sol.base_residual
         d.base_residual = math.sqrt(base @ base)

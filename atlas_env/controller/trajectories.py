@@ -375,6 +375,11 @@ class SwingTrajectory:
         object.__setattr__(self, "_z_knots", tuple(self.z_knots_s.tolist()))
         object.__setattr__(self, "_xy_rot_coeffs", frozen_copy(np.concatenate([self.xy_coeffs, self.rot_coeffs], axis=1)))
 
+    @property
+    def xy_rot_coeffs_stacked(self) -> np.ndarray:
+        """(6, 5) the horizontal and rotation quintics side by side (what :meth:`evaluate` evaluates)."""
+        return self._xy_rot_coeffs
+
     def evaluate(self, t: float) -> SwingState:
         """Reference at time ``t`` since the start of this (re)plan; see the class docstring."""
         t = finite_float(t, "t")

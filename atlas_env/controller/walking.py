@@ -156,6 +156,7 @@ class WalkingController:
         self._swing_limiter = AccelerationLimiter(6, config.swing_foot.max_acceleration, config.swing_foot.max_jerk)
         self._weight = robot.total_mass * GRAVITY_MPS2
         self._swing_weight = constant_weights([config.weight_swing_linear] * 3 + [config.weight_swing_angular] * 3, 6)
+        self.swing_task_in_core = False  # True: tick leaves the swing task to the compiled core (swing_weight, swing)
         self.reset_state()
 
     def reset_state(self) -> None:
@@ -248,8 +249,10 @@ class WalkingController:
         if not self.walking:
             return WalkingOutput(False, (True, True), None, None, None, None, None, None, None)
         self.icp_des, self.icp_rate_des = self.desired_icp(inp.time_s, inp.omega0)
+        # (the compiled core evaluates the swing foot's task itself, from the trajectory: swing_task_in_core)
+        swing_task = None if self.swing_task_in_core else self.swing_task(inp.terms, inp.time_s, inp.dt_s)
         return WalkingOutput(True, self.feet_in_contact, self.icp_des, self.icp_rate_des, self.knobs.icp_gains,
-                             self.heading_rotation(), self.swing_task(inp.terms, inp.time_s, inp.dt_s), None, None)
+                             self.heading_rotation(), swing_task, None, None)
 
     def update(self, terms: WholeBodyTerms, foot_load_n: np.ndarray, time_s: float,
                omega0: float) -> np.ndarray | None:
@@ -387,6 +390,11 @@ class WalkingController:
                               ref.omegadot)
         acc = self._swing_limiter(np.concatenate([lin, ang]), dt_s)
         return spatial_task(f"{swing.side}_swing_foot", foot.jacobian, foot.drift, acc, self._swing_weight)
+
+    @property
+    def swing_weight(self) -> np.ndarray:
+        """(6,) the swing-foot task's weights."""
+        return self._swing_weight
 
     def heading_rotation(self) -> np.ndarray:
         """Pelvis and chest heading: the mean yaw of the stance foot and where the swing foot goes."""

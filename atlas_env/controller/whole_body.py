@@ -28,6 +28,7 @@ from .contacts import BASIS_PER_POINT, contact_wrench_matrix, friction_pyramid_b
 from .dynamics import (FrameState, WholeBodyTerms, assemble_terms, compute_terms, gravity_wrench,
                        inverse_dynamics, wrench_about)
 from .qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
+from .tasks import stack_tasks
 
 POINTS_PER_FOOT = 4
 N_CONTACT_POINTS = len(SIDES) * POINTS_PER_FOOT
@@ -53,6 +54,8 @@ class WholeBodyQP:
     Keeps the QP's warm start and the previous rho (its rate regularisation) between calls; :meth:`reset`
     forgets both.
     """
+
+    evaluates_tasks = False  # the controller's behaviours formulate the tasks in Python (the reference)
 
     def __init__(self, robot: RobotModel, settings: QPSettings, friction_coefficient: float):
         self.robot, self.settings = robot, settings
@@ -116,7 +119,15 @@ class CompiledWholeBodyQP:
     The core checks every argument's shape and finiteness and raises ValueError for a bad one. A non-finite
     state is not a programming error but a failed tick, as in the reference: it returns the previous
     solution with ``solved=False`` (status "non-finite input") without calling the solver.
+
+    It also evaluates the behaviours' per-tick tasks (:meth:`configure_tasks` once, then :meth:`tick` per QP
+    tick after :meth:`terms`): standing balance's pelvis, momentum (the ICP law over the support polygon),
+    chest, feet and posture tasks and the swing foot's, from the references Python keeps
+    (:meth:`~atlas_env.controller.balance.StandingBalance.core_request`, :meth:`set_swing`); the goals'
+    tasks come from Python as extra rows.
     """
+
+    evaluates_tasks = True
 
     def __init__(self, robot: RobotModel, settings: QPSettings, friction_coefficient: float):
         from ._core import WholeBodyCore  # the compiled module: built by the package's install
@@ -150,8 +161,10 @@ class CompiledWholeBodyQP:
         return assemble_terms(self.robot, q, v, t.com, t.momentum, t.centroidal_map, t.centroidal_drift, frames, {})
 
     def reset(self) -> None:
+        """Forget the previous solution and the tasks' state (limiters, ICP integral, swing foot)."""
         self._core.reset()
         self._timings = (0.0, 0.0)
+        self._tasks_s = 0.0
         n_joints = self.nv - 6
         self._previous = WholeBodySolution(np.zeros(self.nv), np.zeros(N_RHO), np.zeros((N_CONTACT_POINTS, 3)),
                                            np.zeros(n_joints), np.zeros(6), False, "not solved yet", 0, 0.0)
@@ -172,9 +185,10 @@ class CompiledWholeBodyQP:
             arrays = args + (np.asarray(foot_jacobians), np.asarray(foot_positions))
             if all(np.isfinite(np.asarray(a, dtype=float)).all() for a in arrays):
                 raise  # a shape or type error: the caller's bug
-            prev = self._previous
-            return WholeBodySolution(prev.vdot, prev.rho, prev.contact_forces, prev.joint_torque, prev.base_residual,
-                                     False, "non-finite input", 0, prev.newton_euler_residual)
+            return self._failed("non-finite input")
+        return self._solution(r)
+
+    def _solution(self, r) -> WholeBodySolution:
         self._timings = (r.assembly_s, r.solve_s)
         sol = WholeBodySolution(np.array(r.vdot), np.array(r.rho), np.array(r.contact_forces),
                                 np.array(r.joint_torque), np.array(r.base_residual), bool(r.solved), str(r.status),
@@ -182,6 +196,70 @@ class CompiledWholeBodyQP:
         if sol.solved:
             self._previous = sol
         return sol
+
+    def _failed(self, status: str) -> WholeBodySolution:
+        prev = self._previous
+        return WholeBodySolution(prev.vdot, prev.rho, prev.contact_forces, prev.joint_torque, prev.base_residual,
+                                 False, status, 0, prev.newton_euler_residual)
+
+    # ---- the per-tick tasks ---------------------------------------------------------------------------
+    def configure_tasks(self, balance, swing_foot, swing_weight: np.ndarray, posture_v_indices: np.ndarray,
+                        task_weights: dict[str, np.ndarray], balance_frames: tuple[str, ...]) -> None:
+        """The tasks' configuration: ``balance`` a :class:`~atlas_env.controller.balance.BalanceConfig`,
+        ``swing_foot`` the swing foot's PDGains, the weights (6,) of the swing foot and of ``task_weights``
+        "pelvis", "chest", "foot", "momentum" (as balance builds them), the posture joints' indices in v, and
+        the frames pelvis, chest, l_foot, r_foot (the first four that :meth:`terms` is asked for)."""
+        corners = np.concatenate([self.robot.contact_points_foot[s] for s in SIDES])
+        self._core.configure_tasks(
+            _gains(balance.pelvis_height), _gains(balance.pelvis_orientation), _gains(balance.chest_orientation),
+            _gains(balance.posture), _gains(swing_foot), balance.foot_hold_kd, balance.angular_momentum_kd,
+            balance.support_margin_m, task_weights["pelvis"], task_weights["chest"], task_weights["foot"],
+            task_weights["momentum"], swing_weight, [int(i) for i in posture_v_indices], corners, list(balance_frames))
+        self._no_rows = (np.zeros((0, self.nv)), np.zeros(0), np.zeros(0))
+        self._icp_gains: tuple[object, np.ndarray] = (None, np.zeros(6))
+        self.reset()
+
+    def set_swing(self, side: str, trajectory, start_time_s: float, new_swing: bool) -> None:
+        """The swing foot's :class:`~atlas_env.controller.trajectories.SwingTrajectory` from ``start_time_s``;
+        ``new_swing`` resets its acceleration limiter (a replanned swing keeps it, as in walking)."""
+        self._core.set_swing(SIDES.index(side), trajectory.duration_s, float(trajectory.goal_pos[2]),
+                             trajectory.touchdown_velocity_mps, trajectory.xy_rot_coeffs_stacked,
+                             trajectory.z_knots_s, trajectory.z_coeffs, trajectory.rot_base, float(start_time_s),
+                             bool(new_swing))
+
+    def clear_swing(self) -> None:
+        self._core.clear_swing()
+
+    @property
+    def last_tasks_s(self) -> float:
+        """Seconds the last :meth:`tick` spent evaluating the tasks in the core."""
+        return self._tasks_s
+
+    def tick(self, time_s: float, dt_s: float, omega0: float, in_contact: tuple[bool, bool], request):
+        """One QP tick on the last :meth:`terms`: the tasks of ``request`` (a
+        :class:`~atlas_env.controller.balance.CoreRequest`) and the swing foot, the QP and inverse dynamics.
+        Returns the :class:`WholeBodySolution` and the core's tick result (icp, icp_des, cmp_des,
+        cmp_projected, support_hull)."""
+        gains_object, gains = self._icp_gains
+        if request.icp_gains is not gains_object:
+            g = request.icp_gains
+            gains = np.array([g.kp_parallel, g.kp_perpendicular, g.ki, g.integral_cap_m, g.integral_leak_rate_per_s,
+                              g.direction_rate_threshold_mps])
+            self._icp_gains = (g, gains)
+        rows = stack_tasks(request.goal_tasks) if request.goal_tasks else self._no_rows
+        args = (float(time_s), float(dt_s), float(omega0), in_contact, request.icp_des_xy, request.icp_rate_des_xy,
+                gains, request.pelvis_rotation_ref, request.chest_rotation_ref, request.chest_orientation_task,
+                request.pelvis_height_ref, request.posture_ref, request.posture_weight, *rows)
+        try:
+            r = self._core.tick(*args)
+        except ValueError:
+            arrays = [np.asarray(a, dtype=float) for a in args[4:] if not isinstance(a, bool)]
+            if all(np.isfinite(a).all() for a in arrays) and all(np.isfinite(args[:3])):
+                raise  # a shape or type error: the caller's bug
+            self._tasks_s = 0.0
+            return self._failed("non-finite input"), None
+        self._tasks_s = r.tasks_s
+        return self._solution(r.solution), r
 
 
 CORES = {"compiled": CompiledWholeBodyQP, "python": WholeBodyQP}
@@ -192,6 +270,11 @@ def make_whole_body_qp(core: str, robot: RobotModel, settings: QPSettings, frict
     if core not in CORES:
         raise ValueError(f"unknown controller core {core!r}; cores are {sorted(CORES)}")
     return CORES[core](robot, settings, friction_coefficient)
+
+
+def _gains(g) -> tuple[float, float, float, float]:
+    """A PDGains as the core takes it."""
+    return (g.kp, g.kd, g.max_acceleration, g.max_jerk)
 
 
 def _active_masks() -> dict[tuple[bool, bool], np.ndarray]:

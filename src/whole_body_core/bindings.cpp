@@ -34,7 +34,7 @@ std::string shape_text(std::initializer_list<long> shape) {
 }
 
 // A C-contiguous float64 view of ``obj`` with the given shape (-1: any length), all finite.
-Array checked(nb::handle obj, const char* name, std::initializer_list<long> shape) {
+Array checked(nb::handle obj, const char* name, std::initializer_list<long> shape, bool allow_inf = false) {
   Array a;
   if (!nb::try_cast(obj, a, false)) {
     // Not an array of floats (a list, an int array): NumPy converts it once, or it is not an array.
@@ -61,7 +61,9 @@ Array checked(nb::handle obj, const char* name, std::initializer_list<long> shap
   }
   const double* p = a.data();
   for (std::size_t i = 0, n = a.size(); i < n; ++i) {
-    if (!std::isfinite(p[i])) throw nb::value_error((std::string(name) + " contains NaN or inf").c_str());
+    if (!std::isfinite(p[i]) && !(allow_inf && std::isinf(p[i]))) {
+      throw nb::value_error((std::string(name) + (allow_inf ? " contains NaN" : " contains NaN or inf")).c_str());
+    }
   }
   return a;
 }
@@ -115,6 +117,53 @@ atlas_core::QPSettings settings_from(nb::handle s) {
   return out;
 }
 
+
+double finite_number(nb::handle obj, const char* name, bool positive = false) {
+  double x;
+  if (!nb::try_cast(obj, x)) throw nb::value_error((std::string(name) + " must be a number").c_str());
+  if (!std::isfinite(x)) throw nb::value_error((std::string(name) + " must be finite").c_str());
+  if (positive && !(x > 0.0)) throw nb::value_error((std::string(name) + " must be positive").c_str());
+  return x;
+}
+
+bool checked_bool(nb::handle obj, const char* name) {
+  if (!PyBool_Check(obj.ptr())) throw nb::value_error((std::string(name) + " must be a bool").c_str());
+  return obj.ptr() == Py_True;
+}
+
+// (kp, kd, max_acceleration, max_jerk): the limits may be inf (none), never NaN or negative.
+atlas_core::PDGains checked_gains(nb::handle obj, const char* name) {
+  const Array a = checked(obj, name, {4}, true);
+  const double* p = a.data();
+  if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || p[0] < 0 || p[1] < 0 || p[2] < 0 || p[3] < 0) {
+    throw nb::value_error((std::string(name) + " must be (kp, kd, max_acceleration, max_jerk): finite gains and limits >= 0").c_str());
+  }
+  return {p[0], p[1], p[2], p[3]};
+}
+
+atlas_core::Vec6 vec6(nb::handle obj, const char* name) {
+  const Array a = checked(obj, name, {6});
+  return atlas_core::Vec6(a.data());
+}
+
+atlas_core::Mat3 mat3(nb::handle obj, const char* name) {
+  const Array a = checked(obj, name, {3, 3});
+  return Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(a.data());
+}
+
+// icp.IcpFeedbackGains as (kp_parallel, kp_perpendicular, ki, integral_cap_m, integral_leak_rate_per_s,
+// direction_rate_threshold_mps), with that class's checks.
+atlas_core::IcpGains checked_icp_gains(nb::handle obj) {
+  const Array a = checked(obj, "icp_gains", {6});
+  const double* p = a.data();
+  if (!(p[0] > 0 && p[1] > 0 && p[2] >= 0 && p[3] >= 0 && p[4] >= 0 && p[5] > 0)) {
+    throw nb::value_error("icp_gains: need kp_parallel, kp_perpendicular, direction_rate_threshold_mps > 0 and the others >= 0");
+  }
+  return {p[0], p[1], p[2], p[3], p[4], p[5]};
+}
+
+Eigen::VectorXd owned(const Array& a) { return vec(a); }
+
 // A read-only NumPy view of a result's member, alive as long as the result.
 template <typename Owner>
 nb::ndarray<nb::numpy, const double> view(const Owner& owner, const double* data, std::initializer_list<std::size_t> shape) {
@@ -157,6 +206,16 @@ NB_MODULE(_core, m) {
       }, "(F, 6, nv) world-aligned")
       .def_prop_ro("frame_drifts", [=](const TermsResult& r) { return view(r, r.frame_drifts.data(), {frames(r), 6}); },
                    "(F, 6) classical accelerations at vdot = 0 (Jdot v), world-aligned");
+
+  using atlas_core::TickResult;
+  nb::class_<TickResult>(m, "TickResult")
+      .def_ro("solution", &TickResult::solution, "the QP's SolveResult")
+      .def_ro("icp", &TickResult::icp, "(2,) the estimated ICP")
+      .def_ro("icp_des", &TickResult::icp_des)
+      .def_ro("cmp_des", &TickResult::cmp_des, "(2,) the CMP realized, in the support polygon shrunk by the margin")
+      .def_ro("cmp_projected", &TickResult::cmp_projected)
+      .def_ro("support_hull", &TickResult::support_hull, "(N, 2) CCW")
+      .def_ro("tasks_s", &TickResult::tasks_s, "seconds spent evaluating the tasks");
 
   nb::class_<WholeBodyCore>(m, "WholeBodyCore")
       .def("__init__",
@@ -227,6 +286,118 @@ NB_MODULE(_core, m) {
           },
           "q"_a, "v"_a, "frame_names"_a,
           "Kinematics, world-aligned Jacobians and centroidal terms at (q, v), as dynamics.compute_terms.")
+      .def(
+          "configure_tasks",
+          [](WholeBodyCore& core, nb::handle pelvis_height, nb::handle pelvis_orientation, nb::handle chest_orientation,
+             nb::handle posture, nb::handle swing_foot, nb::handle foot_hold_kd, nb::handle angular_momentum_kd,
+             nb::handle support_margin_m, nb::handle pelvis_weight, nb::handle chest_weight, nb::handle foot_weight,
+             nb::handle momentum_weight, nb::handle swing_weight, const std::vector<int>& posture_v_indices,
+             nb::handle sole_corners_in_foot, const std::vector<std::string>& balance_frames) {
+            atlas_core::TaskConfig c;
+            c.pelvis_height = checked_gains(pelvis_height, "pelvis_height");
+            c.pelvis_orientation = checked_gains(pelvis_orientation, "pelvis_orientation");
+            c.chest_orientation = checked_gains(chest_orientation, "chest_orientation");
+            c.posture = checked_gains(posture, "posture");
+            c.swing_foot = checked_gains(swing_foot, "swing_foot");
+            c.foot_hold_kd = finite_number(foot_hold_kd, "foot_hold_kd");
+            c.angular_momentum_kd = finite_number(angular_momentum_kd, "angular_momentum_kd");
+            c.support_margin_m = finite_number(support_margin_m, "support_margin_m");
+            if (c.support_margin_m < 0) throw nb::value_error("support_margin_m must be >= 0");
+            c.pelvis_weight = vec6(pelvis_weight, "pelvis_weight");
+            c.chest_weight = vec6(chest_weight, "chest_weight");
+            c.foot_weight = vec6(foot_weight, "foot_weight");
+            c.momentum_weight = vec6(momentum_weight, "momentum_weight");
+            c.swing_weight = vec6(swing_weight, "swing_weight");
+            c.posture_v_indices = posture_v_indices;
+            const Array corners = checked(sole_corners_in_foot, "sole_corners_in_foot", {atlas_core::kPoints, 3});
+            c.sole_corners_in_foot = Eigen::Map<const Eigen::Matrix<double, atlas_core::kPoints, 3, Eigen::RowMajor>>(corners.data());
+            if (balance_frames.size() != 4) throw nb::value_error("balance_frames must name 4 frames: pelvis, chest, l_foot, r_foot");
+            for (int i = 0; i < 4; ++i) {
+              c.balance_frames[i] = core.frame_id(balance_frames[static_cast<std::size_t>(i)]);
+              if (c.balance_frames[i] < 0) throw nb::value_error(("balance_frames: unknown frame '" + balance_frames[static_cast<std::size_t>(i)] + "'").c_str());
+            }
+            try {
+              core.configure_tasks(c);
+            } catch (const std::invalid_argument& e) {
+              throw nb::value_error(e.what());
+            }
+          },
+          "pelvis_height"_a, "pelvis_orientation"_a, "chest_orientation"_a, "posture"_a, "swing_foot"_a, "foot_hold_kd"_a,
+          "angular_momentum_kd"_a, "support_margin_m"_a, "pelvis_weight"_a, "chest_weight"_a, "foot_weight"_a,
+          "momentum_weight"_a, "swing_weight"_a, "posture_v_indices"_a, "sole_corners_in_foot"_a, "balance_frames"_a,
+          "The tasks' gains (kp, kd, max_acceleration, max_jerk), weights (6,) and geometry, once; resets the tasks' state.")
+      .def(
+          "set_swing",
+          [](WholeBodyCore& core, int side, nb::handle duration_s, nb::handle goal_z, nb::handle touchdown_velocity_mps,
+             nb::handle xy_rot_coeffs, nb::handle z_knots_s, nb::handle z_coeffs, nb::handle rot_base, nb::handle start_time_s,
+             nb::handle reset_limiter) {
+            atlas_core::SwingTrajectory t;
+            t.duration_s = finite_number(duration_s, "duration_s", true);
+            t.goal_z = finite_number(goal_z, "goal_z");
+            t.touchdown_velocity_mps = finite_number(touchdown_velocity_mps, "touchdown_velocity_mps");
+            const Array xy = checked(xy_rot_coeffs, "xy_rot_coeffs", {6, 5});
+            t.xy_rot_coeffs = Eigen::Map<const Eigen::Matrix<double, 6, 5, Eigen::RowMajor>>(xy.data());
+            const Array knots = checked(z_knots_s, "z_knots_s", {-1});
+            const long pieces = static_cast<long>(knots.shape(0)) - 1;
+            if (pieces < 1) throw nb::value_error("z_knots_s must hold at least 2 knots");
+            const Array zc = checked(z_coeffs, "z_coeffs", {pieces, 6});
+            for (long i = 0; i <= pieces; ++i) {
+              t.z_knots_s.push_back(knots.data()[i]);
+              if (i > 0 && !(t.z_knots_s[i] > t.z_knots_s[i - 1])) throw nb::value_error("z_knots_s must increase");
+            }
+            for (long i = 0; i < pieces; ++i) t.z_coeffs.emplace_back(zc.data() + 6 * i);
+            t.rot_base = mat3(rot_base, "rot_base");
+            core.set_swing(side, t, finite_number(start_time_s, "start_time_s"), checked_bool(reset_limiter, "reset_limiter"));
+          },
+          "side"_a, "duration_s"_a, "goal_z"_a, "touchdown_velocity_mps"_a, "xy_rot_coeffs"_a, "z_knots_s"_a, "z_coeffs"_a,
+          "rot_base"_a, "start_time_s"_a, "reset_limiter"_a,
+          "The swing foot's trajectory (trajectories.SwingTrajectory's arrays) from start_time_s; side 0 = l, 1 = r.")
+      .def("clear_swing", &WholeBodyCore::clear_swing, "No swing foot task from now on.")
+      .def(
+          "tick",
+          [](WholeBodyCore& core, nb::handle time_s, nb::handle dt_s, nb::handle omega0, nb::handle in_contact,
+             nb::handle icp_des, nb::handle icp_rate_des, nb::handle icp_gains, nb::handle pelvis_rotation_ref,
+             nb::handle chest_rotation_ref, nb::handle chest_orientation_task, nb::handle pelvis_height_ref,
+             nb::handle posture_ref, nb::handle posture_weight, nb::handle extra_jacobian, nb::handle extra_target,
+             nb::handle extra_weight) {
+            if (!core.tasks_configured()) throw nb::value_error("tick before configure_tasks");
+            atlas_core::TickInput in;
+            in.time_s = finite_number(time_s, "time_s");
+            in.dt_s = finite_number(dt_s, "dt_s", true);
+            in.omega0 = finite_number(omega0, "omega0", true);
+            const auto contact = checked_contact(in_contact);
+            if (!contact.first && !contact.second) throw nb::value_error("in_contact: at least one foot must be in contact");
+            in.in_contact[0] = contact.first;
+            in.in_contact[1] = contact.second;
+            in.icp_des = atlas_core::Vec2(checked(icp_des, "icp_des", {2}).data());
+            in.icp_rate_des = atlas_core::Vec2(checked(icp_rate_des, "icp_rate_des", {2}).data());
+            in.icp_gains = checked_icp_gains(icp_gains);
+            in.pelvis_rotation_ref = mat3(pelvis_rotation_ref, "pelvis_rotation_ref");
+            in.chest_rotation_ref = mat3(chest_rotation_ref, "chest_rotation_ref");
+            in.chest_orientation_task = checked_bool(chest_orientation_task, "chest_orientation_task");
+            in.pelvis_height_ref = atlas_core::Vec3(checked(pelvis_height_ref, "pelvis_height_ref", {3}).data());
+            const long n = core.posture_size(), nv = core.nv();
+            in.posture_ref = owned(checked(posture_ref, "posture_ref", {n}));
+            in.posture_weight = owned(checked(posture_weight, "posture_weight", {n}));
+            const Array jac = checked(extra_jacobian, "extra_jacobian", {-1, nv});
+            const long k = static_cast<long>(jac.shape(0));
+            in.extra_jacobian = mat(jac, k, nv);
+            in.extra_target = owned(checked(extra_target, "extra_target", {k}));
+            in.extra_weight = owned(checked(extra_weight, "extra_weight", {k}));
+            try {
+              return core.tick(in);
+            } catch (const std::invalid_argument& e) {
+              throw nb::value_error(e.what());
+            }
+          },
+          "time_s"_a, "dt_s"_a, "omega0"_a, "in_contact"_a, "icp_des"_a, "icp_rate_des"_a, "icp_gains"_a,
+          "pelvis_rotation_ref"_a, "chest_rotation_ref"_a, "chest_orientation_task"_a, "pelvis_height_ref"_a,
+          "posture_ref"_a, "posture_weight"_a, "extra_jacobian"_a, "extra_target"_a, "extra_weight"_a,
+          "One QP tick on the last terms(): the tasks (balance, swing foot, the extra rows), the momentum QP and "
+          "inverse dynamics.")
+      .def_prop_ro("last_task_jacobian", [](const WholeBodyCore& c) { return c.last_task_jacobian(); }, "(k, nv) a copy")
+      .def_prop_ro("last_task_target", [](const WholeBodyCore& c) { return c.last_task_target(); })
+      .def_prop_ro("last_task_weight", [](const WholeBodyCore& c) { return c.last_task_weight(); })
       .def_prop_ro("nq", &WholeBodyCore::nq)
       .def_prop_ro("nv", &WholeBodyCore::nv)
       .def_prop_ro("total_mass", &WholeBodyCore::total_mass)

@@ -16,8 +16,26 @@
 #include <cmath>
 #include <stdexcept>
 #include <unordered_map>
+#include <utility>
 
 namespace atlas_core {
+
+// The behaviours' state between QP ticks (balance.StandingBalance's limiters and ICP feedback, walking's
+// swing-foot limiter and trajectory) and the stacked rows of the last tick.
+struct TaskState {
+  bool configured = false;
+  TaskConfig config;
+  AccelerationLimiter pelvis_orientation, pelvis_height, chest, swing_limiter;
+  IcpFeedback icp_feedback;
+  double last_pelvis_z_acc = 0.0;
+  bool swing_active = false;
+  int swing_side = 0;
+  double swing_start_time_s = 0.0;
+  SwingTrajectory swing;
+  RowMatrix jacobian;
+  Eigen::VectorXd target, weight;
+  int rows = 0;
+};
 
 namespace {
 
@@ -89,6 +107,11 @@ struct WholeBodyCore::Impl {
   RowMatrix jac, weighted, ag, wrench_matrix, foot_jac, points, foot_positions;
   Eigen::Vector3d com;
 
+  // The last terms() (the kinematics tick() evaluates the tasks on) and the tasks' state between ticks.
+  TermsResult terms;
+  std::vector<int> terms_frame_ids;
+  TaskState tasks;
+
   Impl(const std::string& path, const QPSettings& s, double friction)
       : model(load_mjcf_model(path)), data(model), settings(s), mu(friction), basis(pyramid_basis(friction)) {
     if (s.max_iter < 1) throw std::invalid_argument("max_iter must be at least 1");
@@ -130,6 +153,14 @@ struct WholeBodyCore::Impl {
   }
 
   void reset() {
+    // balance.StandingBalance.reset: the limiters and the ICP integral start over
+    tasks.pelvis_orientation.reset();
+    tasks.pelvis_height.reset();
+    tasks.chest.reset();
+    tasks.swing_limiter.reset();
+    tasks.icp_feedback.reset();
+    tasks.last_pelvis_z_acc = 0.0;
+    tasks.swing_active = false;
     prev_vdot.setZero(nv);
     prev_rho.setZero(kRho);
     prev_solved = false;
@@ -285,6 +316,181 @@ struct WholeBodyCore::Impl {
     out.joint_torque = tau.tail(nv - 6);
     out.base_residual = tau.head(6);
   }
+
+  // ---- the per-tick tasks (balance.StandingBalance.tasks and walking.WalkingController.swing_task) ----
+  using JacobianRows = decltype(std::declval<const RowMatrix&>().middleRows<6>(0));
+  struct Frame {
+    Vec3 position;
+    Mat3 rotation;
+    Vec6 velocity, drift;
+    JacobianRows jacobian;
+  };
+
+  Frame frame(int f) const {
+    return {terms.frame_positions.row(f).transpose(), terms.frame_rotations.middleRows<3>(3 * f),
+            terms.frame_velocities.row(f).transpose(), terms.frame_drifts.row(f).transpose(),
+            terms.frame_jacobians.middleRows<6>(6 * f)};
+  }
+
+  // tasks.spatial_task: rows [first, first + count) of J vdot = a_des - Jdot v.
+  void add_spatial(const Frame& f, const Vec6& acc, const Vec6& weight, int first, int count) {
+    TaskState& t = tasks;
+    t.jacobian.middleRows(t.rows, count) = f.jacobian.middleRows(first, count);
+    t.target.segment(t.rows, count) = (acc - f.drift).segment(first, count);
+    t.weight.segment(t.rows, count) = weight.segment(first, count);
+    t.rows += count;
+  }
+
+  // tasks.pd_acceleration: acc_ref + kp (pos_error) + kd (vel_error).
+  static Vec3 pd(const PDGains& g, const Vec3& pos_error, const Vec3& vel_error, const Vec3& acc_ref) {
+    return acc_ref + g.kp * pos_error + g.kd * vel_error;
+  }
+
+  void pelvis_task(const TickInput& in, const Frame& pelvis) {
+    const TaskConfig& c = tasks.config;
+    Eigen::VectorXd ang = pd(c.pelvis_orientation, rotation_error(in.pelvis_rotation_ref, pelvis.rotation),
+                             -pelvis.velocity.tail<3>(), Vec3::Zero());
+    tasks.pelvis_orientation.apply(ang, in.dt_s);
+    const PDGains& g = c.pelvis_height;
+    Eigen::VectorXd z(1);
+    z(0) = in.pelvis_height_ref(2) + g.kp * (in.pelvis_height_ref(0) - pelvis.position(2)) +
+           g.kd * (in.pelvis_height_ref(1) - pelvis.velocity(2));
+    tasks.pelvis_height.apply(z, in.dt_s);
+    tasks.last_pelvis_z_acc = z(0);
+    Vec6 acc;
+    acc << 0.0, 0.0, z(0), ang(0), ang(1), ang(2);
+    add_spatial(pelvis, acc, c.pelvis_weight, 2, 4);
+  }
+
+  // balance._momentum_task: the ICP law over the support polygon of the feet in contact.
+  void momentum_task(const TickInput& in, const RowMatrix& points, TickResult& out) {
+    const TaskConfig& c = tasks.config;
+    std::vector<Vec2> ground;
+    for (int side = 0; side < kSides; ++side) {
+      if (!in.in_contact[side]) continue;
+      for (int k = 0; k < kPointsPerFoot; ++k) ground.emplace_back(points(side * kPointsPerFoot + k, 0), points(side * kPointsPerFoot + k, 1));
+    }
+    const SupportPolygon polygon = support_polygon(ground);
+    const Vec3& com_pos = terms.com;
+    out.icp = com_pos.head<2>() + terms.com_velocity.head<2>() / in.omega0;
+    out.icp_des = in.icp_des;
+    const IcpFeedbackResult r = tasks.icp_feedback.compute(polygon, out.icp, in.icp_des, in.icp_rate_des, in.omega0,
+                                                           in.dt_s, in.icp_gains, c.support_margin_m);
+    out.cmp_des = r.cmp_des;
+    out.cmp_projected = r.projected;
+    out.support_hull.resize(static_cast<Eigen::Index>(polygon.hull.size()), 2);
+    for (std::size_t i = 0; i < polygon.hull.size(); ++i) out.support_hull.row(static_cast<Eigen::Index>(i)) = polygon.hull[i].transpose();
+    // icp.linear_momentum_rate and the angular-momentum damping
+    const double stiffness = std::pow(in.omega0, 2.0);
+    Vec6 hdot;
+    hdot << mass * (stiffness * (com_pos(0) - r.cmp_des(0))), mass * (stiffness * (com_pos(1) - r.cmp_des(1))),
+        mass * tasks.last_pelvis_z_acc, terms.momentum.tail<3>() * -c.angular_momentum_kd;
+    TaskState& t = tasks;
+    t.jacobian.middleRows(t.rows, 6) = terms.centroidal_map;
+    t.target.segment<6>(t.rows) = hdot - terms.centroidal_drift;
+    t.weight.segment<6>(t.rows) = c.momentum_weight;
+    t.rows += 6;
+  }
+
+  void chest_task(const TickInput& in, const Frame& chest) {
+    const TaskConfig& c = tasks.config;
+    Eigen::VectorXd ang = pd(c.chest_orientation, rotation_error(in.chest_rotation_ref, chest.rotation),
+                             -chest.velocity.tail<3>(), Vec3::Zero());
+    tasks.chest.apply(ang, in.dt_s);
+    Vec6 acc;
+    acc << 0.0, 0.0, 0.0, ang(0), ang(1), ang(2);
+    add_spatial(chest, acc, c.chest_weight, 3, 3);
+  }
+
+  void posture_task(const TickInput& in) {
+    const TaskConfig& c = tasks.config;
+    TaskState& t = tasks;
+    const auto n = static_cast<Eigen::Index>(c.posture_v_indices.size());
+    t.jacobian.middleRows(t.rows, n).setZero();
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const int iv = c.posture_v_indices[static_cast<std::size_t>(i)];
+      t.jacobian(t.rows + i, iv) = 1.0;
+      t.target(t.rows + i) = 0.0 + c.posture.kp * (in.posture_ref(i) - q(iv + 1)) + c.posture.kd * -v(iv);
+      t.weight(t.rows + i) = in.posture_weight(i);
+    }
+    t.rows += static_cast<int>(n);
+  }
+
+  void swing_task(const TickInput& in) {
+    const TaskConfig& c = tasks.config;
+    const SwingReference ref = tasks.swing.evaluate(in.time_s - tasks.swing_start_time_s);
+    const Frame foot = frame(2 + tasks.swing_side);
+    const PDGains& g = c.swing_foot;
+    const Vec3 lin = pd(g, ref.pos - foot.position, ref.vel - foot.velocity.head<3>(), ref.acc);
+    const Vec3 ang = pd(g, rotation_error(ref.rot, foot.rotation), ref.omega - foot.velocity.tail<3>(), ref.omegadot);
+    Eigen::VectorXd acc(6);
+    acc << lin, ang;
+    tasks.swing_limiter.apply(acc, in.dt_s);
+    add_spatial(foot, acc, c.swing_weight, 0, 6);
+  }
+
+  TickResult tick(const TickInput& in) {
+    if (!tasks.configured) throw std::invalid_argument("tick before configure_tasks");
+    const TaskConfig& c = tasks.config;
+    if (terms_frame_ids.size() < 4 || !std::equal(c.balance_frames, c.balance_frames + 4, terms_frame_ids.begin())) {
+      throw std::invalid_argument("tick needs terms() of the balance frames (pelvis, chest, l_foot, r_foot) first");
+    }
+    if (in.in_contact[0] == false && in.in_contact[1] == false) throw std::invalid_argument("tick with no foot in contact");
+    const auto t0 = Clock::now();
+    const Frame pelvis = frame(0), chest = frame(1);
+    const Frame feet[kSides] = {frame(2), frame(3)};
+    RowMatrix points(kPoints, 3), foot_positions(kSides, 3), foot_jacobians(6 * kSides, nv);
+    for (int side = 0; side < kSides; ++side) {
+      const Frame& f = feet[side];
+      for (int k = 0; k < kPointsPerFoot; ++k) {
+        const int p = side * kPointsPerFoot + k;
+        const auto corner = c.sole_corners_in_foot.row(p);
+        for (int i = 0; i < 3; ++i) {
+          points(p, i) = (corner(0) * f.rotation(i, 0) + corner(1) * f.rotation(i, 1) + corner(2) * f.rotation(i, 2)) + f.position(i);
+        }
+      }
+      foot_positions.row(side) = f.position.transpose();
+      foot_jacobians.middleRows<6>(6 * side) = f.jacobian;
+    }
+    const auto extra = static_cast<int>(in.extra_jacobian.rows());
+    const int max_rows = 4 + 6 + 3 + 6 * kSides + static_cast<int>(c.posture_v_indices.size()) + extra + 6;
+    TaskState& t = tasks;
+    t.jacobian.resize(max_rows, nv);
+    t.target.resize(max_rows);
+    t.weight.resize(max_rows);
+    t.rows = 0;
+    TickResult out;
+    // balance.StandingBalance.tasks' order: pelvis (first: the momentum task uses its height acceleration),
+    // momentum, chest, feet in contact, posture; then the goals' rows, then the swing foot.
+    pelvis_task(in, pelvis);
+    momentum_task(in, points, out);
+    if (in.chest_orientation_task) chest_task(in, chest);
+    for (int side = 0; side < kSides; ++side) {
+      if (!in.in_contact[side]) continue;
+      const Vec6 acc = -c.foot_hold_kd * feet[side].velocity;
+      add_spatial(feet[side], acc, c.foot_weight, 0, 6);
+    }
+    posture_task(in);
+    if (extra > 0) {
+      t.jacobian.middleRows(t.rows, extra) = in.extra_jacobian;
+      t.target.segment(t.rows, extra) = in.extra_target;
+      t.weight.segment(t.rows, extra) = in.extra_weight;
+      t.rows += extra;
+    }
+    if (t.swing_active) swing_task(in);
+    t.jacobian.conservativeResize(t.rows, nv);
+    t.target.conservativeResize(t.rows);
+    t.weight.conservativeResize(t.rows);
+    out.tasks_s = seconds_since(t0);
+    const SolveInput solve_input{
+        ConstVecMap(q.data(), q.size()), ConstVecMap(v.data(), v.size()), ConstRowMap(t.jacobian.data(), t.rows, nv),
+        ConstVecMap(t.target.data(), t.rows), ConstVecMap(t.weight.data(), t.rows),
+        ConstRowMap(terms.centroidal_map.data(), 6, nv), ConstVecMap(terms.centroidal_drift.data(), 6),
+        ConstRowMap(points.data(), kPoints, 3), ConstVecMap(terms.com.data(), 3), {in.in_contact[0], in.in_contact[1]},
+        ConstRowMap(foot_jacobians.data(), 6 * kSides, nv), ConstRowMap(foot_positions.data(), kSides, 3)};
+    out.solution = solve(solve_input);
+    return out;
+  }
 };
 
 // The four passes of dynamics.compute_terms, in its order.
@@ -323,6 +529,8 @@ TermsResult WholeBodyCore::terms(const ConstVecMap& q_in, const ConstVecMap& v_i
     out.frame_jacobians.middleRows<6>(6 * f) = jacobian;
     out.frame_drifts.row(f) = pinocchio::getFrameClassicalAcceleration(model, data, id, lwa).toVector().transpose();
   }
+  c.terms = out;  // what tick() evaluates the tasks on
+  c.terms_frame_ids = ids;
   return out;
 }
 
@@ -337,6 +545,40 @@ WholeBodyCore::WholeBodyCore(const std::string& mjcf_path, const QPSettings& set
 WholeBodyCore::~WholeBodyCore() = default;
 
 void WholeBodyCore::reset() { impl_->reset(); }
+
+void WholeBodyCore::configure_tasks(const TaskConfig& config) {
+  TaskState& t = impl_->tasks;
+  for (int iv : config.posture_v_indices) {
+    if (iv < 6 || iv >= impl_->nv) throw std::invalid_argument("posture_v_indices must index joints (6 <= i < nv)");
+  }
+  t.config = config;
+  t.pelvis_orientation = AccelerationLimiter(3, config.pelvis_orientation.max_acceleration, config.pelvis_orientation.max_jerk);
+  t.pelvis_height = AccelerationLimiter(1, config.pelvis_height.max_acceleration, config.pelvis_height.max_jerk);
+  t.chest = AccelerationLimiter(3, config.chest_orientation.max_acceleration, config.chest_orientation.max_jerk);
+  t.swing_limiter = AccelerationLimiter(6, config.swing_foot.max_acceleration, config.swing_foot.max_jerk);
+  t.configured = true;
+  reset();
+}
+
+bool WholeBodyCore::tasks_configured() const { return impl_->tasks.configured; }
+int WholeBodyCore::posture_size() const { return static_cast<int>(impl_->tasks.config.posture_v_indices.size()); }
+
+void WholeBodyCore::set_swing(int side, const SwingTrajectory& trajectory, double start_time_s, bool reset_limiter) {
+  if (side < 0 || side >= kSides) throw std::invalid_argument("swing side must be 0 (l) or 1 (r)");
+  TaskState& t = impl_->tasks;
+  t.swing = trajectory;
+  t.swing_side = side;
+  t.swing_start_time_s = start_time_s;
+  t.swing_active = true;
+  if (reset_limiter) t.swing_limiter.reset();
+}
+
+void WholeBodyCore::clear_swing() { impl_->tasks.swing_active = false; }
+
+TickResult WholeBodyCore::tick(const TickInput& in) { return impl_->tick(in); }
+const RowMatrix& WholeBodyCore::last_task_jacobian() const { return impl_->tasks.jacobian; }
+const Eigen::VectorXd& WholeBodyCore::last_task_target() const { return impl_->tasks.target; }
+const Eigen::VectorXd& WholeBodyCore::last_task_weight() const { return impl_->tasks.weight; }
 
 SolveResult WholeBodyCore::solve(const SolveInput& in) { return impl_->solve(in); }
 

@@ -3,8 +3,11 @@
 // compiles neither Pinocchio nor proxsuite.
 #pragma once
 
+#include "tasks.hpp"
+
 #include <Eigen/Core>
 
+#include <array>
 #include <memory>
 #include <string>
 #include <vector>
@@ -75,6 +78,42 @@ struct TermsResult {
   RowMatrix frame_drifts;  // (F, 6): classical accelerations at vdot = 0
 };
 
+// What the tasks of one QP tick are made of, set once: balance.BalanceConfig's gains, weights and margin,
+// walking.WalkingConfig's swing-foot gains and weights, and the robot's posture joints and sole corners.
+struct TaskConfig {
+  PDGains pelvis_height, pelvis_orientation, chest_orientation, posture, swing_foot;
+  double foot_hold_kd = 0.0, angular_momentum_kd = 0.0, support_margin_m = 0.0;
+  Vec6 pelvis_weight = Vec6::Zero(), chest_weight = Vec6::Zero(), foot_weight = Vec6::Zero();
+  Vec6 momentum_weight = Vec6::Zero(), swing_weight = Vec6::Zero();
+  std::vector<int> posture_v_indices;  // the posture joints' indices in v
+  Eigen::Matrix<double, kPoints, 3, Eigen::RowMajor> sole_corners_in_foot;  // l's four, then r's, foot frame
+  int balance_frames[4] = {-1, -1, -1, -1};  // pelvis, chest, left foot, right foot: the first frames of terms()
+};
+
+// One QP tick's references from Python's behaviours (balance.StandingBalance.core_request), checked by the
+// bindings. The kinematics are those of the core's last terms() call (its first four frames: pelvis, chest,
+// left foot, right foot).
+struct TickInput {
+  double time_s = 0.0, dt_s = 0.0, omega0 = 1.0;
+  bool in_contact[kSides] = {true, true};
+  Vec2 icp_des = Vec2::Zero(), icp_rate_des = Vec2::Zero();
+  IcpGains icp_gains;
+  Mat3 pelvis_rotation_ref = Mat3::Identity(), chest_rotation_ref = Mat3::Identity();
+  bool chest_orientation_task = true;  // false: a chest goal's joint task (among the extra rows) holds the back
+  Vec3 pelvis_height_ref = Vec3::Zero();  // z, zdot, zddot
+  Eigen::VectorXd posture_ref, posture_weight;  // (posture_size,)
+  RowMatrix extra_jacobian;  // (k, nv) rows of the goals' tasks, evaluated in Python (k may be 0)
+  Eigen::VectorXd extra_target, extra_weight;
+};
+
+struct TickResult {
+  SolveResult solution;
+  Vec2 icp = Vec2::Zero(), icp_des = Vec2::Zero(), cmp_des = Vec2::Zero();
+  bool cmp_projected = false;
+  RowMatrix support_hull;  // (N, 2) CCW
+  double tasks_s = 0.0;
+};
+
 class WholeBodyCore {
  public:
   WholeBodyCore(const std::string& mjcf_path, const QPSettings& settings, double friction_coefficient);
@@ -87,6 +126,20 @@ class WholeBodyCore {
   // q (nq,), v (nv,) checked by the caller; frame_ids from frame_id().
   TermsResult terms(const ConstVecMap& q, const ConstVecMap& v, const std::vector<int>& frame_ids);
   int frame_id(const std::string& name) const;  // -1: no such frame
+
+  // The per-tick task evaluation: configure once, then one tick() per QP tick after terms().
+  void configure_tasks(const TaskConfig& config);
+  bool tasks_configured() const;
+  int posture_size() const;
+  // The swing foot's trajectory (planned in Python), from start_time_s; reset_limiter for a new swing (a
+  // replanned swing keeps its acceleration limiter's state).
+  void set_swing(int side, const SwingTrajectory& trajectory, double start_time_s, bool reset_limiter);
+  void clear_swing();
+  TickResult tick(const TickInput& in);
+  // The stacked task rows of the last tick (for the stage-by-stage equivalence tests).
+  const RowMatrix& last_task_jacobian() const;
+  const Eigen::VectorXd& last_task_target() const;
+  const Eigen::VectorXd& last_task_weight() const;
 
   int nq() const;
   int nv() const;
