@@ -164,6 +164,42 @@ atlas_core::IcpGains checked_icp_gains(nb::handle obj) {
 
 Eigen::VectorXd owned(const Array& a) { return vec(a); }
 
+std::vector<atlas_core::Vec2> points2(nb::handle obj, const char* name) {
+  const Array a = checked(obj, name, {-1, 2});
+  if (a.shape(0) < 1) throw nb::value_error((std::string(name) + " must hold at least one point").c_str());
+  std::vector<atlas_core::Vec2> out;
+  for (std::size_t i = 0; i < a.shape(0); ++i) out.emplace_back(a.data()[2 * i], a.data()[2 * i + 1]);
+  return out;
+}
+
+atlas_core::RowMatrix as_rows(const std::vector<atlas_core::Vec2>& points) {
+  atlas_core::RowMatrix out(static_cast<Eigen::Index>(points.size()), 2);
+  for (std::size_t i = 0; i < points.size(); ++i) out.row(static_cast<Eigen::Index>(i)) = points[i].transpose();
+  return out;
+}
+
+atlas_core::SwingTrajectory checked_swing(nb::handle duration_s, nb::handle goal_z, nb::handle touchdown_velocity_mps,
+                                          nb::handle xy_rot_coeffs, nb::handle z_knots_s, nb::handle z_coeffs,
+                                          nb::handle rot_base) {
+  atlas_core::SwingTrajectory t;
+  t.duration_s = finite_number(duration_s, "duration_s", true);
+  t.goal_z = finite_number(goal_z, "goal_z");
+  t.touchdown_velocity_mps = finite_number(touchdown_velocity_mps, "touchdown_velocity_mps");
+  const Array xy = checked(xy_rot_coeffs, "xy_rot_coeffs", {6, 5});
+  t.xy_rot_coeffs = Eigen::Map<const Eigen::Matrix<double, 6, 5, Eigen::RowMajor>>(xy.data());
+  const Array knots = checked(z_knots_s, "z_knots_s", {-1});
+  const long pieces = static_cast<long>(knots.shape(0)) - 1;
+  if (pieces < 1) throw nb::value_error("z_knots_s must hold at least 2 knots");
+  const Array zc = checked(z_coeffs, "z_coeffs", {pieces, 6});
+  for (long i = 0; i <= pieces; ++i) {
+    t.z_knots_s.push_back(knots.data()[i]);
+    if (i > 0 && !(t.z_knots_s[i] > t.z_knots_s[i - 1])) throw nb::value_error("z_knots_s must increase");
+  }
+  for (long i = 0; i < pieces; ++i) t.z_coeffs.emplace_back(zc.data() + 6 * i);
+  t.rot_base = mat3(rot_base, "rot_base");
+  return t;
+}
+
 // A read-only NumPy view of a result's member, alive as long as the result.
 template <typename Owner>
 nb::ndarray<nb::numpy, const double> view(const Owner& owner, const double* data, std::initializer_list<std::size_t> shape) {
@@ -206,6 +242,67 @@ NB_MODULE(_core, m) {
       }, "(F, 6, nv) world-aligned")
       .def_prop_ro("frame_drifts", [=](const TermsResult& r) { return view(r, r.frame_drifts.data(), {frames(r), 6}); },
                    "(F, 6) classical accelerations at vdot = 0 (Jdot v), world-aligned");
+
+  // The behaviours' functions one by one, for the stage-by-stage equivalence tests against the Python reference.
+  m.def(
+      "project_onto_support",
+      [](nb::handle points, nb::handle point, nb::handle margin_m) {
+        const auto ground = points2(points, "points");
+        const atlas_core::Vec2 p(checked(point, "point", {2}).data());
+        const double margin = finite_number(margin_m, "margin_m");
+        if (margin < 0) throw nb::value_error("margin_m must be >= 0");
+        try {
+          const atlas_core::SupportPolygon polygon = atlas_core::support_polygon(ground);
+          const auto [projected, moved] = atlas_core::project(polygon, p, margin);
+          return nb::make_tuple(as_rows(polygon.hull), Eigen::Vector2d(projected), moved);
+        } catch (const std::invalid_argument& e) {
+          throw nb::value_error(e.what());
+        }
+      },
+      "points"_a, "point"_a, "margin_m"_a,
+      "(hull (N, 2) CCW, the point projected into the hull shrunk by margin_m, whether it moved): "
+      "support_polygon.SupportPolygon.from_points(points).project(point, margin_m).");
+  m.def(
+      "rotation_error",
+      [](nb::handle rot_ref, nb::handle rot) {
+        return Eigen::Vector3d(atlas_core::rotation_error(mat3(rot_ref, "rot_ref"), mat3(rot, "rot")));
+      },
+      "rot_ref"_a, "rot"_a, "trajectories.rotation_error: log(R_ref R^T), world.");
+  m.def(
+      "swing_reference",
+      [](nb::handle duration_s, nb::handle goal_z, nb::handle touchdown_velocity_mps, nb::handle xy_rot_coeffs,
+         nb::handle z_knots_s, nb::handle z_coeffs, nb::handle rot_base, nb::handle t) {
+        const atlas_core::SwingTrajectory traj = checked_swing(duration_s, goal_z, touchdown_velocity_mps, xy_rot_coeffs,
+                                                               z_knots_s, z_coeffs, rot_base);
+        const atlas_core::SwingReference r = traj.evaluate(finite_number(t, "t"));
+        return nb::make_tuple(Eigen::Vector3d(r.pos), Eigen::Vector3d(r.vel), Eigen::Vector3d(r.acc),
+                              Eigen::Matrix3d(r.rot), Eigen::Vector3d(r.omega), Eigen::Vector3d(r.omegadot));
+      },
+      "duration_s"_a, "goal_z"_a, "touchdown_velocity_mps"_a, "xy_rot_coeffs"_a, "z_knots_s"_a, "z_coeffs"_a,
+      "rot_base"_a, "t"_a, "trajectories.SwingTrajectory.evaluate: (pos, vel, acc, rot, omega, omegadot).");
+  nb::class_<atlas_core::IcpFeedback>(m, "IcpFeedback")
+      .def(nb::init<>())
+      .def("reset", &atlas_core::IcpFeedback::reset)
+      .def(
+          "compute",
+          [](atlas_core::IcpFeedback& f, nb::handle points, nb::handle icp, nb::handle icp_des, nb::handle icp_rate_des,
+             nb::handle omega0, nb::handle dt_s, nb::handle gains, nb::handle support_margin_m) {
+            const auto ground = points2(points, "points");
+            const atlas_core::Vec2 xi(checked(icp, "icp", {2}).data()), xi_des(checked(icp_des, "icp_des", {2}).data());
+            const atlas_core::Vec2 rate(checked(icp_rate_des, "icp_rate_des", {2}).data());
+            const double margin = finite_number(support_margin_m, "support_margin_m");
+            if (margin < 0) throw nb::value_error("support_margin_m must be >= 0");
+            try {
+              const atlas_core::IcpFeedbackResult r = f.compute(
+                  atlas_core::support_polygon(ground), xi, xi_des, rate, finite_number(omega0, "omega0", true),
+                  finite_number(dt_s, "dt_s", true), checked_icp_gains(gains), margin);
+              return nb::make_tuple(Eigen::Vector2d(r.cmp_des), r.projected);
+            } catch (const std::invalid_argument& e) {
+              throw nb::value_error(e.what());
+            }
+          },
+          "points"_a, "icp"_a, "icp_des"_a, "icp_rate_des"_a, "omega0"_a, "dt_s"_a, "gains"_a, "support_margin_m"_a,
+          "icp.IcpFeedback.compute over the support polygon of points: (cmp_des, projected).");
 
   using atlas_core::TickResult;
   nb::class_<TickResult>(m, "TickResult")
@@ -331,22 +428,8 @@ NB_MODULE(_core, m) {
           [](WholeBodyCore& core, int side, nb::handle duration_s, nb::handle goal_z, nb::handle touchdown_velocity_mps,
              nb::handle xy_rot_coeffs, nb::handle z_knots_s, nb::handle z_coeffs, nb::handle rot_base, nb::handle start_time_s,
              nb::handle reset_limiter) {
-            atlas_core::SwingTrajectory t;
-            t.duration_s = finite_number(duration_s, "duration_s", true);
-            t.goal_z = finite_number(goal_z, "goal_z");
-            t.touchdown_velocity_mps = finite_number(touchdown_velocity_mps, "touchdown_velocity_mps");
-            const Array xy = checked(xy_rot_coeffs, "xy_rot_coeffs", {6, 5});
-            t.xy_rot_coeffs = Eigen::Map<const Eigen::Matrix<double, 6, 5, Eigen::RowMajor>>(xy.data());
-            const Array knots = checked(z_knots_s, "z_knots_s", {-1});
-            const long pieces = static_cast<long>(knots.shape(0)) - 1;
-            if (pieces < 1) throw nb::value_error("z_knots_s must hold at least 2 knots");
-            const Array zc = checked(z_coeffs, "z_coeffs", {pieces, 6});
-            for (long i = 0; i <= pieces; ++i) {
-              t.z_knots_s.push_back(knots.data()[i]);
-              if (i > 0 && !(t.z_knots_s[i] > t.z_knots_s[i - 1])) throw nb::value_error("z_knots_s must increase");
-            }
-            for (long i = 0; i < pieces; ++i) t.z_coeffs.emplace_back(zc.data() + 6 * i);
-            t.rot_base = mat3(rot_base, "rot_base");
+            const atlas_core::SwingTrajectory t = checked_swing(duration_s, goal_z, touchdown_velocity_mps, xy_rot_coeffs,
+                                                                z_knots_s, z_coeffs, rot_base);
             core.set_swing(side, t, finite_number(start_time_s, "start_time_s"), checked_bool(reset_limiter, "reset_limiter"));
           },
           "side"_a, "duration_s"_a, "goal_z"_a, "touchdown_velocity_mps"_a, "xy_rot_coeffs"_a, "z_knots_s"_a, "z_coeffs"_a,
