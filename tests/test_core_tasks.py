@@ -132,7 +132,9 @@ def test_swing_reference_equals_the_python_reference():
         trajectory = plan_swing(start, rot0, goal, rot1, rng.uniform(0.3, 1.0))
         if rng.uniform() < 0.5:  # a replan from a moving foot, with its rates
             ref = trajectory.evaluate(rng.uniform(0.05, trajectory.duration_s - 0.05))
-            trajectory = replan_swing(ref.pos, ref.vel, ref.rot, goal + rng.normal(scale=0.05, size=3), rot1,
+            # (to another orientation: the angular velocity then is not along the rotation still to go)
+            trajectory = replan_swing(ref.pos, ref.vel, ref.rot, goal + rng.normal(scale=0.05, size=3),
+                                      random_rotation(rng, 0.6),
                                       rng.uniform(0.1, 0.6), current_acc=ref.acc, current_omega=ref.omega,
                                       current_omegadot=ref.omegadot)
         for t in np.concatenate([rng.uniform(-0.1, trajectory.duration_s + 0.2, size=8), [0.0, trajectory.duration_s]]):
