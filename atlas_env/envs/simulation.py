@@ -88,6 +88,11 @@ class AtlasSimulation:
         self._sole_geoms = np.array([m.geom(SOLE_FRAMES[s]).id for s in ("l", "r")])
         self._floor = m.geom(FLOOR_GEOM).id
         self._ground = np.array([self._floor] + [i for i in range(m.ngeom) if m.geom(i).name.startswith(TILE_PREFIX)])
+        # Lookup tables by geom id for the fall check (every QP tick: indexing, not np.isin's sort)
+        self._is_ground = np.zeros(m.ngeom, dtype=bool)
+        self._is_ground[self._ground] = True
+        self._is_sole = np.zeros(m.ngeom, dtype=bool)
+        self._is_sole[self._sole_geoms] = True
         self.pushes: list[Push] = []
         self._body_ids: dict[str, int] = {}  # push bodies, by name
         self._pushing = False  # some force is in xfrc_applied
@@ -212,6 +217,6 @@ class AtlasSimulation:
     def robot_touches_floor_with_other_than_feet(self) -> bool:
         """A fall: some geom other than the soles touches the floor (or a terrain tile)."""
         pairs = self.data.contact.geom  # (ncon, 2)
-        on_ground = np.isin(pairs, self._ground)
-        robot_side = pairs[on_ground.any(axis=1)][~on_ground[on_ground.any(axis=1)]]
-        return bool(np.isin(robot_side, self._sole_geoms, invert=True).any())
+        on_ground = self._is_ground[pairs]
+        robot_side = pairs[on_ground[:, ::-1] & ~on_ground]  # the other geom of each contact with the ground
+        return bool(not self._is_sole[robot_side].all())
