@@ -9,6 +9,7 @@ import pytest
 from atlas_env.controller.contacts import contact_wrench_matrix, friction_pyramid_basis, point_forces
 from atlas_env.controller.controller import AtlasController, ControllerConfig
 from atlas_env.controller.dynamics import compute_terms, gravity_wrench, inverse_dynamics
+from atlas_env.controller.joint_servo import JointServo
 from atlas_env.controller.qp import MomentumQP, QPFailure, QPSettings, joint_limit_acceleration_bounds
 from atlas_env.controller.whole_body import make_whole_body_qp
 from atlas_env.controller.tasks import AccelerationLimiter, joint_task, stack_tasks
@@ -193,7 +194,9 @@ def test_controller_never_sends_nan(robot):
     last = ctrl.tick(sim.readings()).torque
     assert ctrl.qp_ticked  # the first tick solves the QP: the next one only servos
     sim.step(last)
-    ctrl.servo.tau_ff = np.full(30, np.nan)
+    # (the Python servo: the compiled one refuses a NaN reference at its boundary)
+    ctrl.servo = JointServo(ctrl.config.servo)
+    ctrl.servo.set_reference(np.zeros(30), np.zeros(30), np.zeros(30), np.full(30, np.nan))
     readings = sim.readings()
     cmd = ctrl.tick(readings)
     assert not ctrl.qp_ticked  # the NaN reached the servo's output

@@ -30,7 +30,7 @@ from .balance import (BALANCE_FRAMES, CONTROLLED_FRAMES, POINT_FRAMES, BalanceCo
 from .dynamics import WholeBodyTerms, compute_terms
 from .estimation import EstimatorConfig, StateEstimator
 from .interfaces import ActuatorCommand, EstimatedState, SensorReadings
-from .joint_servo import JointServo, JointServoGains
+from .joint_servo import JointServoGains, make_joint_servo
 from .config_io import ConfigIO
 from .contacts import center_of_pressure
 from .qp import QPFailure, QPSettings
@@ -128,7 +128,7 @@ class AtlasController:
         self.balance = StandingBalance(robot, config.balance)
         self.walking = WalkingController(robot, config.walking)
         self.set_whole_body(make_whole_body_qp(config.core, robot, config.qp, config.balance.friction_coefficient))
-        self.servo = JointServo(config.servo)
+        self.servo = make_joint_servo(config.core, config.servo)
         self.sensor_processor = SensorProcessor(config.sensor_processing)
         self.diagnostics = TickDiagnostics()
         self.last_qp_tick: QPTickOutput | None = None

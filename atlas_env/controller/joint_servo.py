@@ -201,3 +201,58 @@ class JointServo:
         if self._torque_integral:
             torque += self._tau_int
         return torque
+
+
+class CompiledJointServo:
+    """:class:`JointServo`'s tick in the compiled core (``atlas_env.controller._core.JointServoCore``): the same
+    elementwise arithmetic in the same order, so the same torques bit for bit. The configuration stays the
+    reference's: a :class:`JointServo` kept here folds the modes into the gains, which the core is given
+    whenever they change. Its inputs are checked at the boundary (a NaN or a wrong size: ValueError)."""
+
+    def __init__(self, gains: JointServoGains = JointServoGains()):
+        from ._core import JointServoCore  # the compiled module: built by the package's install
+
+        self.gains = gains
+        self.reference = JointServo(gains)
+        self._core = JointServoCore(len(JOINT_NAMES))
+        self.reset()
+
+    @property
+    def modes(self) -> np.ndarray:
+        return self.reference.modes
+
+    def reset(self) -> None:
+        self.reference.reset()
+        self._core.reset()
+        self._give_gains()
+
+    def set_support_ankles(self, feet_in_contact: tuple[bool, bool]) -> None:
+        support = self.reference._support
+        self.reference.set_support_ankles(feet_in_contact)
+        if self.reference._support != support:
+            self._give_gains()
+
+    def _give_gains(self) -> None:
+        """The reference's folded gains to the core, and its position integral restarted where that loop is off
+        (as :meth:`JointServo._set_torque_only`)."""
+        r = self.reference
+        k = r._k
+        self._core.set_gains(r._k_q_p, r._k_q_i, r._k_vel_err, k["k_ff_qd"], k["k_tau_p"], k["k_tau_i"],
+                             r._viscous_feed_forward, r._torque_integral, bool(self.gains.hybrid),
+                             float(self.gains.integral_limit_nm))
+        self._core.zero_position_integral(~(r._position_mask & ~r._torque_only))
+
+    def set_reference(self, q: np.ndarray, qd: np.ndarray, qdd_des: np.ndarray, tau_ff: np.ndarray) -> None:
+        self._core.set_reference(q, qd, qdd_des, tau_ff)
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray, tau_measured: np.ndarray, dt_s: float) -> np.ndarray:
+        if not self._core.has_reference:
+            raise RuntimeError("JointServo called before set_reference")
+        velocity_leak, position_leak = self.reference._leaks(dt_s)
+        return self._core.step(q, qd, tau_measured, dt_s, velocity_leak, position_leak)
+
+
+def make_joint_servo(core: str, gains: JointServoGains):
+    """The joint servo of the controller ``core`` ("compiled": :class:`CompiledJointServo`; "python": the
+    reference :class:`JointServo`)."""
+    return CompiledJointServo(gains) if core == "compiled" else JointServo(gains)

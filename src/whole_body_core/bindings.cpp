@@ -1,5 +1,6 @@
 // Python bindings of the whole-body core (atlas_env.controller._core). Every argument is checked here,
 // before any C++ computation: a wrong shape, a wrong type or a NaN/inf is a ValueError naming it.
+#include "servo.hpp"
 #include "whole_body_core.hpp"
 
 #include <nanobind/nanobind.h>
@@ -303,6 +304,71 @@ NB_MODULE(_core, m) {
           },
           "points"_a, "icp"_a, "icp_des"_a, "icp_rate_des"_a, "omega0"_a, "dt_s"_a, "gains"_a, "support_margin_m"_a,
           "icp.IcpFeedback.compute over the support polygon of points: (cmp_des, projected).");
+
+  using atlas_core::JointServoCore;
+  nb::class_<JointServoCore>(m, "JointServoCore")
+      .def(nb::init<int>(), "joints"_a)
+      .def_prop_ro("joints", &JointServoCore::joints)
+      .def(
+          "set_gains",
+          [](JointServoCore& s, nb::handle k_q_p, nb::handle k_q_i, nb::handle k_vel_err, nb::handle k_ff_qd,
+             nb::handle k_tau_p, nb::handle k_tau_i, nb::handle viscous_feed_forward, nb::handle torque_integral,
+             nb::handle hybrid, nb::handle integral_limit_nm) {
+            const long n = s.joints();
+            atlas_core::ServoGains g;
+            g.k_q_p = owned(checked(k_q_p, "k_q_p", {n}));
+            g.k_q_i = owned(checked(k_q_i, "k_q_i", {n}));
+            g.k_vel_err = owned(checked(k_vel_err, "k_vel_err", {n}));
+            g.k_ff_qd = owned(checked(k_ff_qd, "k_ff_qd", {n}));
+            g.k_tau_p = owned(checked(k_tau_p, "k_tau_p", {n}));
+            g.k_tau_i = owned(checked(k_tau_i, "k_tau_i", {n}));
+            g.viscous_feed_forward = checked_bool(viscous_feed_forward, "viscous_feed_forward");
+            g.torque_integral = checked_bool(torque_integral, "torque_integral");
+            g.hybrid = checked_bool(hybrid, "hybrid");
+            g.integral_limit_nm = finite_number(integral_limit_nm, "integral_limit_nm");
+            s.set_gains(g);
+          },
+          "k_q_p"_a, "k_q_i"_a, "k_vel_err"_a, "k_ff_qd"_a, "k_tau_p"_a, "k_tau_i"_a, "viscous_feed_forward"_a,
+          "torque_integral"_a, "hybrid"_a, "integral_limit_nm"_a, "The per-joint gains, zero where a loop is off.")
+      .def("reset", &JointServoCore::reset)
+      .def(
+          "zero_position_integral",
+          [](JointServoCore& s, const Eigen::Matrix<bool, Eigen::Dynamic, 1>& where) {
+            if (where.size() != s.joints()) throw nb::value_error("where must have one flag per joint");
+            s.zero_position_integral(where);
+          },
+          "where"_a)
+      .def(
+          "set_reference",
+          [](JointServoCore& s, nb::handle q, nb::handle qd, nb::handle qdd_des, nb::handle tau_ff) {
+            const long n = s.joints();
+            const Array a_q = checked(q, "q", {n}), a_qd = checked(qd, "qd", {n});
+            const Array a_qdd = checked(qdd_des, "qdd_des", {n}), a_tau = checked(tau_ff, "tau_ff", {n});
+            s.set_reference(vec(a_q), vec(a_qd), vec(a_qdd), vec(a_tau));
+          },
+          "q"_a, "qd"_a, "qdd_des"_a, "tau_ff"_a)
+      .def_prop_ro("has_reference", &JointServoCore::has_reference)
+      .def(
+          "step",
+          [](JointServoCore& s, nb::handle q, nb::handle qd, nb::handle tau_measured, nb::handle dt_s,
+             nb::handle velocity_leak, nb::handle position_leak) {
+            const long n = s.joints();
+            const Array a_q = checked(q, "q", {n}), a_qd = checked(qd, "qd", {n});
+            const Array a_tau = checked(tau_measured, "tau_measured", {n});
+            const double dt = finite_number(dt_s, "dt_s", true);
+            const double vl = finite_number(velocity_leak, "velocity_leak"), pl = finite_number(position_leak, "position_leak");
+            try {
+              return s.step(vec(a_q), vec(a_qd), vec(a_tau), dt, vl, pl);
+            } catch (const std::invalid_argument& e) {
+              throw nb::value_error(e.what());
+            }
+          },
+          "q"_a, "qd"_a, "tau_measured"_a, "dt_s"_a, "velocity_leak"_a, "position_leak"_a,
+          "One servo tick: the torque command (joint_servo.JointServo.__call__).")
+      .def_ro("q_des", &JointServoCore::q_des)
+      .def_ro("qd_des", &JointServoCore::qd_des)
+      .def_ro("q_int", &JointServoCore::q_int)
+      .def_ro("tau_int", &JointServoCore::tau_int);
 
   using atlas_core::TickResult;
   nb::class_<TickResult>(m, "TickResult")
