@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from atlas_env.controller import _core
-from atlas_env.controller.balance import BALANCE_FRAMES, BalanceInput, CoreRequest, StandingBalance
+from atlas_env.controller.balance import BALANCE_FRAMES, BalanceInput, StandingBalance
 from atlas_env.controller.controller import AtlasController, ControllerConfig
 from atlas_env.controller.dynamics import compute_terms
 from atlas_env.controller.footsteps import Footstep
@@ -119,7 +119,7 @@ def test_rotation_error_equals_the_python_reference():
     rng = np.random.default_rng(3)
     for scale in (1e-6, 0.05, 1.0, np.pi - 1e-4, np.pi):
         for _ in range(50):
-            a, b = random_rotation(rng), random_rotation(rng)
+            a = random_rotation(rng)
             b = so3_exp(rng.normal(size=3) / np.sqrt(3) * scale * rng.uniform(0.9, 1.0)) @ a
             assert close(rotation_error(b, a), _core.rotation_error(b, a))
 
