@@ -398,18 +398,36 @@ class StandingBalance:
                 tasks.append(spatial_task(FOOT_FRAMES[side], foot.jacobian, foot.drift, -c.foot_hold_kd * foot.velocity,
                                           self._foot_weight))
         q, v = terms.q[7:], terms.v[6:]
-        posture_ref = self.posture_ref.copy()
-        for active in self.hand_goals.values():
-            if active.posture_path is not None:
-                ref, _, _ = active.posture_path.evaluate(time_s - active.start_time)
-                posture_ref[active.posture_slots] = ref
+        posture_ref = self._posture_reference(time_s)
         posture_acc = pd_acceleration(c.posture, posture_ref - q[self._posture_idx], -v[self._posture_idx])
         tasks.append(MotionTask("posture", self._posture_jacobian, posture_acc, self._posture_weight))
-        for side, active in self.hand_goals.items():
-            # With a posture hint the arm first travels in joint space, then the hand task takes over.
-            if active.posture_ref is None or time_s - active.start_time >= active.goal.duration_s:
-                tasks.append(self._hand_task(side, terms, time_s, dt_s))
+        tasks += self._hand_tasks(terms, time_s, dt_s)
         return BalanceOutput(tasks, *out)
+
+    def _posture_reference(self, time_s: float) -> np.ndarray:
+        """The posture set point, with the arms that follow a goal's posture hint on their path (not a copy
+        when none does: the callers do not write to it)."""
+        paths = [active for active in self.hand_goals.values() if active.posture_path is not None]
+        if not paths:
+            return self.posture_ref
+        posture_ref = self.posture_ref.copy()
+        for active in paths:
+            ref, _, _ = active.posture_path.evaluate(time_s - active.start_time)
+            posture_ref[active.posture_slots] = ref
+        return posture_ref
+
+    def _hand_tasks(self, terms: WholeBodyTerms, time_s: float, dt_s: float) -> list[MotionTask]:
+        # With a posture hint the arm first travels in joint space, then the hand task takes over.
+        return [self._hand_task(side, terms, time_s, dt_s) for side, active in self.hand_goals.items()
+                if active.posture_ref is None or time_s - active.start_time >= active.goal.duration_s]
+
+    def _icp_targets(self, inp: BalanceInput) -> tuple[np.ndarray, np.ndarray, IcpFeedbackGains]:
+        """The desired ICP, its rate and the feedback gains: walking's, or the set point and the config's."""
+        if inp.icp_des_xy is not None:
+            icp_des, icp_rate_des = inp.icp_des_xy, inp.icp_rate_des_xy
+        else:
+            icp_des, icp_rate_des = self.com_setpoint_xy, _ZERO2
+        return icp_des, icp_rate_des, inp.icp_gains if inp.icp_gains is not None else self.icp_gains
 
     def core_request(self, inp: BalanceInput) -> CoreRequest:
         """:meth:`tasks` for the compiled core, which evaluates the pelvis, momentum (ICP law), chest, feet and
@@ -418,26 +436,11 @@ class StandingBalance:
         terms, time_s, dt_s = inp.terms, inp.time_s, inp.dt_s
         if inp.heading is not None:
             self.pelvis_rotation_ref = self.chest_rotation_ref = inp.heading
-        if inp.icp_des_xy is not None:
-            icp_des, icp_rate_des = inp.icp_des_xy, inp.icp_rate_des_xy
-        else:
-            icp_des, icp_rate_des = self.com_setpoint_xy, _ZERO2
-        gains = inp.icp_gains if inp.icp_gains is not None else self.icp_gains
-        goal_tasks = []
         chest_orientation = self.chest_goal is None
-        if not chest_orientation:
-            goal_tasks += self._chest_tasks(terms, time_s, dt_s)
-        posture_ref = self.posture_ref
-        if self.hand_goals:
-            posture_ref = posture_ref.copy()
-            for active in self.hand_goals.values():
-                if active.posture_path is not None:
-                    ref, _, _ = active.posture_path.evaluate(time_s - active.start_time)
-                    posture_ref[active.posture_slots] = ref
-            for side, active in self.hand_goals.items():
-                if active.posture_ref is None or time_s - active.start_time >= active.goal.duration_s:
-                    goal_tasks.append(self._hand_task(side, terms, time_s, dt_s))
-        return CoreRequest(icp_des, icp_rate_des, gains, self.pelvis_rotation_ref, self.chest_rotation_ref,
+        goal_tasks = [] if chest_orientation else self._chest_tasks(terms, time_s, dt_s)  # the chest goal's joints
+        posture_ref = self._posture_reference(time_s)
+        goal_tasks += self._hand_tasks(terms, time_s, dt_s)
+        return CoreRequest(*self._icp_targets(inp), self.pelvis_rotation_ref, self.chest_rotation_ref,
                            self._pelvis_height_reference(time_s), posture_ref, self._posture_weight, chest_orientation,
                            goal_tasks)
 
@@ -461,11 +464,7 @@ class StandingBalance:
         polygon = SupportPolygon.from_points(points[:, :2])
         com = terms.com
         icp = com[:2] + terms.com_velocity[:2] / self.omega0
-        if inp.icp_des_xy is not None:
-            icp_des, icp_rate_des = inp.icp_des_xy, inp.icp_rate_des_xy
-        else:
-            icp_des, icp_rate_des = self.com_setpoint_xy, _ZERO2
-        gains = inp.icp_gains if inp.icp_gains is not None else self.icp_gains
+        icp_des, icp_rate_des, gains = self._icp_targets(inp)
         # The targets come from the walking plan (float arrays, finite while the state is) or the set point.
         result = self.icp_feedback.compute(polygon, icp, icp_des, icp_rate_des, self.omega0, dt_s, gains,
                                            c.support_margin_m)
