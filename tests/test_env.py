@@ -50,6 +50,20 @@ def test_gymnasium_check_env_passes_without_warnings(env_id):
     env.close()  # closing twice is allowed
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_check_env_passes_ten_times_in_a_row(env_id):
+    """Issue 11's acceptance: check_env (its step-determinism check included) on ten fresh envs in a row."""
+    from gymnasium.utils.env_checker import check_env
+
+    for attempt in range(10):
+        env = gym.make(env_id, episode_s=1.0, render_mode="rgb_array", width=64, height=48)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_env(env.unwrapped, skip_render_check=True)
+        env.close()
+
+
 def test_human_rendering_without_a_display_is_a_clear_error(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
