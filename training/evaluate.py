@@ -40,7 +40,9 @@ def run_episode(job: EpisodeJob) -> EpisodeResult:
     """One episode, with the env (and the policy) built here, in the worker that runs it."""
     import gymnasium as gym
 
-    import atlas_env  # noqa: F401  (registers the envs; a fresh worker process has not imported it)
+    # (registers the envs in any import order: a spawned worker of the atlas-env script has imported atlas_env
+    # already, before Gymnasium, and a bare ``import atlas_env`` would then register nothing)
+    import atlas_env.envs  # noqa: F401
 
     from .policy_files import load_policy
 
