@@ -389,3 +389,21 @@ def test_evaluate_takes_a_randomization_level_and_plots_outcomes_against_the_dra
     draws = [e["randomization"] for e in baseline["episodes_detail"]]
     assert all("friction" in d and "terrain" in d for d in draws) and draws[0] != draws[1]  # each seed its own
     assert plot.stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_the_evaluate_command_runs_worker_processes(tmp_path):
+    """The installed ``atlas-env`` script with two spawned workers: each re-imports the script (and so
+    atlas_env) before Gymnasium, and must still find the envs; capture steps are counted per episode."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "eval.json"
+    script = Path(sys.executable).with_name("atlas-env")
+    run = subprocess.run([str(script), "evaluate", "--env", "AtlasStand-v0", "--episodes", "2", "--workers", "2",
+                          "--episode-s", "0.2", "--quiet", "--json", str(out)], capture_output=True, text=True,
+                         timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]
+    baseline = json.loads(out.read_text())["baseline"]
+    assert baseline["episodes"] == 2 and baseline["mean_capture_steps"] == 0.0
+    assert all(e["capture_steps"] == 0 for e in baseline["episodes_detail"])
