@@ -73,7 +73,7 @@ class AtlasStandEnv(AtlasResidualEnv):
 {observation_table}
 
     Pushes: the randomization level's (``nominal`` pushes every U(2, 4) s with U(0.1, 0.35) m/s of the
-    whole robot, ``hard`` every U(1.5, 3) s with U(0.3, 0.65) m/s, 525 to 1140 N; none at ``none``), none in the last
+    whole robot, ``hard`` every U(1.5, 3) s with U(0.45, 0.95) m/s, 785 to 1660 N; none at ``none``), none in the last
     ``push_recovery_s`` (1.5 s) of the episode. ``is_success`` (at the end): no fall, that is, standing
     through every push. ``info`` as :class:`~atlas_env.envs.atlas_walk.AtlasWalkEnv`'s, with
     ``pushes_survived`` in place of the walking distances (``distance_m`` is the true CoM's distance

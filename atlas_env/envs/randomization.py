@@ -14,11 +14,15 @@ Playground's config dicts:
 * ``hard``: every range widened (friction, stiction, IMU noise and bias walk, encoder noise, chest mass
   error, pushes stronger and more frequent, commands up to the controller's limits) and unperceived
   terrain: tiles raised by up to a few centimetres that the footstep planner does not know of.
-  Calibrated so that the controller-only baseline fails a meaningful share of episodes (walking 15 of
-  30, standing 12 of 30; how it was measured is in ``benchmarks/README.md``).
+  Calibrated so that the controller-only baseline fails a meaningful share of episodes (walking 18 of
+  40 with the IMU's attitude filter on; standing, with its capture step, 16 of 30 at U(0.5, 1.0) m/s and
+  6 of 30 at U(0.4, 0.9) m/s on calibration seeds 9000 to 9029, hence U(0.45, 0.95); the figures on the
+  evaluation seeds are in ``README.md`` and ``benchmarks/README.md``).
 
 The standing task's levels push more often (U(2, 4) s at nominal, U(1.5, 3) s at hard, with U(0.1, 0.35)
-and U(0.3, 0.65) m/s), have no command and no terrain (a robot that cannot step yet does not meet it).
+and U(0.45, 0.95) m/s: the capture step stands pushes of U(0.3, 0.65) m/s all but once in 100 episodes),
+and have no command and no terrain (a stand starts on the flat start area, and its recovery steps stay
+within a leg's reach of it).
 
 :func:`draw_episode` turns a config and the episode's generator into an :class:`EpisodeDraw` (concrete
 values, reported in ``info["randomization"]``) and :meth:`EpisodeDraw.effects` into the
@@ -172,7 +176,7 @@ LEVELS: dict[str, dict[str, dict]] = {
         "none": {"command": _STILL},
         "nominal": {**_WALK_NOMINAL, "push_interval_s": (2.0, 4.0), "push_velocity_change_m_s": (0.1, 0.35),
                     "command": _STILL},
-        "hard": {**_WALK_HARD, "push_interval_s": (1.5, 3.0), "push_velocity_change_m_s": (0.3, 0.65),
+        "hard": {**_WALK_HARD, "push_interval_s": (1.5, 3.0), "push_velocity_change_m_s": (0.45, 0.95),
                  "terrain_height_range_m": None, "command": _STILL},
     },
 }
