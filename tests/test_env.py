@@ -139,6 +139,89 @@ def test_the_residual_moves_the_standing_icp_gains():
     assert gains.ki == pytest.approx(nominal.ki * 0.5)
 
 
+def test_info_reports_the_nominal_knobs_for_a_zero_action_and_the_moved_ones_for_a_residual():
+    from atlas_env.controller.walking import WalkingKnobs
+    from atlas_env.envs.atlas_walk import WALK_KNOB_ENTRIES
+
+    nominal = WalkingKnobs()  # the controller's knobs without a residual
+    expected_zero = {"icp_kp_parallel_per_s": nominal.icp_gains.kp_parallel,
+                     "icp_kp_perpendicular_per_s": nominal.icp_gains.kp_perpendicular,
+                     "icp_ki_per_s2": nominal.icp_gains.ki, "swing_duration_s": nominal.swing_duration_s,
+                     "transfer_duration_s": nominal.transfer_duration_s, "swing_retime_s": 0.0}
+    zero = _rollout(AtlasWalkEnv(randomization="none", episode_s=1.6, command={"forward_mps": 0.4}), 0, 100)
+    assert [e.name for e in WALK_KNOB_ENTRIES] == list(expected_zero)
+    for _, _, info in zero[1:]:
+        assert info["knobs"] == pytest.approx(expected_zero, abs=1e-12)
+    action = np.array([1.0, -1.0, 0.5, 1.0, -1.0, 1.0], np.float32)
+    moved = _rollout(AtlasWalkEnv(randomization="none", episode_s=1.6, command={"forward_mps": 0.4}), 0, 100, action)
+    retimes = []
+    for _, _, info in moved[1:]:
+        k = info["knobs"]
+        # residual scales 0.5 (gains), 1.0 (integral), 0.15 s (swing), 0.1 s (transfer), 0.3 (re-timing)
+        assert k["icp_kp_parallel_per_s"] == pytest.approx(7.5 * 1.5)
+        assert k["icp_kp_perpendicular_per_s"] == pytest.approx(5.0 * 0.5)
+        assert k["icp_ki_per_s2"] == pytest.approx(2.0 * 1.5)
+        assert k["swing_duration_s"] == pytest.approx(0.75) and k["transfer_duration_s"] == pytest.approx(0.15)
+        retimes.append(k["swing_retime_s"])
+        if info["conditions"]["walking_state"] != "swing":
+            assert k["swing_retime_s"] == 0.0  # re-timing acts on a swing only
+    # +1 re-times each swing once, 30 % longer than planned: one step per swing with a positive change
+    swings = sum(1 for a, b in zip(moved[1:], moved[2:]) if a[2]["conditions"]["walking_state"] != "swing"
+                 and b[2]["conditions"]["walking_state"] == "swing")
+    positive = [r for r in retimes if r != 0.0]
+    assert len(positive) >= swings >= 1 and all(0.0 < r < 0.3 * 0.75 + 1e-9 for r in positive)
+
+
+def test_info_reports_the_standing_gains_in_use():
+    from atlas_env.envs.atlas_stand import STAND_KNOB_ENTRIES
+
+    env = AtlasStandEnv(randomization="none", episode_s=0.4)
+    steps = _rollout(env, 0, 100)
+    config = env.controller_config.balance
+    omega0 = env.controller.balance.omega0
+    for _, _, info in steps[1:]:  # the balance config's dimensionless gain times omega0 (IcpFeedbackGains)
+        assert info["knobs"] == pytest.approx({"icp_kp_per_s": config.icp_gain * omega0,
+                                               "icp_ki_per_s2": config.icp_integral_gain})
+    assert list(steps[1][2]["knobs"]) == [e.name for e in STAND_KNOB_ENTRIES]
+    moved = _rollout(AtlasStandEnv(randomization="none", episode_s=0.4), 0, 100, np.array([1.0, -0.5], np.float32))
+    for _, _, info in moved[1:]:
+        assert info["knobs"]["icp_kp_per_s"] == pytest.approx(1.5 * config.icp_gain * omega0)
+        assert info["knobs"]["icp_ki_per_s2"] == pytest.approx(0.5 * config.icp_integral_gain)
+
+
+def test_info_conditions_are_the_steps_support_terrain_pushes_and_friction():
+    from atlas_env.envs.residual_env import CONDITION_ENTRIES
+
+    # hard, with pushes often enough to meet some in 4 s, mild enough not to fall
+    env = AtlasWalkEnv(randomization={"level": "hard", "push_interval_s": [1.0, 1.5],
+                                      "push_velocity_change_m_s": [0.1, 0.2]}, episode_s=4.0)
+    steps = _rollout(env, 2, 200)
+    draw = env.draw
+    assert len(draw.pushes) >= 1 and draw.terrain is not None and not steps[-1][2]["fell"]
+    infos = [info for _, _, info in steps[1:]]
+    assert all(list(i["conditions"]) == [e.name for e in CONDITION_ENTRIES] for i in infos)
+    times = np.arange(1, len(infos) + 1) * env.dt
+    for t, info in zip(times, infos):
+        c = info["conditions"]
+        assert c["friction"] == pytest.approx(draw.friction)
+        assert (c["support"] == "double") == (c["walking_state"] != "swing")
+        assert 0.0 <= c["gait_phase"] <= 2.0
+        # the push in force during the step [t - dt, t): each drawn push shows in the steps it overlaps
+        overlapping = [p for p in draw.pushes if p.start_s < t - 1e-9 and p.start_s + p.duration_s > t - env.dt + 1e-9]
+        force = np.linalg.norm(c["push_force_n"])
+        assert force == pytest.approx(sum(np.linalg.norm(p.force_n) for p in overlapping))
+        started = [p.start_s for p in draw.pushes if p.start_s <= t + 1e-9]
+        assert (c["time_since_push_s"] is None) == (not started)
+    swinging = [i for i in infos if i["conditions"]["walking_state"] == "swing"]
+    assert {i["conditions"]["support"] for i in swinging} == {"left", "right"}
+    # the terrain is unperceived, 1 to 3 cm tiles: the feet meet some of it
+    heights = np.array([i["conditions"]["ground_height_under_feet_m"] for i in infos])
+    assert heights.max() >= 0.01 and heights.min() >= 0.0 and heights.max() <= 0.03 + 1e-9
+    flat = _rollout(AtlasWalkEnv(randomization="none", episode_s=0.4), 0, 100)
+    assert all(i["conditions"]["ground_height_under_feet_m"] == [0.0, 0.0] and i["conditions"]["push_force_n"] == [0.0] * 3
+               for _, _, i in flat)
+
+
 def test_swing_is_retimed_at_most_once():
     env = AtlasWalkEnv(randomization="none", episode_s=2.0, command={"forward_mps": 0.4})
     env.reset(seed=0)

@@ -170,6 +170,8 @@ class WalkingController:
         self._transfer_start = (np.zeros(2), np.zeros(2))
         self.footprints: list[Footstep] = []
         self.step_adjustments: list[tuple[float, np.ndarray]] = []
+        # The residual's re-timings as applied (after the bounds): (time, planned remaining before, after).
+        self.swing_retimings: list[tuple[float, float, float]] = []
         self._step_trigger = StepAdjustmentTrigger(self.config.step_adjustment)
 
     # ---- commands ----------------------------------------------------------------------------------
@@ -363,6 +365,7 @@ class WalkingController:
         current = swing.planned_end_time - time_s
         if abs(current - remaining_s) > 0.02:
             self._replan_swing_to(terms, time_s, remaining_s, swing.step)
+            self.swing_retimings.append((time_s, current, remaining_s))
 
     def _replan_swing_to(self, terms: WholeBodyTerms, time_s: float, remaining_s: float, step: Footstep) -> None:
         swing = self.swing

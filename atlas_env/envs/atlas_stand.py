@@ -8,7 +8,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from gymnasium.utils import EzPickle
 
-from .residual_env import AtlasResidualEnv, ObservationEntry, layout_table, scaled, scales_from
+from .residual_env import (CONDITION_ENTRIES, AtlasResidualEnv, InfoEntry, ObservationEntry, info_table, layout_table,
+                           scaled, scales_from)
 
 STAND_ACTIONS = ("icp_kp", "icp_ki")
 STAND_LAYOUT = (
@@ -19,6 +20,12 @@ STAND_LAYOUT = (
     ObservationEntry("pelvis_angular_velocity_radps", 3, 2.0, "estimated pelvis angular velocity, pelvis frame"),
     ObservationEntry("foot_load_fraction", 2, 1.0, "left and right foot load / the robot's weight (estimator)"),
     ObservationEntry("last_action", 2, 1.0, "the previous action (zeros with residual=False)"),
+)
+
+# info["knobs"]: the gains as the controller used them in the step (a zero action: the balance config's).
+STAND_KNOB_ENTRIES = (
+    InfoEntry("icp_kp_per_s", "ICP proportional gain, isotropic standing (1/s)"),
+    InfoEntry("icp_ki_per_s2", "ICP integral gain (1/s^2)"),
 )
 
 
@@ -67,7 +74,13 @@ class AtlasStandEnv(AtlasResidualEnv):
     ``push_recovery_s`` (1.5 s) of the episode. ``is_success`` (at the end): no fall, that is, standing
     through every push. ``info`` as :class:`~atlas_env.envs.atlas_walk.AtlasWalkEnv`'s, with
     ``pushes_survived`` in place of the walking distances (``distance_m`` is the true CoM's distance
-    from its start).
+    from its start). ``info["knobs"]`` (every step):
+
+{knob_table}
+
+    ``info["conditions"]`` (every step, ground truth; standing, the walking entries read 'standing', 'double', 0):
+
+{condition_table}
 
     Keyword arguments: ``randomization`` ("nominal"), ``residual``, ``episode_s`` (10),
     ``policy_rate_hz`` (25), ``qp_rate_hz`` (250), ``reward_scales`` (StandRewardScales or dict),
@@ -118,6 +131,10 @@ class AtlasStandEnv(AtlasResidualEnv):
     def _success(self) -> bool:
         return not self._fell
 
+    def _knobs(self) -> dict[str, float]:
+        g = self._icp_gains_in_use()
+        return {"icp_kp_per_s": float(g.kp_parallel), "icp_ki_per_s2": float(g.ki)}
+
     def _task_info(self) -> dict:
         t = self.sim.time
         survived = sum(1 for p in self.draw.pushes if p.start_s + p.duration_s <= t) - (
@@ -136,4 +153,6 @@ class AtlasStandEnv(AtlasResidualEnv):
             "last_action": self._last_action})
 
 
-AtlasStandEnv.__doc__ = AtlasStandEnv.__doc__.replace("{observation_table}", layout_table(STAND_LAYOUT))
+AtlasStandEnv.__doc__ = (AtlasStandEnv.__doc__.replace("{observation_table}", layout_table(STAND_LAYOUT))
+                         .replace("{knob_table}", info_table(STAND_KNOB_ENTRIES))
+                         .replace("{condition_table}", info_table(CONDITION_ENTRIES)))

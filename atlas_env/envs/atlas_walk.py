@@ -17,7 +17,8 @@ from ..controller.footsteps import FootstepLimits, footsteps_from_velocity, othe
 from ..controller.walking import WalkingKnobs, WalkingState
 from .commands import CommandRanges, VelocityCommand
 from .effects import PushEffect, parse_effects
-from .residual_env import AtlasResidualEnv, ObservationEntry, layout_table, scaled, scales_from, _rot2
+from .residual_env import (CONDITION_ENTRIES, AtlasResidualEnv, InfoEntry, ObservationEntry, info_table, layout_table,
+                           scaled, scales_from, _rot2)
 
 WALK_ACTIONS = ("icp_kp_parallel", "icp_kp_perpendicular", "icp_ki", "swing_duration", "transfer_duration",
                 "swing_remaining")
@@ -35,6 +36,16 @@ WALK_LAYOUT = (
     ObservationEntry("last_action", 6, 1.0, "the previous action (zeros with residual=False)"),
 )
 OBSERVATION_SIZE = sum(e.size for e in WALK_LAYOUT)
+# info["knobs"]: the knobs as the controller used them in the step (a zero action: WalkingKnobs()'s).
+WALK_KNOB_ENTRIES = (
+    InfoEntry("icp_kp_parallel_per_s", "ICP proportional gain along the desired ICP motion (1/s)"),
+    InfoEntry("icp_kp_perpendicular_per_s", "ICP proportional gain across it (1/s)"),
+    InfoEntry("icp_ki_per_s2", "ICP integral gain (1/s^2)"),
+    InfoEntry("swing_duration_s", "swing duration of the steps that start from now (s)"),
+    InfoEntry("transfer_duration_s", "double-support transfer duration, in force now (s)"),
+    InfoEntry("swing_retime_s", "change of the current swing's planned remaining time by the re-timing "
+                                "the controller applied in the step, within its bounds (s; 0: none)"),
+)
 # Shortest step the residual can ask for (swing 0.6 - 0.15 s, transfer 0.25 - 0.1 s): plans cover the
 # rest of the episode at this pace, so the robot never runs out of footsteps.
 _SHORTEST_STEP_S = 0.6
@@ -107,10 +118,19 @@ class AtlasWalkEnv(AtlasResidualEnv):
     ``commanded_distance_m``, ``speed_mps`` (true forward CoM speed this step), ``command``,
     ``icp_tracking_error_m`` (the controller's, this step; NaN at reset), ``localization_error_m`` (|estimated - true
     pelvis|), ``slip_m`` (horizontal travel of loaded feet so far), ``steps_taken``, ``step_adjustments``,
-    ``reward_terms``; optionally ``privileged_observation`` (true state and the episode's physical
+    ``reward_terms``, ``knobs`` and ``conditions`` (below); optionally ``privileged_observation`` (true state and the episode's physical
     parameters, for an asymmetric critic; ``env.privileged_observation_structure``). At reset and at the
     episode's end ``randomization`` (the episode's draws); at the end ``is_success`` (no fall and at least
     80 % of the commanded distance) and ``icp_tracking_error_rms_m``.
+
+    ``info["knobs"]`` (every step; the ICP gains those of the step's last QP tick, standing balance's
+    while the controller stands):
+
+{knob_table}
+
+    ``info["conditions"]`` (every step; what the step met, from ground truth, to plot the knobs against):
+
+{condition_table}
 
     Keyword arguments:
 
@@ -246,6 +266,13 @@ class AtlasWalkEnv(AtlasResidualEnv):
             return False
         return self._commanded_distance_m < 0.05 or self._distance_m >= 0.8 * self._commanded_distance_m
 
+    def _knobs(self) -> dict[str, float]:
+        g, w = self._icp_gains_in_use(), self.controller.walking
+        values = {"icp_kp_parallel_per_s": g.kp_parallel, "icp_kp_perpendicular_per_s": g.kp_perpendicular,
+                  "icp_ki_per_s2": g.ki, "swing_duration_s": w.knobs.swing_duration_s,
+                  "transfer_duration_s": w.knobs.transfer_duration_s, "swing_retime_s": self._swing_retime_s}
+        return {k: float(v) for k, v in values.items()}  # (plain floats: the knobs may hold NumPy scalars)
+
     def _task_info(self) -> dict:
         return {"distance_m": self._distance_m, "commanded_distance_m": self._commanded_distance_m,
                 "command": self.command.to_dict()}
@@ -263,11 +290,7 @@ class AtlasWalkEnv(AtlasResidualEnv):
         pelvis = terms.frames["pelvis"]
         state = np.zeros(3)
         state[[WalkingState.STANDING, WalkingState.TRANSFER, WalkingState.SWING].index(w.state)] = 1.0
-        if w.state is WalkingState.SWING:
-            duration = max(w.swing.planned_end_time - w.state_start_time, 1e-3)
-        else:
-            duration = w.knobs.transfer_duration_s
-        phase = min((ctrl.time_s - w.state_start_time) / duration, 2.0) if w.walking else 0.0
+        phase = self._gait_phase()
         swing_offset = np.zeros(3)
         if w.swing is not None:
             foot = terms.frames[f"{w.swing.side}_foot"]
@@ -293,7 +316,9 @@ class AtlasWalkEnv(AtlasResidualEnv):
         return scaled(WALK_LAYOUT, self._observation_parts())
 
 
-AtlasWalkEnv.__doc__ = AtlasWalkEnv.__doc__.replace("{observation_table}", layout_table(WALK_LAYOUT))
+AtlasWalkEnv.__doc__ = (AtlasWalkEnv.__doc__.replace("{observation_table}", layout_table(WALK_LAYOUT))
+                        .replace("{knob_table}", info_table(WALK_KNOB_ENTRIES))
+                        .replace("{condition_table}", info_table(CONDITION_ENTRIES)))
 
 
 def _true_yaw(env: AtlasResidualEnv) -> float:

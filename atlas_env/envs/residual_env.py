@@ -1,6 +1,7 @@
 """What the Atlas residual environments share: the episode (randomization draw, simulation, controller),
 the policy-rate loop, truncation, bad-input checks, the observation layout as data, the privileged
-observation, the per-step measurements that go into ``info``, and rendering.
+observation, the per-step measurements that go into ``info`` (with the residual's knobs as the controller
+used them and the conditions the step met), and rendering.
 
 A task (:mod:`~atlas_env.envs.atlas_walk`, :mod:`~atlas_env.envs.atlas_stand`) supplies the action's
 mapping onto the controller's knobs, its observation, its reward terms and its success test.
@@ -18,6 +19,8 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from ..constants import GRAVITY_MPS2, PHYSICS_RATE_HZ
+from ..controller.icp import IcpFeedbackGains
+from ..controller.walking import WalkingState
 from ..robot import load_robot_model
 from .commands import CommandRanges
 from .randomization import EpisodeDraw, RandomizationConfig, draw_episode, randomization_config
@@ -53,6 +56,31 @@ def layout_table(layout: tuple[ObservationEntry, ...]) -> str:
         rows.append(f"    {index:<6} {e.name:<34} {e.scale:<7g} {e.description}")
         start += e.size
     return "\n".join(rows)
+
+
+@dataclass(frozen=True)
+class InfoEntry:
+    """One documented entry of an ``info`` dict (the name carries the unit)."""
+
+    name: str
+    description: str
+
+
+def info_table(entries: tuple[InfoEntry, ...]) -> str:
+    """The table of an ``info`` dict's entries (for docstrings)."""
+    return "\n".join(f"        {e.name:<30} {e.description}" for e in entries)
+
+
+# info["conditions"]: what a step met, to plot the residual's knobs against (ground truth, never observed).
+CONDITION_ENTRIES = (
+    InfoEntry("walking_state", "the controller's state: 'standing', 'transfer' or 'swing'"),
+    InfoEntry("support", "the controller's support: 'double', 'left' or 'right' (single support on it)"),
+    InfoEntry("gait_phase", "time in the walking state / its planned duration, in [0, 2] (0 standing)"),
+    InfoEntry("ground_height_under_feet_m", "true terrain height under the left and right sole (0 flat)"),
+    InfoEntry("push_force_n", "push on the pelvis in force during the step, world (N; zeros: none)"),
+    InfoEntry("time_since_push_s", "since the start of the latest push begun by the step's end (None: none yet)"),
+    InfoEntry("friction", "the episode's sole-floor friction coefficient"),
+)
 
 
 def scaled(layout: tuple[ObservationEntry, ...], parts: dict[str, np.ndarray]) -> np.ndarray:
@@ -179,7 +207,8 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         self._slip_m = 0.0
         self._icp_errors_all: list[float] = []
         self._start_task()
-        info = self._common_info(icp_error=float("nan"))
+        self._swing_retime_s = 0.0
+        info = self._common_info(float("nan"), self.sim.time)
         info["randomization"] = self.draw.to_info()
         if self.render_mode == "human":
             self.render()
@@ -202,6 +231,7 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         com0, _ = sim.com_state()
         yaw0 = yaw_of_quat_xyzw(sim.truth().q[3:7])
         feet0, loaded0 = self._feet_xy(), self._loaded()
+        step_start_s, retimings = sim.time, len(ctrl.walking.swing_retimings)
         icp_errors = []
         for _ in range(self.policy_ticks):
             sim.step(ctrl.tick(sim.readings()).torque)
@@ -213,6 +243,8 @@ class AtlasResidualEnv(gym.Env, EzPickle):
                     self._fell = True
                     break
         self._step_count += 1
+        # The re-timing the controller applied in this step (after its bounds), planned remaining after - before.
+        self._swing_retime_s = sum(after - before for _, before, after in ctrl.walking.swing_retimings[retimings:])
         feet1, loaded1 = self._feet_xy(), self._loaded()
         for k in range(2):
             if loaded0[k] and loaded1[k]:
@@ -231,7 +263,7 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         self._after_step()
         terminated = self._fell
         truncated = not terminated and self._step_count >= self.max_episode_steps
-        info = self._common_info(icp_error)
+        info = self._common_info(icp_error, step_start_s)
         info["reward_terms"] = terms
         info["speed_mps"] = float(velocity_heading[0])
         if terminated or truncated:
@@ -313,11 +345,12 @@ class AtlasResidualEnv(gym.Env, EzPickle):
     def _localization_error_m(self) -> float:
         return float(np.linalg.norm(self.controller.state.q[:3] - self.sim.truth().q[:3]))
 
-    def _common_info(self, icp_error: float) -> dict:
+    def _common_info(self, icp_error: float, step_start_s: float) -> dict:
         w = self.controller.walking
         info = {"fell": self._fell, "icp_tracking_error_m": icp_error,
                 "localization_error_m": self._localization_error_m(), "slip_m": self._slip_m,
-                "steps_taken": int(w.steps_taken), "step_adjustments": len(w.step_adjustments)}
+                "steps_taken": int(w.steps_taken), "step_adjustments": len(w.step_adjustments),
+                "knobs": self._knobs(), "conditions": self._conditions(step_start_s)}
         info.update(self._task_info())
         if self.privileged_observation:
             info["privileged_observation"] = self._privileged()
@@ -331,18 +364,55 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         yaw = yaw_of_quat_xyzw(truth.q[3:7])
         v_heading = np.r_[_rot2(yaw).T @ truth.com_velocity[:2], truth.com_velocity[2]]
         push = sim.data.xfrc_applied[sim.model.body("pelvis").id, :3] / 1000.0
-        terrain = self.draw.terrain
-        soles = self._feet_xy()
-        ground = [terrain.height_at(*xy) if terrain is not None else 0.0 for xy in soles]
         effects = self._effects
-        friction = effects.slip.friction if effects.slip is not None else 1.0  # the scene's
         chest = effects.model_error.chest_mass_fraction if effects.model_error is not None else 0.0
         return scaled(PRIVILEGED_LAYOUT, {
             "true_com_velocity_mps": v_heading, "true_roll_pitch_rad": self._roll_pitch(rotation),
             "true_angular_velocity_radps": truth.v[3:6],
             "pelvis_estimation_error_m": self.controller.state.q[:3] - truth.q[:3],
-            "friction": friction, "chest_mass_fraction": chest, "push_force_kn": push,
-            "ground_height_under_feet_m": ground})
+            "friction": self._friction(), "chest_mass_fraction": chest, "push_force_kn": push,
+            "ground_height_under_feet_m": self._ground_heights_m()})
+
+    def _friction(self) -> float:
+        slip = self._effects.slip
+        return slip.friction if slip is not None else 1.0  # (without the slip effect: the scene's)
+
+    def _ground_heights_m(self) -> list[float]:
+        terrain = self.draw.terrain
+        return [terrain.height_at(*xy) if terrain is not None else 0.0 for xy in self._feet_xy()]
+
+    def _gait_phase(self) -> float:
+        """Time in the walking state over its planned duration (the swing's as re-planned), in [0, 2]."""
+        ctrl = self.controller
+        w = ctrl.walking
+        if not w.walking:
+            return 0.0
+        if w.state is WalkingState.SWING:
+            duration = max(w.swing.planned_end_time - w.state_start_time, 1e-3)
+        else:
+            duration = w.knobs.transfer_duration_s
+        return min((ctrl.time_s - w.state_start_time) / duration, 2.0)
+
+    def _icp_gains_in_use(self) -> IcpFeedbackGains:
+        """The ICP feedback gains of the controller's last QP tick: walking's while walking, else standing
+        balance's."""
+        last = self.controller.last_qp_tick
+        gains = last.walking.icp_gains if last is not None else None
+        return gains if gains is not None else self.controller.balance.icp_gains
+
+    def _conditions(self, step_start_s: float) -> dict:
+        """``info["conditions"]`` (:data:`CONDITION_ENTRIES`) for the step from ``step_start_s`` to now."""
+        w, t = self.controller.walking, self.sim.time
+        contact = w.feet_in_contact
+        support = "double" if all(contact) else "left" if contact[0] else "right"
+        # In force during the step: overlapping [step_start_s, t) (at reset, the instant t).
+        pushing = [p for p in self.draw.pushes if (p.start_s < t and p.start_s + p.duration_s > step_start_s)
+                   or (step_start_s == t and p.active(t))]
+        force = np.sum([p.force_n for p in pushing], axis=0) if pushing else np.zeros(3)
+        started = [p.start_s for p in self.draw.pushes if p.start_s <= t]
+        return {"walking_state": w.state.value, "support": support, "gait_phase": self._gait_phase(),
+                "ground_height_under_feet_m": self._ground_heights_m(), "push_force_n": force.tolist(),
+                "time_since_push_s": t - max(started) if started else None, "friction": self._friction()}
 
     # ---- the task's part ----------------------------------------------------------------------------
     def _start_task(self) -> None:
@@ -362,6 +432,11 @@ class AtlasResidualEnv(gym.Env, EzPickle):
 
     def _task_info(self) -> dict:
         return {}
+
+    def _knobs(self) -> dict[str, float]:
+        """``info["knobs"]``: the residual's knobs as the controller used them in the step (the task's
+        documented entries)."""
+        raise NotImplementedError
 
     def _after_step(self) -> None:
         """After the step's reward (e.g. a command change, seen in the next observation)."""
