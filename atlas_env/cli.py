@@ -227,7 +227,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from training.backends import Progress, import_ray, make_backend
-    from training.evaluate import evaluate, evaluation_env, write_summary
+    from training.evaluate import evaluate, evaluation_env, evaluation_lines, write_summary
 
     env_id, env_kwargs = evaluation_env(args.config, args.env, args.env_kwargs, args.episode_s, args.nominal,
                                         args.randomization)
@@ -239,18 +239,24 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise SystemExit(str(err))
     total = args.episodes * (2 if args.policy else 1)
     summary = evaluate(args.policy, env_kwargs, args.episodes, args.seed, env_id=env_id, backend=backend,
-                       progress=None if args.quiet else Progress("evaluate", total))
-    for name, s in summary.items():
-        low, high = s["success_ci95"]
-        print(f"{name:9s}: success {100 * s['success_rate']:.0f} % [{100 * low:.0f}, {100 * high:.0f}] "
-              f"(Wilson 95 %), falls {s['falls']}/{s['episodes']}, mean return {s['mean_return']:8.2f}, "
-              f"mean steps {s['mean_steps']:.1f}, mean ICP tracking error {100 * s['icp_tracking_error_mean_m']:.2f} cm")
+                       progress=None if args.quiet else Progress("evaluate", total), step_records=bool(args.knob_plot))
+    print(f"{env_id} {env_kwargs}, seeds {args.seed} to {args.seed + args.episodes - 1}:")
+    for line in evaluation_lines(summary):
+        print(line)
     if args.json:
         write_summary(summary, args.json)
     if args.plot:
         from training.evaluate import plot_outcomes
 
         print(f"plot: {plot_outcomes(summary, args.plot)}")
+    if args.knob_plot:
+        from training.knob_records import plot_knobs
+
+        sides = {name: {"records": summary[name]["step_records"],
+                        "fell": [e["fell"] for e in summary[name]["episodes_detail"]]}
+                 for name in ("baseline", "policy") if name in summary}
+        title = f"{env_id} {env_kwargs}, seeds {args.seed} to {args.seed + args.episodes - 1}"
+        print(f"knob plot: {plot_knobs(sides, args.knob_plot, title)}")
     return 0
 
 
@@ -339,6 +345,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--randomization", choices=("none", "nominal", "hard"),
                     help="the randomization level (AtlasWalk-v1, AtlasStand-v0)")
     ev.add_argument("--plot", metavar="PNG", help="each episode's outcome against its randomization draws")
+    ev.add_argument("--knob-plot", metavar="PNG",
+                    help="what the residual does: its knobs against gait phase, friction, terrain and pushes")
     ev.add_argument("--backend", choices=("local", "ray"), default="local",
                     help="local: a process pool (default); ray: episodes as Ray tasks (the 'cluster' extra)")
     ev.add_argument("--workers", type=int, default=None,

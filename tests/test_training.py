@@ -29,7 +29,7 @@ def test_train_save_load_and_evaluate(tmp_path):
     assert main(["evaluate", "--policy", str(run), "--episodes", "1", "--episode-s", "0.4", "--quiet",
                  "--json", str(out)]) == 0
     summary = json.loads(out.read_text())
-    assert set(summary) == {"baseline", "policy"}
+    assert set(summary) == {"baseline", "policy", "paired"}
     assert summary["policy"]["episodes"] == 1
 
 

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
 from .config import DEFAULT_ENV_ID  # what training and evaluation run unless a config or --env names another
+from .knob_records import StepRecords, summarize_knobs
 
 
 @dataclass(frozen=True)
@@ -22,6 +23,14 @@ class EpisodeResult:
     distance_m: float
     seconds: float
     randomization: dict  # the episode's draws (info["randomization"] at reset), where the env reports them
+    localization_error_mean_m: float = float("nan")  # |estimated - true pelvis| per policy step (NaN: not reported)
+    knobs: dict = field(default_factory=dict)  # knob means overall, by walking state, after pushes (summarize_knobs)
+    # Every step's knobs and conditions: for plots, never in the JSON (see summarize).
+    step_records: StepRecords | None = field(default=None, compare=False, repr=False)
+
+    def to_dict(self) -> dict:
+        """The episode's entry in the JSON (without its per-step records)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "step_records"}
 
 
 @dataclass(frozen=True)
@@ -39,7 +48,9 @@ def run_episode(job: EpisodeJob) -> EpisodeResult:
     """One episode, with the env (and the policy) built here, in the worker that runs it."""
     import gymnasium as gym
 
-    import atlas_env  # noqa: F401  (registers the envs; a fresh worker process has not imported it)
+    # Registers the envs in any order: a spawned worker re-runs the parent's main script (the atlas-env
+    # console script imports atlas_env before Gymnasium, when a bare "import atlas_env" registers nothing).
+    import atlas_env.envs  # noqa: F401
 
     from .policy_files import load_policy
 
@@ -49,26 +60,35 @@ def run_episode(job: EpisodeJob) -> EpisodeResult:
     try:
         obs, reset_info = env.reset(seed=job.seed)
         zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
-        total, icp, done, info = 0.0, [], False, {}
+        total, icp, localization, done, info = 0.0, [], [], False, {}
+        records = StepRecords() if "knobs" in reset_info else None
         while not done:
             action = policy(obs) if policy is not None else zero
             obs, reward, terminated, truncated, info = env.step(action)
             total += reward
             icp.append(info["icp_tracking_error_m"])
+            localization.append(info.get("localization_error_m", np.nan))
+            if records is not None:
+                records.add(info)
             done = terminated or truncated
         fell = bool(info["fell"])
         return EpisodeResult(job.seed, float(total), fell, bool(info.get("is_success", not fell)),
                              int(info["steps_taken"]), float(np.mean(icp)), float(info.get("distance_m", np.nan)),
-                             float(env.sim.time), dict(reset_info.get("randomization", {})))
+                             float(env.sim.time), dict(reset_info.get("randomization", {})),
+                             float(np.mean(localization)), summarize_knobs([records]) if records else {}, records)
     finally:
         env.close()
 
 
 def evaluate(policy_folder: str | Path | None, env_kwargs: dict, episodes: int, seed: int,
-             progress=None, env_id: str = DEFAULT_ENV_ID, backend=None, baseline: bool = True) -> dict:
+             progress=None, env_id: str = DEFAULT_ENV_ID, backend=None, baseline: bool = True,
+             step_records: bool = False) -> dict:
     """The baseline (unless ``baseline=False``) and the policy, if given, on the seeds ``seed ... seed +
     episodes - 1``, run on ``backend`` (default: a local process pool over the machine's cores);
-    ``progress(done)`` after each episode. Results do not depend on the backend."""
+    ``progress(done)`` after each episode. Results do not depend on the backend. With both, ``"paired"``
+    compares them seed by seed (:func:`paired_comparison`). ``step_records=True`` keeps each side's
+    per-step knob records under ``"step_records"`` (for :func:`~training.knob_records.plot_knobs`;
+    :func:`write_summary` leaves them out)."""
     from .backends import LocalBackend, machine_cores
     from .policy_files import load_policy
 
@@ -86,7 +106,35 @@ def evaluate(policy_folder: str | Path | None, env_kwargs: dict, episodes: int, 
     flat = [job for rows in jobs.values() for job in rows]
     backend = backend if backend is not None else LocalBackend(machine_cores())
     results = iter(backend.map(run_episode, flat, progress))
-    return {name: summarize([next(results) for _ in rows], env_id, env_kwargs) for name, rows in jobs.items()}
+    rows = {name: [next(results) for _ in side] for name, side in jobs.items()}
+    summary = {name: summarize(side, env_id, env_kwargs) for name, side in rows.items()}
+    if step_records:
+        for name, side in rows.items():
+            summary[name]["step_records"] = [r.step_records for r in side]
+    if len(rows) == 2:
+        summary["paired"] = paired_comparison(rows["baseline"], rows["policy"])
+    return summary
+
+
+def paired_comparison(baseline: list[EpisodeResult], policy: list[EpisodeResult]) -> dict:
+    """The policy against the baseline seed by seed: the seeds it saves (the baseline fails, it succeeds)
+    and loses (the reverse), by success and by falls, with a two-sided sign test on the discordant seeds,
+    and the paired difference in return with its t interval."""
+    from .statistics import mean_interval, sign_test_p
+
+    if [r.seed for r in baseline] != [r.seed for r in policy]:
+        raise ValueError("a paired comparison needs the same seeds on both sides, in the same order")
+    saved = [b.seed for b, p in zip(baseline, policy) if p.is_success and not b.is_success]
+    lost = [b.seed for b, p in zip(baseline, policy) if b.is_success and not p.is_success]
+    falls_saved = [b.seed for b, p in zip(baseline, policy) if b.fell and not p.fell]
+    falls_added = [b.seed for b, p in zip(baseline, policy) if p.fell and not b.fell]
+    differences = [p.episode_return - b.episode_return for b, p in zip(baseline, policy)]
+    return {"episodes": len(baseline), "saved_seeds": saved, "lost_seeds": lost,
+            "sign_test_p": sign_test_p(len(saved), len(lost)),
+            "falls_saved_seeds": falls_saved, "falls_added_seeds": falls_added,
+            "falls_sign_test_p": sign_test_p(len(falls_saved), len(falls_added)),
+            "return_difference_mean": float(np.mean(differences)),
+            "return_difference_ci95": _listed(mean_interval(differences))}
 
 
 def summarize(rows: list[EpisodeResult], env_id: str, env_kwargs: dict) -> dict:
@@ -103,7 +151,34 @@ def summarize(rows: list[EpisodeResult], env_id: str, env_kwargs: dict) -> dict:
             "mean_return": float(np.mean(returns)), "mean_return_ci95": _listed(mean_interval(returns)),
             "mean_steps": float(np.mean([r.steps_taken for r in rows])),
             "icp_tracking_error_mean_m": float(np.mean([r.icp_tracking_error_mean_m for r in rows])),
-            "episodes_detail": [vars(r) for r in rows]}
+            "localization_error_mean_m": float(np.mean([r.localization_error_mean_m for r in rows])),
+            "knobs": summarize_knobs([r.step_records for r in rows if r.step_records is not None]),
+            "episodes_detail": [r.to_dict() for r in rows]}
+
+
+def evaluation_lines(summary: dict) -> list[str]:
+    """The evaluation as printed: each side's figures, then the paired comparison where there is one."""
+    lines = []
+    for name in ("baseline", "policy"):
+        if name not in summary:
+            continue
+        s = summary[name]
+        low, high = s["success_ci95"]
+        lines.append(f"{name:9s}: success {100 * s['success_rate']:.1f} % [{100 * low:.1f}, {100 * high:.1f}] "
+                     f"(Wilson 95 %), falls {s['falls']}/{s['episodes']}, mean return {s['mean_return']:8.2f}, "
+                     f"mean distance {s['mean_distance_m']:.2f} m, mean steps {s['mean_steps']:.1f}, "
+                     f"ICP tracking error {100 * s['icp_tracking_error_mean_m']:.2f} cm, "
+                     f"localization error {100 * s['localization_error_mean_m']:.2f} cm (means)")
+    if "paired" in summary:
+        p = summary["paired"]
+        interval = p["return_difference_ci95"]
+        low, high = interval if interval is not None else (float("nan"), float("nan"))
+        lines.append(f"paired on {p['episodes']} seeds: success saved {len(p['saved_seeds'])} {p['saved_seeds']}, "
+                     f"lost {len(p['lost_seeds'])} {p['lost_seeds']}, sign test p = {p['sign_test_p']:.3g}; "
+                     f"falls saved {len(p['falls_saved_seeds'])}, added {len(p['falls_added_seeds'])}, "
+                     f"p = {p['falls_sign_test_p']:.3g}; return difference {p['return_difference_mean']:+.1f} "
+                     f"[{low:+.1f}, {high:+.1f}] (95 % t)")
+    return lines
 
 
 def _listed(interval: tuple[float, float] | None) -> list[float] | None:
@@ -140,9 +215,12 @@ def evaluation_env(config: str | Path | None = None, env_id: str | None = None, 
 
 
 def write_summary(summary: dict, path: str | Path) -> Path:
+    """The summary as JSON, without the per-step records (compact: per-episode summaries only)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    compact = {name: {k: v for k, v in side.items() if k != "step_records"} if isinstance(side, dict) else side
+               for name, side in summary.items()}
+    path.write_text(json.dumps(compact, indent=2, default=str) + "\n")
     return path
 
 

@@ -49,3 +49,13 @@ def mean_interval(values: list[float], confidence: float = 0.95) -> tuple[float,
     sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
     half = student_t_quantile(0.5 + confidence / 2, n - 1) * sd / math.sqrt(n)
     return mean - half, mean + half
+
+
+def sign_test_p(wins: int, losses: int) -> float:
+    """Two-sided exact sign test: the probability, with wins and losses equally likely, of a split at least
+    as uneven as this one among ``wins + losses`` discordant pairs (1.0 for none)."""
+    if not (isinstance(wins, int) and isinstance(losses, int) and wins >= 0 and losses >= 0):
+        raise ValueError(f"wins and losses must be integers >= 0, got {wins!r}, {losses!r}")
+    n = wins + losses
+    tail = sum(math.comb(n, k) for k in range(min(wins, losses) + 1)) / 2**n
+    return min(1.0, 2.0 * tail)

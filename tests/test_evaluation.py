@@ -1,0 +1,90 @@
+"""Evaluation against the baseline: the paired comparison, its sign test, the knob records and their plot."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from atlas_env.cli import main  # noqa: E402
+from training.evaluate import EpisodeResult, paired_comparison  # noqa: E402
+from training.statistics import sign_test_p  # noqa: E402
+
+POLICY = Path(__file__).resolve().parents[1] / "policies" / "ppo_residual_v1_hard_108k"
+
+
+def test_sign_test_is_the_two_sided_binomial_tail():
+    assert sign_test_p(4, 1) == pytest.approx(2 * (1 + 5) / 32)  # the v1 policy's 40-seed split: 0.375
+    assert sign_test_p(1, 4) == sign_test_p(4, 1)
+    assert sign_test_p(10, 0) == pytest.approx(2 / 1024)
+    assert sign_test_p(0, 0) == 1.0 and sign_test_p(3, 3) == 1.0
+    assert sign_test_p(12, 3) == pytest.approx(2 * (1 + 15 + 105 + 455) / 2**15)  # 0.0352
+    with pytest.raises(ValueError):
+        sign_test_p(-1, 2)
+
+
+def _episode(seed: int, success: bool, episode_return: float) -> EpisodeResult:
+    return EpisodeResult(seed, episode_return, not success, success, 10, 0.05, 1.0, 10.0, {})
+
+
+def test_paired_comparison_counts_saved_and_lost_seeds():
+    baseline = [_episode(s, ok, r) for s, ok, r in ((1, True, 100.0), (2, False, -300.0), (3, False, -200.0),
+                                                    (4, True, 90.0), (5, False, -250.0))]
+    policy = [_episode(s, ok, r) for s, ok, r in ((1, True, 110.0), (2, True, 80.0), (3, True, 95.0),
+                                                  (4, False, -280.0), (5, False, -240.0))]
+    paired = paired_comparison(baseline, policy)
+    assert paired["saved_seeds"] == [2, 3] and paired["lost_seeds"] == [4]
+    assert paired["falls_saved_seeds"] == [2, 3] and paired["falls_added_seeds"] == [4]
+    assert paired["sign_test_p"] == pytest.approx(1.0)  # 2 against 1: no evidence
+    differences = [10.0, 380.0, 295.0, -370.0, 10.0]
+    assert paired["return_difference_mean"] == pytest.approx(sum(differences) / 5)
+    low, high = paired["return_difference_ci95"]
+    assert low < sum(differences) / 5 < high
+    with pytest.raises(ValueError, match="same seeds"):
+        paired_comparison(baseline, policy[::-1])
+
+
+def test_evaluate_pairs_the_policy_with_the_baseline_and_plots_its_knobs(tmp_path, capsys):
+    from atlas_env.controller.walking import WalkingKnobs
+
+    out, plot = tmp_path / "eval.json", tmp_path / "knobs.png"
+    assert main(["evaluate", "--policy", str(POLICY), "--env", "AtlasWalk-v1", "--randomization", "hard",
+                 "--episodes", "2", "--episode-s", "1.2", "--seed", "20000", "--workers", "1", "--quiet",
+                 "--json", str(out), "--knob-plot", str(plot)]) == 0
+    printed = capsys.readouterr().out
+    assert "paired on 2 seeds" in printed and "localization error" in printed
+    text = out.read_text()
+    summary = json.loads(text)
+    assert set(summary) == {"baseline", "policy", "paired"} and "step_records" not in text  # compact
+    assert summary["paired"]["episodes"] == 2
+    nominal = WalkingKnobs()
+    for name in ("baseline", "policy"):
+        side = summary[name]
+        assert 0.0 < side["localization_error_mean_m"] < 0.5
+        for episode in side["episodes_detail"]:
+            assert set(episode["knobs"]["by_walking_state"]) <= {"standing", "transfer", "swing"}
+            assert episode["knobs"]["all"]["steps"] == round(min(1.2, episode["seconds"]) * 25)
+    base, pol = summary["baseline"]["knobs"]["all"], summary["policy"]["knobs"]["all"]
+    assert base["icp_kp_parallel_per_s"] == pytest.approx(nominal.icp_gains.kp_parallel)
+    assert base["swing_duration_s"] == pytest.approx(nominal.swing_duration_s) and base["swing_retime_s"] == 0.0
+    # the policy turns its knobs: its mean gains are not the nominal ones
+    assert abs(pol["icp_kp_parallel_per_s"] - nominal.icp_gains.kp_parallel) > 1e-3
+    assert plot.stat().st_size > 20_000
+
+
+@pytest.mark.slow
+def test_the_command_line_evaluates_on_worker_processes(tmp_path):
+    """Spawned workers re-run the console script, which imports atlas_env before Gymnasium: the envs must
+    still register in them."""
+    script = Path(sys.executable).parent / "atlas-env"
+    out = tmp_path / "eval.json"
+    done = subprocess.run([str(script), "evaluate", "--env", "AtlasWalk-v1", "--randomization", "none",
+                           "--episodes", "2", "--episode-s", "0.2", "--workers", "2", "--quiet", "--json", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads(out.read_text())["baseline"]["episodes"] == 2
