@@ -96,11 +96,9 @@ def plot_knobs(sides: dict[str, dict], path: str | Path, title: str = "") -> Pat
     terrain under the feet and the time since a push's start (binned means +- one standard deviation over
     steps). ``sides``: name -> {"records": [StepRecords], "fell": [bool]}; the policy is drawn, the
     baseline (the nominal knobs) as a dashed line."""
-    import matplotlib
+    from atlas_env.plotting import _pyplot, _save  # the project's headless pyplot and figure saving
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     shown = "policy" if "policy" in sides else "baseline"
     records, fell = sides[shown]["records"], np.asarray(sides[shown]["fell"], dtype=bool)
     if not records or not records[0].knobs:
@@ -144,13 +142,8 @@ def plot_knobs(sides: dict[str, dict], path: str | Path, title: str = "") -> Pat
         ax.set_title(column)
     axes[0][1].legend(fontsize=7, loc="best")
     axes[0][3].legend(fontsize=7, loc="best")
-    fig.suptitle(f"{shown}'s knobs, {len(records)} episodes, {len(y)} steps. {title}", fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    fig.suptitle(f"{shown}'s knobs, {len(records)} episodes, {len(cycle)} steps. {title}", fontsize=9)
+    return _save(plt, fig, Path(path))
 
 
 def _stacked(records: list[StepRecords]) -> dict[str, np.ndarray]:
