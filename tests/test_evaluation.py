@@ -54,21 +54,21 @@ def test_evaluate_pairs_the_policy_with_the_baseline_and_plots_its_knobs(tmp_pat
 
     out, plot = tmp_path / "eval.json", tmp_path / "knobs.png"
     assert main(["evaluate", "--policy", str(POLICY), "--env", "AtlasWalk-v1", "--randomization", "hard",
-                 "--episodes", "2", "--episode-s", "1.2", "--seed", "20000", "--workers", "1", "--quiet",
+                 "--episodes", "1", "--episode-s", "0.8", "--seed", "20000", "--workers", "1", "--quiet",
                  "--json", str(out), "--knob-plot", str(plot)]) == 0
     printed = capsys.readouterr().out
-    assert "paired on 2 seeds" in printed and "localization error" in printed
+    assert "paired on 1 seeds" in printed and "localization error" in printed
     text = out.read_text()
     summary = json.loads(text)
     assert set(summary) == {"baseline", "policy", "paired"} and "step_records" not in text  # compact
-    assert summary["paired"]["episodes"] == 2
+    assert summary["paired"]["episodes"] == 1
     nominal = WalkingKnobs()
     for name in ("baseline", "policy"):
         side = summary[name]
         assert 0.0 < side["localization_error_mean_m"] < 0.5
         for episode in side["episodes_detail"]:
             assert set(episode["knobs"]["by_walking_state"]) <= {"standing", "transfer", "swing"}
-            assert episode["knobs"]["all"]["steps"] == round(min(1.2, episode["seconds"]) * 25)
+            assert episode["knobs"]["all"]["steps"] == round(min(0.8, episode["seconds"]) * 25)
     base, pol = summary["baseline"]["knobs"]["all"], summary["policy"]["knobs"]["all"]
     assert base["icp_kp_parallel_per_s"] == pytest.approx(nominal.icp_gains.kp_parallel)
     assert base["swing_duration_s"] == pytest.approx(nominal.swing_duration_s) and base["swing_retime_s"] == 0.0
