@@ -2,7 +2,7 @@
 (``info["conditions"]``), collected during evaluation, summarized per episode for the JSON, and plotted.
 
 The per-step records stay in memory (an evaluation's JSON holds only the summaries): knob means overall,
-by walking state, and in the steps after a push against those without one.
+by walking state, and in the :data:`PUSH_RESPONSE_S` after a push's start against the steps without one.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 # A step counts as "after a push" from the push's start until this long after it: a push lasts 0.1 s and
-# the recovery (a step adjustment, the next steps) about a second.
-PUSH_RESPONSE_S = 1.0
+# the recovery (a step adjustment, the next two steps) about 1.5 s; walking pushes come 3 s apart or more.
+PUSH_RESPONSE_S = 1.5
 
 
 @dataclass
@@ -115,7 +115,7 @@ def plot_knobs(sides: dict[str, dict], path: str | Path, title: str = "") -> Pat
     height_edges = np.linspace(height.min(), height.max() + 1e-9, 9) if height.max() > height.min() else None
     since = steps["time_since_push_s"]
     with np.errstate(invalid="ignore"):
-        after = (since >= 0) & (since <= 1.5)
+        after = (since >= 0) & (since <= PUSH_RESPONSE_S)
     for row, name in enumerate(names):
         y = steps[f"knob/{name}"]
         panels = axes[row]
@@ -126,9 +126,10 @@ def plot_knobs(sides: dict[str, dict], path: str | Path, title: str = "") -> Pat
         panels[1].scatter(friction[fell], means[fell], s=12, c="tab:red", alpha=0.7, label="fell")
         if height_edges is not None:
             _band(panels[2], *_binned(height, y, height_edges))
-        _band(panels[3], *_binned(since[after], y[after], np.linspace(0.0, 1.5, 16)))
+        _band(panels[3], *_binned(since[after], y[after], np.linspace(0.0, PUSH_RESPONSE_S, 16)))
         if (~after).any():
-            panels[3].axhline(y[~after].mean(), color="tab:blue", ls=":", lw=1, label="mean, no push within 1.5 s")
+            panels[3].axhline(y[~after].mean(), color="tab:blue", ls=":", lw=1,
+                              label=f"mean, no push within {PUSH_RESPONSE_S:g} s")
         for ax in panels:
             if nominal is not None:
                 ax.axhline(float(np.mean(nominal[f"knob/{name}"])), color="0.4", ls="--", lw=1, label="baseline")
