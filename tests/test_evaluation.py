@@ -49,6 +49,27 @@ def test_paired_comparison_counts_saved_and_lost_seeds():
         paired_comparison(baseline, policy[::-1])
 
 
+def test_knob_summaries_group_steps_by_walking_state_and_by_pushes():
+    from training.knob_records import PUSH_RESPONSE_S, StepRecords, summarize_knobs
+
+    records = StepRecords()
+    steps = [("transfer", None, 1.0), ("swing", 0.0, 2.0), ("swing", PUSH_RESPONSE_S, 4.0),
+             ("transfer", PUSH_RESPONSE_S + 0.04, 8.0)]
+    for state, since, kp in steps:
+        records.add({"knobs": {"icp_kp_parallel_per_s": kp},
+                     "conditions": {"walking_state": state, "gait_phase": 0.5, "ground_height_under_feet_m": [0.0, 0.02],
+                                    "push_force_n": [300.0, 400.0, 0.0], "time_since_push_s": since, "friction": 0.6}})
+    summary = summarize_knobs([records])
+    assert summary["all"] == {"steps": 4, "icp_kp_parallel_per_s": 3.75}
+    assert summary["by_walking_state"] == {"transfer": {"steps": 2, "icp_kp_parallel_per_s": 4.5},
+                                           "swing": {"steps": 2, "icp_kp_parallel_per_s": 3.0}}
+    assert summary["after_push"] == {"steps": 2, "icp_kp_parallel_per_s": 3.0}
+    assert summary["without_push"] == {"steps": 2, "icp_kp_parallel_per_s": 4.5}
+    assert records.ground_height_max_m == [0.02] * 4 and records.push_force_n == [500.0] * 4
+    with pytest.raises(KeyError, match="knobs"):
+        records.add({"fell": False})
+
+
 def test_evaluate_pairs_the_policy_with_the_baseline_and_plots_its_knobs(tmp_path, capsys):
     from atlas_env.controller.walking import WalkingKnobs
 
