@@ -229,6 +229,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from training.backends import Progress, import_ray, make_backend
     from training.evaluate import evaluate, evaluation_env, evaluation_lines, write_summary
 
+    if args.merge:
+        return _merge_evaluations(args)
     env_id, env_kwargs = evaluation_env(args.config, args.env, args.env_kwargs, args.episode_s, args.nominal,
                                         args.randomization)
     backend = make_backend(args.backend, workers=args.workers, address=args.address)
@@ -257,6 +259,25 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                  for name in ("baseline", "policy") if name in summary}
         title = f"{env_id} {env_kwargs}, seeds {args.seed} to {args.seed + args.episodes - 1}"
         print(f"knob plot: {plot_knobs(sides, args.knob_plot, title)}")
+    return 0
+
+
+def _merge_evaluations(args: argparse.Namespace) -> int:
+    """``evaluate --merge A.json B.json ...``: evaluations on disjoint seeds as one (no episode is run)."""
+    from training.evaluate import evaluation_lines, merge_summaries, plot_outcomes, write_summary
+
+    if args.policy or args.knob_plot:
+        raise SystemExit("--merge reads finished evaluations: no --policy (the JSON names its sides) and no "
+                         "--knob-plot (the per-step records are not in the JSON)")
+    summary = merge_summaries([json.loads(Path(path).read_text()) for path in args.merge])
+    seeds = [e["seed"] for e in next(iter(summary.values()))["episodes_detail"]]
+    print(f"merged {len(args.merge)} evaluations, {len(seeds)} seeds from {min(seeds)} to {max(seeds)}:")
+    for line in evaluation_lines(summary):
+        print(line)
+    if args.json:
+        write_summary(summary, args.json)
+    if args.plot:
+        print(f"plot: {plot_outcomes(summary, args.plot)}")
     return 0
 
 
@@ -345,6 +366,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--randomization", choices=("none", "nominal", "hard"),
                     help="the randomization level (AtlasWalk-v1, AtlasStand-v0)")
     ev.add_argument("--plot", metavar="PNG", help="each episode's outcome against its randomization draws")
+    ev.add_argument("--merge", nargs="+", metavar="JSON",
+                    help="merge evaluations on disjoint seeds (their --json files) into one, running nothing")
     ev.add_argument("--knob-plot", metavar="PNG",
                     help="what the residual does: its knobs against gait phase, friction, terrain and pushes")
     ev.add_argument("--backend", choices=("local", "ray"), default="local",

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
@@ -68,6 +69,58 @@ def test_knob_summaries_group_steps_by_walking_state_and_by_pushes():
     assert records.ground_height_max_m == [0.02] * 4 and records.push_force_n == [500.0] * 4
     with pytest.raises(KeyError, match="knobs"):
         records.add({"fell": False})
+
+
+def _records(kps: list[float], states: list[str]):
+    from training.knob_records import StepRecords
+
+    records = StepRecords()
+    for k, (kp, state) in enumerate(zip(kps, states)):
+        records.add({"knobs": {"icp_kp_parallel_per_s": kp, "swing_duration_s": 0.6 + 0.01 * k},
+                     "conditions": {"walking_state": state, "gait_phase": 0.5, "ground_height_under_feet_m": [0.0, 0.0],
+                                    "push_force_n": [0.0, 0.0, 0.0], "time_since_push_s": 0.5 * k if k % 2 else None,
+                                    "friction": 0.7}})
+    return records
+
+
+def test_evaluations_on_disjoint_seeds_merge_into_the_evaluation_of_all(tmp_path, capsys):
+    from training.evaluate import summarize, write_summary
+    from training.knob_records import summarize_knobs
+
+    def episode(seed, success, episode_return, kps, states):
+        records = _records(kps, states)
+        return EpisodeResult(seed, episode_return, not success, success, len(kps), 0.01 * seed % 7, 0.3 * seed % 5,
+                             len(kps) * 0.04, {"friction": 0.7}, 0.02, summarize_knobs([records]), records)
+
+    rng = np.random.default_rng(3)
+    sides = {}
+    for name in ("baseline", "policy"):
+        sides[name] = [episode(seed, bool(rng.random() < 0.6), float(rng.normal(-100, 50)), list(rng.uniform(5, 9, n)),
+                               list(rng.choice(["transfer", "swing"], n))) for seed, n in zip(range(7), (3, 5, 2, 8, 4, 6, 1))]
+    env_kwargs = {"randomization": "hard"}
+
+    def evaluation(part):
+        summary = {name: summarize([rows[k] for k in part], "AtlasWalk-v1", env_kwargs) for name, rows in sides.items()}
+        summary["paired"] = paired_comparison(*[[rows[k] for k in part] for rows in sides.values()])
+        return summary
+
+    paths = [write_summary(evaluation(part), tmp_path / f"{k}.json") for k, part in enumerate(([0, 1, 2], [3, 4, 5, 6]))]
+    assert main(["evaluate", "--merge", *map(str, paths), "--json", str(tmp_path / "all.json")]) == 0
+    assert "merged 2 evaluations, 7 seeds from 0 to 6" in capsys.readouterr().out
+    merged = json.loads((tmp_path / "all.json").read_text())
+    whole = json.loads(write_summary(evaluation(range(7)), tmp_path / "whole.json").read_text())
+    for name in ("baseline", "policy"):
+        knobs = merged[name].pop("knobs")
+        direct = summarize_knobs([r.step_records for r in sides[name]])  # the means over every step
+        for group in ("all", "after_push", "without_push"):
+            assert knobs[group] == pytest.approx(direct[group], abs=2e-6)
+        assert set(knobs["by_walking_state"]) == set(direct["by_walking_state"]) == {"transfer", "swing"}
+        for state, means in direct["by_walking_state"].items():
+            assert knobs["by_walking_state"][state] == pytest.approx(means, abs=2e-6)
+        whole[name].pop("knobs")
+    assert merged == whole
+    assert main(["evaluate", "--merge", str(paths[0]), str(paths[0])]) == 2  # the same seeds twice
+    assert "share seeds: [0, 1, 2]" in capsys.readouterr().err
 
 
 def test_evaluate_pairs_the_policy_with_the_baseline_and_plots_its_knobs(tmp_path, capsys):

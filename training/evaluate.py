@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import DEFAULT_ENV_ID  # what training and evaluation run unless a config or --env names another
-from .knob_records import StepRecords, summarize_knobs
+from .knob_records import StepRecords, combine_knob_summaries, summarize_knobs
 
 
 @dataclass(frozen=True)
@@ -152,8 +152,34 @@ def summarize(rows: list[EpisodeResult], env_id: str, env_kwargs: dict) -> dict:
             "mean_steps": float(np.mean([r.steps_taken for r in rows])),
             "icp_tracking_error_mean_m": float(np.mean([r.icp_tracking_error_mean_m for r in rows])),
             "localization_error_mean_m": float(np.mean([r.localization_error_mean_m for r in rows])),
-            "knobs": summarize_knobs([r.step_records for r in rows if r.step_records is not None]),
+            "knobs": combine_knob_summaries([r.knobs for r in rows]),
             "episodes_detail": [r.to_dict() for r in rows]}
+
+
+def merge_summaries(summaries: list[dict]) -> dict:
+    """Evaluations of the same env and kwargs on disjoint seeds (e.g. one long evaluation run in parts,
+    read back from their JSON) as one: every figure recomputed from the episodes, as if run at once."""
+    if not summaries:
+        raise ValueError("nothing to merge")
+    sides = [n for n in ("baseline", "policy") if n in summaries[0]]
+    first = summaries[0][sides[0]]
+    merged = {}
+    for name in sides:
+        rows = []
+        for summary in summaries:
+            side = summary.get(name)
+            if side is None or (side["env_id"], side["env_kwargs"]) != (first["env_id"], first["env_kwargs"]):
+                raise ValueError(f"the evaluations to merge differ: each needs a {name!r} of {first['env_id']} "
+                                 f"{first['env_kwargs']}")
+            rows += [EpisodeResult(**episode) for episode in side["episodes_detail"]]
+        seeds = [r.seed for r in rows]
+        if len(set(seeds)) != len(seeds):
+            raise ValueError(f"the evaluations to merge share seeds: {sorted({s for s in seeds if seeds.count(s) > 1})}")
+        merged[name] = rows
+    summary = {name: summarize(rows, first["env_id"], first["env_kwargs"]) for name, rows in merged.items()}
+    if len(merged) == 2:
+        summary["paired"] = paired_comparison(merged["baseline"], merged["policy"])
+    return summary
 
 
 def evaluation_lines(summary: dict) -> list[str]:

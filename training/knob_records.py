@@ -82,6 +82,29 @@ def summarize_knobs(records: list[StepRecords]) -> dict:
     return {k: v for k, v in groups.items() if v is not None}
 
 
+def combine_knob_summaries(summaries: list[dict]) -> dict:
+    """Episodes' :func:`summarize_knobs` results as one: each group's means weighted by its steps (the
+    means over all the steps, to the summaries' rounding), so that summaries merge without the steps."""
+    groups: dict[tuple[str, ...], list[dict]] = {}
+    for summary in summaries:
+        for key, value in summary.items():
+            if key == "by_walking_state":
+                for state, means in value.items():
+                    groups.setdefault((key, state), []).append(means)
+            else:
+                groups.setdefault((key,), []).append(value)
+    out: dict = {}
+    for key, parts in groups.items():
+        steps = sum(p["steps"] for p in parts)
+        means = {"steps": steps, **{k: round(sum(p[k] * p["steps"] for p in parts) / steps, 6)
+                                    for k in parts[0] if k != "steps"}}
+        if len(key) == 2:
+            out.setdefault(key[0], {})[key[1]] = means
+        else:
+            out[key[0]] = means
+    return out
+
+
 def _binned(x: np.ndarray, y: np.ndarray, edges: np.ndarray, min_count: int = 5):
     """Centres, means and standard deviations of y in the bins of x with at least ``min_count`` steps."""
     index = np.digitize(x, edges) - 1
