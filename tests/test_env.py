@@ -192,9 +192,11 @@ def test_info_reports_the_standing_gains_in_use():
 def test_info_conditions_are_the_steps_support_terrain_pushes_and_friction():
     from atlas_env.envs.residual_env import CONDITION_ENTRIES
 
-    # hard, with pushes often enough to meet some in 4 s, mild enough not to fall
+    # hard, with pushes often enough to meet some in 4 s, mild enough not to fall, and walking forward far
+    # enough to leave the flat start onto mostly raised tiles
     env = AtlasWalkEnv(randomization={"level": "hard", "push_interval_s": [1.0, 1.5],
-                                      "push_velocity_change_m_s": [0.1, 0.2]}, episode_s=4.0)
+                                      "push_velocity_change_m_s": [0.1, 0.2], "terrain_raised_fraction": 0.9},
+                       command={"forward_mps": 0.4}, episode_s=4.0)
     steps = _rollout(env, 2, 200)
     draw = env.draw
     assert len(draw.pushes) >= 1 and draw.terrain is not None and not steps[-1][2]["fell"]
