@@ -30,7 +30,7 @@ def test_sign_test_is_the_two_sided_binomial_tail():
 
 
 def _episode(seed: int, success: bool, episode_return: float) -> EpisodeResult:
-    return EpisodeResult(seed, episode_return, not success, success, 10, 0.05, 1.0, 10.0, {})
+    return EpisodeResult(seed, episode_return, not success, success, 10, 0, 0.05, 1.0, 10.0, {})
 
 
 def test_paired_comparison_counts_saved_and_lost_seeds():
@@ -89,7 +89,7 @@ def test_evaluations_on_disjoint_seeds_merge_into_the_evaluation_of_all(tmp_path
 
     def episode(seed, success, episode_return, kps, states):
         records = _records(kps, states)
-        return EpisodeResult(seed, episode_return, not success, success, len(kps), 0.01 * seed % 7, 0.3 * seed % 5,
+        return EpisodeResult(seed, episode_return, not success, success, len(kps), seed % 3, 0.01 * seed % 7, 0.3 * seed % 5,
                              len(kps) * 0.04, {"friction": 0.7}, 0.02, summarize_knobs([records]), records)
 
     rng = np.random.default_rng(3)
