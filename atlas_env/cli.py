@@ -235,7 +235,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from training.backends import Progress, import_ray, make_backend
-    from training.evaluate import evaluate, evaluation_env, evaluation_lines, write_summary
+    from training.evaluate import evaluate, evaluation_env
 
     if args.merge:
         return _merge_evaluations(args)
@@ -250,15 +250,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     total = args.episodes * (2 if args.policy else 1)
     summary = evaluate(args.policy, env_kwargs, args.episodes, args.seed, env_id=env_id, backend=backend,
                        progress=None if args.quiet else Progress("evaluate", total), step_records=bool(args.knob_plot))
-    print(f"{env_id} {env_kwargs}, seeds {args.seed} to {args.seed + args.episodes - 1}:")
-    for line in evaluation_lines(summary):
-        print(line)
-    if args.json:
-        write_summary(summary, args.json)
-    if args.plot:
-        from training.evaluate import plot_outcomes
-
-        print(f"plot: {plot_outcomes(summary, args.plot)}")
+    _report_evaluation(summary, args, f"{env_id} {env_kwargs}, seeds {args.seed} to {args.seed + args.episodes - 1}:")
     if args.knob_plot:
         from training.knob_records import plot_knobs
 
@@ -272,21 +264,28 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def _merge_evaluations(args: argparse.Namespace) -> int:
     """``evaluate --merge A.json B.json ...``: evaluations on disjoint seeds as one (no episode is run)."""
-    from training.evaluate import evaluation_lines, merge_summaries, plot_outcomes, write_summary
+    from training.evaluate import merge_summaries
 
     if args.policy or args.knob_plot:
         raise SystemExit("--merge reads finished evaluations: no --policy (the JSON names its sides) and no "
                          "--knob-plot (the per-step records are not in the JSON)")
     summary = merge_summaries([json.loads(Path(path).read_text()) for path in args.merge])
     seeds = [e["seed"] for e in next(iter(summary.values()))["episodes_detail"]]
-    print(f"merged {len(args.merge)} evaluations, {len(seeds)} seeds from {min(seeds)} to {max(seeds)}:")
+    _report_evaluation(summary, args, f"merged {len(args.merge)} evaluations, {len(seeds)} seeds from {min(seeds)} to {max(seeds)}:")
+    return 0
+
+
+def _report_evaluation(summary: dict, args: argparse.Namespace, header: str) -> None:
+    """An evaluation's printed lines, and its JSON and outcome plot where asked."""
+    from training.evaluate import evaluation_lines, plot_outcomes, write_summary
+
+    print(header)
     for line in evaluation_lines(summary):
         print(line)
     if args.json:
         write_summary(summary, args.json)
     if args.plot:
         print(f"plot: {plot_outcomes(summary, args.plot)}")
-    return 0
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
