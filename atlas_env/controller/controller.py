@@ -30,7 +30,7 @@ from .capture_step import CaptureStep, CaptureStepConfig, CaptureStepKnobs
 from .balance import (BALANCE_FRAMES, CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, BalanceInput, BalanceOutput, ChestRotationGoal,
                       HandGoal, StandingBalance)
 from .dynamics import WholeBodyTerms, compute_terms
-from .estimation import EstimatorConfig, StateEstimator
+from .estimation import EstimatorConfig, make_state_estimator
 from .interfaces import ActuatorCommand, EstimatedState, SensorReadings
 from .joint_servo import JointServoGains, make_joint_servo
 from .config_io import ConfigIO
@@ -128,7 +128,7 @@ class AtlasController:
         if config.core not in CORES:
             raise ValueError(f"unknown controller core {config.core!r}; cores are {sorted(CORES)}")
         self._data = robot.model.createData()
-        self.estimator = StateEstimator(robot, config.physics_dt_s, config.estimator)
+        self.estimator = make_state_estimator(config.core, robot, config.physics_dt_s, config.estimator)
         self.balance = StandingBalance(robot, config.balance)
         self.walking = WalkingController(robot, config.walking)
         self.capture_step = CaptureStep(config.capture_step, config.balance.support_margin_m)

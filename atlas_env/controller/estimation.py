@@ -42,7 +42,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields as dataclass_fields, replace
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
@@ -374,3 +375,70 @@ class StateEstimator:
         v = self._v.copy()
         v[0:3] = _mat_t_vec(self._rotation, self._velocity)
         return EstimatedState(q, v, (self._trusted[0], self._trusted[1]), np.array(self._load))
+
+
+class CompiledStateEstimator:
+    """:class:`StateEstimator`'s tick in the compiled core (``atlas_env.controller._core.StateEstimatorCore``):
+    the same filter, operation for operation, over the core's own copy of the model (its MJCF), so the same
+    estimate to rounding (``tests/test_core_estimator.py``). The configuration stays Python's: the core is
+    given :class:`EstimatorConfig`'s fields and the filter weights derived from them. Its inputs are checked at
+    the boundary (a NaN or a wrong size: ValueError naming the reading)."""
+
+    def __init__(self, robot: RobotModel, dt_s: float, config: EstimatorConfig = EstimatorConfig()):
+        from ._core import StateEstimatorCore  # the compiled module: built by the package's install
+
+        self.robot, self.dt, self.config = robot, dt_s, config
+        self._core = StateEstimatorCore(str(robot.mjcf_path), [SOLE_FRAMES[s] for s in SIDES], dt_s, GRAVITY_MPS2,
+                                        robot.total_mass, _core_settings(config, dt_s))
+        if self._core.nq != robot.nq or self._core.nv != robot.nv:
+            raise ValueError("the compiled estimator's model does not match the robot model (nq, nv)")
+
+    @property
+    def reset_called(self) -> bool:
+        return self._core.is_reset
+
+    def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> EstimatedState:
+        r = readings
+        self._core.reset(r.time_s, r.imu_orientation_wxyz, r.imu_angular_velocity, r.imu_linear_acceleration,
+                         r.joint_position, r.joint_velocity, r.foot_force, base_xy)
+        return self.state()
+
+    def update(self, readings: SensorReadings) -> EstimatedState:
+        self.advance(readings)
+        return self.state()
+
+    def advance(self, readings: SensorReadings) -> None:
+        r = readings
+        self._core.advance(r.time_s, r.imu_orientation_wxyz, r.imu_angular_velocity, r.imu_linear_acceleration,
+                           r.joint_position, r.joint_velocity, r.foot_force)
+
+    def state(self) -> EstimatedState:
+        q, v, trusted, load = self._core.state()
+        return EstimatedState(q, v, trusted, np.array(load))
+
+    # The filter's state, as StateEstimator's attributes.
+    yaw_correction_rad = property(lambda self: self._core.yaw_correction_rad)
+    tilt_correction_rad = property(lambda self: self._core.tilt_correction_rad)
+    gyro_bias = property(lambda self: self._core.gyro_bias)
+    accelerometer_bias = property(lambda self: self._core.accelerometer_bias)
+    slip_detections = property(lambda self: self._core.slip_detections)
+    slipping = property(lambda self: list(self._core.slipping))
+
+
+def _core_settings(config: EstimatorConfig, dt_s: float) -> SimpleNamespace:
+    """What the compiled estimator reads: the configuration's fields and the weights the reference derives."""
+    fields = {f.name: getattr(config, f.name) for f in dataclass_fields(config)}
+    slip = fields.pop("slip_velocity_mps")
+    for name in ("velocity_break_frequency_hz", "position_break_frequency_hz", "bias_break_frequency_hz"):
+        fields.pop(name)
+    return SimpleNamespace(
+        **fields, velocity_alpha=low_pass_alpha(config.velocity_break_frequency_hz, dt_s),
+        position_alpha=low_pass_alpha(config.position_break_frequency_hz, dt_s),
+        bias_alpha=low_pass_alpha(config.bias_break_frequency_hz, dt_s),
+        slip_detection=slip is not None, slip_velocity_mps=1.0 if slip is None else float(slip))
+
+
+def make_state_estimator(core: str, robot: RobotModel, dt_s: float, config: EstimatorConfig = EstimatorConfig()):
+    """The state estimator of the controller ``core`` ("compiled": :class:`CompiledStateEstimator`; "python":
+    the reference :class:`StateEstimator`)."""
+    return CompiledStateEstimator(robot, dt_s, config) if core == "compiled" else StateEstimator(robot, dt_s, config)

@@ -1,5 +1,6 @@
 // Python bindings of the whole-body core (atlas_env.controller._core). Every argument is checked here,
 // before any C++ computation: a wrong shape, a wrong type or a NaN/inf is a ValueError naming it.
+#include "estimator.hpp"
 #include "servo.hpp"
 #include "whole_body_core.hpp"
 
@@ -130,6 +131,71 @@ double finite_number(nb::handle obj, const char* name, bool positive = false) {
 bool checked_bool(nb::handle obj, const char* name) {
   if (!PyBool_Check(obj.ptr())) throw nb::value_error((std::string(name) + " must be a bool").c_str());
   return obj.ptr() == Py_True;
+}
+
+// EstimatorSettings from an object with those attributes (estimation.CompiledStateEstimator builds it).
+atlas_core::EstimatorSettings estimator_settings_from(nb::handle s) {
+  atlas_core::EstimatorSettings out;
+  auto attr = [&](const char* field) {
+    if (!nb::hasattr(s, field)) throw nb::value_error((std::string("settings has no field ") + field).c_str());
+    return s.attr(field);
+  };
+  auto number = [&](const char* field) {
+    return finite_number(attr(field), (std::string("settings.") + field).c_str());
+  };
+  auto flag = [&](const char* field) { return checked_bool(attr(field), (std::string("settings.") + field).c_str()); };
+  out.velocity_alpha = number("velocity_alpha");
+  out.position_alpha = number("position_alpha");
+  out.bias_alpha = number("bias_alpha");
+  for (double a : {out.velocity_alpha, out.position_alpha, out.bias_alpha}) {
+    if (a < -1.0 || a > 1.0) throw nb::value_error("settings: the filter weights (alphas) must be in [-1, 1]");
+  }
+  out.trust_load_fraction = number("trust_load_fraction");
+  out.trust_delay_s = number("trust_delay_s");
+  out.yaw_drift_compensation = flag("yaw_drift_compensation");
+  out.yaw_correction_rate_per_s = number("yaw_correction_rate_per_s");
+  out.tilt_correction = flag("tilt_correction");
+  out.tilt_correction_rate_per_s = number("tilt_correction_rate_per_s");
+  out.tilt_flat_foot_angular_velocity_radps = number("tilt_flat_foot_angular_velocity_radps");
+  out.bias_learning = flag("bias_learning");
+  out.still_joint_velocity_radps = number("still_joint_velocity_radps");
+  out.still_angular_velocity_radps = number("still_angular_velocity_radps");
+  out.accelerometer_bias_gain_per_s2 = number("accelerometer_bias_gain_per_s2");
+  out.slip_detection = flag("slip_detection");
+  out.slip_velocity_mps = number("slip_velocity_mps");
+  if (out.slip_detection && !(out.slip_velocity_mps > 0.0)) throw nb::value_error("settings.slip_velocity_mps must be > 0");
+  return out;
+}
+
+// One tick's readings for the estimator: every array checked (shape, finite) before C++ sees it. The arrays
+// stay alive in ``keep`` while the readings' pointers are used.
+struct CheckedReadings {
+  Array keep[6];
+  atlas_core::EstimatorReadings readings;
+};
+
+CheckedReadings checked_readings(const atlas_core::StateEstimatorCore& e, nb::handle time_s, nb::handle orientation,
+                                 nb::handle gyro, nb::handle acc, nb::handle joint_position, nb::handle joint_velocity,
+                                 nb::handle foot_force) {
+  CheckedReadings c;
+  c.readings.time_s = finite_number(time_s, "time_s");
+  c.keep[0] = checked(orientation, "imu_orientation_wxyz", {4});
+  c.keep[1] = checked(gyro, "imu_angular_velocity", {3});
+  c.keep[2] = checked(acc, "imu_linear_acceleration", {3});
+  c.keep[3] = checked(joint_position, "joint_position", {e.nq() - 7});
+  c.keep[4] = checked(joint_velocity, "joint_velocity", {e.nv() - 6});
+  c.keep[5] = checked(foot_force, "foot_force", {2, 3});
+  const double* q = c.keep[0].data();
+  const double norm2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+  if (!(norm2 > 0.25 && norm2 < 4.0)) throw nb::value_error("imu_orientation_wxyz must be a unit quaternion");
+  c.readings.imu_orientation_wxyz = q;
+  c.readings.imu_angular_velocity = c.keep[1].data();
+  c.readings.imu_linear_acceleration = c.keep[2].data();
+  c.readings.joint_position = c.keep[3].data();
+  c.readings.joint_velocity = c.keep[4].data();
+  c.readings.foot_force_z[0] = c.keep[5].data()[2];
+  c.readings.foot_force_z[1] = c.keep[5].data()[5];
+  return c;
 }
 
 // (kp, kd, max_acceleration, max_jerk): the limits may be inf (none), never NaN or negative.
@@ -369,6 +435,71 @@ NB_MODULE(_core, m) {
       .def_ro("qd_des", &JointServoCore::qd_des)
       .def_ro("q_int", &JointServoCore::q_int)
       .def_ro("tau_int", &JointServoCore::tau_int);
+
+  using atlas_core::StateEstimatorCore;
+  nb::class_<StateEstimatorCore>(m, "StateEstimatorCore")
+      .def(
+          "__init__",
+          [](StateEstimatorCore* e, const std::string& mjcf_path, const std::vector<std::string>& sole_frames,
+             nb::handle dt_s, nb::handle gravity_mps2, nb::handle total_mass_kg, nb::handle settings) {
+            if (sole_frames.size() != 2) throw nb::value_error("sole_frames must name the left and the right sole");
+            const double dt = finite_number(dt_s, "dt_s", true);
+            const double g = finite_number(gravity_mps2, "gravity_mps2", true);
+            const double mass = finite_number(total_mass_kg, "total_mass_kg", true);
+            const atlas_core::EstimatorSettings s = estimator_settings_from(settings);
+            try {
+              new (e) StateEstimatorCore(mjcf_path, {sole_frames[0], sole_frames[1]}, dt, g, mass, s);
+            } catch (const std::invalid_argument& err) {
+              throw nb::value_error(err.what());
+            }
+          },
+          "mjcf_path"_a, "sole_frames"_a, "dt_s"_a, "gravity_mps2"_a, "total_mass_kg"_a, "settings"_a,
+          "estimation.StateEstimator's tick over the MJCF's model (settings: EstimatorSettings' fields).")
+      .def_prop_ro("nq", &StateEstimatorCore::nq)
+      .def_prop_ro("nv", &StateEstimatorCore::nv)
+      .def_prop_ro("is_reset", &StateEstimatorCore::is_reset)
+      .def(
+          "reset",
+          [](StateEstimatorCore& e, nb::handle time_s, nb::handle orientation, nb::handle gyro, nb::handle acc,
+             nb::handle joint_position, nb::handle joint_velocity, nb::handle foot_force, nb::handle base_xy) {
+            const CheckedReadings c = checked_readings(e, time_s, orientation, gyro, acc, joint_position, joint_velocity,
+                                                       foot_force);
+            const Array xy = checked(base_xy, "base_xy", {2});
+            e.reset(c.readings, xy.data()[0], xy.data()[1]);
+          },
+          "time_s"_a, "imu_orientation_wxyz"_a, "imu_angular_velocity"_a, "imu_linear_acceleration"_a,
+          "joint_position"_a, "joint_velocity"_a, "foot_force"_a, "base_xy"_a,
+          "Start at rest with both soles on the ground (z = 0) and the pelvis above base_xy.")
+      .def(
+          "advance",
+          [](StateEstimatorCore& e, nb::handle time_s, nb::handle orientation, nb::handle gyro, nb::handle acc,
+             nb::handle joint_position, nb::handle joint_velocity, nb::handle foot_force) {
+            if (!e.is_reset()) throw std::runtime_error("StateEstimator.update before reset");
+            const CheckedReadings c = checked_readings(e, time_s, orientation, gyro, acc, joint_position, joint_velocity,
+                                                       foot_force);
+            e.advance(c.readings);
+          },
+          "time_s"_a, "imu_orientation_wxyz"_a, "imu_angular_velocity"_a, "imu_linear_acceleration"_a,
+          "joint_position"_a, "joint_velocity"_a, "foot_force"_a, "One 1 kHz tick of the filter.")
+      .def(
+          "state",
+          [](const StateEstimatorCore& e) {
+            if (!e.is_reset()) throw std::runtime_error("StateEstimator.state before reset");
+            return nb::make_tuple(e.q(), e.v(), nb::make_tuple(e.trusted[0], e.trusted[1]),
+                                  nb::make_tuple(e.load[0], e.load[1]));
+          },
+          "(q, v, foot_trusted, foot_load): the estimate after the last reset or advance.")
+      .def_prop_ro("yaw_correction_rad", [](const StateEstimatorCore& e) { return e.yaw_correction_rad; })
+      .def_prop_ro("tilt_correction_rad",
+                   [](const StateEstimatorCore& e) { return nb::make_tuple(e.tilt_correction_rad[0], e.tilt_correction_rad[1]); })
+      .def_prop_ro("gyro_bias", [](const StateEstimatorCore& e) {
+        return nb::make_tuple(e.gyro_bias[0], e.gyro_bias[1], e.gyro_bias[2]);
+      })
+      .def_prop_ro("accelerometer_bias", [](const StateEstimatorCore& e) {
+        return nb::make_tuple(e.accelerometer_bias[0], e.accelerometer_bias[1], e.accelerometer_bias[2]);
+      })
+      .def_prop_ro("slipping", [](const StateEstimatorCore& e) { return nb::make_tuple(e.slipping[0], e.slipping[1]); })
+      .def_prop_ro("slip_detections", [](const StateEstimatorCore& e) { return e.slip_detections; });
 
   using atlas_core::TickResult;
   nb::class_<TickResult>(m, "TickResult")
