@@ -32,6 +32,7 @@ nanobind_add_module(_core NB_STATIC NOMINSIZE
   src/whole_body_core/tasks.cpp
   src/whole_body_core/servo.cpp
   src/whole_body_core/estimator.cpp
+  src/whole_body_core/sensor_processing.cpp
   src/whole_body_core/model_loader.cpp)
 target_include_directories(_core PRIVATE ${PROXSUITE_INCLUDE_DIR})
 target_link_libraries(_core PRIVATE pinocchio::pinocchio_default pinocchio::pinocchio_parsers Eigen3::Eigen)

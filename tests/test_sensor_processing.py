@@ -196,3 +196,48 @@ def test_joint_groups_and_config_validation():
         with pytest.raises(ValueError):
             SensorProcessingConfig(**bad)
     assert SensorProcessingConfig.disabled().is_disabled and not SensorProcessingConfig().is_disabled
+
+
+EVERY_STAGE = SensorProcessingConfig(joint_position_break_frequency_hz=40.0, gyro_break_frequency_hz=60.0,
+                                     accelerometer_break_frequency_hz=30.0)
+
+
+@pytest.mark.parametrize("config", [SensorProcessingConfig(), EVERY_STAGE,
+                                    SensorProcessingConfig(joint_velocity_break_frequency_hz=None, stiffness_nm_per_rad=None),
+                                    SensorProcessingConfig(backlash_window_s=0.0)],
+                         ids=["default", "every-stage", "backlash-window-only", "low-pass-only"])
+def test_compiled_sensor_processing_equals_the_python_reference_bit_for_bit(config):
+    """Over 600 ticks of random readings whose joint velocities reverse often (the backlash fade-in restarts),
+    with a tick period that changes (the filters' weights follow it), and across a reset."""
+    from atlas_env.controller.sensor_processing import CompiledSensorProcessor
+
+    reference, compiled = SensorProcessor(config), CompiledSensorProcessor(config)
+    rng = np.random.default_rng(11)
+    for episode in range(2):
+        reference.reset()
+        compiled.reset()
+        t = 0.0
+        for k in range(300):
+            dt = DT if k % 50 else 2 * DT
+            t += dt
+            r = make_readings(t, seed=1000 * episode + k, qd=rng.normal(scale=0.05, size=NUM_JOINTS))
+            a, b = reference.process(r, dt), compiled.process(r, dt)
+            for name in ("joint_position", "joint_velocity", "imu_angular_velocity", "imu_linear_acceleration"):
+                np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=f"{name} at tick {k}")
+            assert b.joint_torque is r.joint_torque and b.foot_force is r.foot_force  # the rest passes through
+
+
+def test_compiled_sensor_processing_disabled_is_the_identity_and_bad_input_is_a_clear_error():
+    from atlas_env.controller.sensor_processing import CompiledSensorProcessor
+
+    r = make_readings()
+    assert CompiledSensorProcessor(SensorProcessingConfig.disabled()).process(r, DT) is r
+    p = CompiledSensorProcessor()
+    with pytest.raises(ValueError, match="joint_velocity contains NaN"):
+        p.process(r.replaced(joint_velocity=np.full(NUM_JOINTS, np.nan)), DT)
+    with pytest.raises(ValueError, match="joint_torque must have shape"):
+        p.process(r.replaced(joint_torque=np.zeros(3)), DT)
+    with pytest.raises(ValueError, match="dt_s must be positive"):
+        p.process(r, 0.0)
+    with pytest.raises(ValueError, match="above 1/\\(pi dt\\)"):
+        p.process(r, 0.1)  # the 100 Hz velocity low-pass cannot run at 10 Hz

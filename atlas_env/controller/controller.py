@@ -36,7 +36,7 @@ from .joint_servo import JointServoGains, make_joint_servo
 from .config_io import ConfigIO
 from .contacts import center_of_pressure
 from .qp import QPFailure, QPSettings
-from .sensor_processing import SensorProcessingConfig, SensorProcessor
+from .sensor_processing import SensorProcessingConfig, make_sensor_processor
 from .tasks import stack_tasks
 from .walking import WalkingConfig, WalkingController, WalkingInput, WalkingKnobs, WalkingOutput
 from .whole_body import CORES, WholeBodySolution, make_whole_body_qp
@@ -134,7 +134,7 @@ class AtlasController:
         self.capture_step = CaptureStep(config.capture_step, config.balance.support_margin_m)
         self.set_whole_body(make_whole_body_qp(config.core, robot, config.qp, config.balance.friction_coefficient))
         self.servo = make_joint_servo(config.core, config.servo)
-        self.sensor_processor = SensorProcessor(config.sensor_processing)
+        self.sensor_processor = make_sensor_processor(config.core, config.sensor_processing)
         self.diagnostics = TickDiagnostics()
         self.last_qp_tick: QPTickOutput | None = None
         self._state: EstimatedState | None = None

@@ -207,3 +207,40 @@ class SensorProcessor:
 
 def _optional_low_pass(break_frequency_hz: float | None) -> LowPassFilter | None:
     return None if break_frequency_hz is None else LowPassFilter(break_frequency_hz)
+
+
+class CompiledSensorProcessor:
+    """:class:`SensorProcessor`'s tick in the compiled core (``atlas_env.controller._core.SensorProcessorCore``):
+    the same stages with the same elementwise arithmetic, so the same readings bit for bit
+    (``tests/test_sensor_processing.py``). The configuration stays Python's; the readings are checked at the
+    boundary (a NaN or a wrong size: ValueError naming it)."""
+
+    def __init__(self, config: SensorProcessingConfig = SensorProcessingConfig()):
+        from ._core import SensorProcessorCore  # the compiled module: built by the package's install
+
+        self.config = config
+        self._disabled = config.is_disabled
+        c = config
+        stiffness = c.stiffness_nm_per_rad.per_joint() if c.stiffness_nm_per_rad is not None else None
+        backlash = not (c.joint_velocity_break_frequency_hz is None and c.backlash_window_s == 0.0)
+        self._core = SensorProcessorCore(len(JOINT_NAMES), stiffness, c.joint_position_break_frequency_hz,
+                                         c.gyro_break_frequency_hz, c.accelerometer_break_frequency_hz, backlash,
+                                         c.joint_velocity_break_frequency_hz, float(c.backlash_window_s))
+
+    def reset(self) -> None:
+        self._core.reset()
+
+    def process(self, readings: SensorReadings, dt_s: float) -> SensorReadings:
+        if self._disabled:
+            return readings
+        r = readings
+        q, qd, gyro, acc = self._core.process(r.time_s, dt_s, r.joint_position, r.joint_velocity, r.joint_torque,
+                                              r.imu_angular_velocity, r.imu_linear_acceleration)
+        return readings.replaced(joint_position=q, joint_velocity=qd, imu_angular_velocity=gyro,
+                                 imu_linear_acceleration=acc)
+
+
+def make_sensor_processor(core: str, config: SensorProcessingConfig = SensorProcessingConfig()):
+    """The sensor processing of the controller ``core`` ("compiled": :class:`CompiledSensorProcessor`; "python":
+    the reference :class:`SensorProcessor`)."""
+    return CompiledSensorProcessor(config) if core == "compiled" else SensorProcessor(config)

@@ -1,6 +1,7 @@
 // Python bindings of the whole-body core (atlas_env.controller._core). Every argument is checked here,
 // before any C++ computation: a wrong shape, a wrong type or a NaN/inf is a ValueError naming it.
 #include "estimator.hpp"
+#include "sensor_processing.hpp"
 #include "servo.hpp"
 #include "whole_body_core.hpp"
 
@@ -13,6 +14,7 @@
 #include <cmath>
 #include <initializer_list>
 #include <sstream>
+#include <tuple>
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -196,6 +198,12 @@ CheckedReadings checked_readings(const atlas_core::StateEstimatorCore& e, nb::ha
   c.readings.foot_force_z[0] = c.keep[5].data()[2];
   c.readings.foot_force_z[1] = c.keep[5].data()[5];
   return c;
+}
+
+// An optional break frequency: None (the stage off) or a number > 0.
+std::pair<bool, double> optional_frequency(nb::handle obj, const char* name) {
+  if (obj.is_none()) return {false, 0.0};
+  return {true, finite_number(obj, name, true)};
 }
 
 // (kp, kd, max_acceleration, max_jerk): the limits may be inf (none), never NaN or negative.
@@ -435,6 +443,59 @@ NB_MODULE(_core, m) {
       .def_ro("qd_des", &JointServoCore::qd_des)
       .def_ro("q_int", &JointServoCore::q_int)
       .def_ro("tau_int", &JointServoCore::tau_int);
+
+  using atlas_core::SensorProcessorCore;
+  nb::class_<SensorProcessorCore>(m, "SensorProcessorCore")
+      .def(
+          "__init__",
+          [](SensorProcessorCore* p, int joints, nb::handle stiffness_nm_per_rad, nb::handle joint_position_break_frequency_hz,
+             nb::handle gyro_break_frequency_hz, nb::handle accelerometer_break_frequency_hz, nb::handle backlash,
+             nb::handle joint_velocity_break_frequency_hz, nb::handle backlash_window_s) {
+            if (joints < 1) throw nb::value_error("joints must be >= 1");
+            atlas_core::SensorProcessingSettings s;
+            s.elasticity = !stiffness_nm_per_rad.is_none();
+            if (s.elasticity) {
+              s.stiffness_nm_per_rad = owned(checked(stiffness_nm_per_rad, "stiffness_nm_per_rad", {joints}));
+              if ((s.stiffness_nm_per_rad.array() <= 0.0).any()) throw nb::value_error("stiffness_nm_per_rad must be > 0");
+            }
+            std::tie(s.joint_position_low_pass, s.joint_position_break_frequency_hz) =
+                optional_frequency(joint_position_break_frequency_hz, "joint_position_break_frequency_hz");
+            std::tie(s.gyro_low_pass, s.gyro_break_frequency_hz) = optional_frequency(gyro_break_frequency_hz, "gyro_break_frequency_hz");
+            std::tie(s.accelerometer_low_pass, s.accelerometer_break_frequency_hz) =
+                optional_frequency(accelerometer_break_frequency_hz, "accelerometer_break_frequency_hz");
+            s.backlash = checked_bool(backlash, "backlash");
+            std::tie(s.joint_velocity_low_pass, s.joint_velocity_break_frequency_hz) =
+                optional_frequency(joint_velocity_break_frequency_hz, "joint_velocity_break_frequency_hz");
+            s.backlash_window_s = finite_number(backlash_window_s, "backlash_window_s");
+            if (s.backlash_window_s < 0.0) throw nb::value_error("backlash_window_s must be >= 0");
+            new (p) SensorProcessorCore(joints, s);
+          },
+          "joints"_a, "stiffness_nm_per_rad"_a.none(), "joint_position_break_frequency_hz"_a.none(),
+          "gyro_break_frequency_hz"_a.none(), "accelerometer_break_frequency_hz"_a.none(), "backlash"_a,
+          "joint_velocity_break_frequency_hz"_a.none(), "backlash_window_s"_a,
+          "sensor_processing.SensorProcessor's stages (None: a stage off).")
+      .def_prop_ro("joints", &SensorProcessorCore::joints)
+      .def("reset", &SensorProcessorCore::reset)
+      .def(
+          "process",
+          [](SensorProcessorCore& p, nb::handle time_s, nb::handle dt_s, nb::handle joint_position, nb::handle joint_velocity,
+             nb::handle joint_torque, nb::handle imu_angular_velocity, nb::handle imu_linear_acceleration) {
+            const long n = p.joints();
+            const double t = finite_number(time_s, "time_s"), dt = finite_number(dt_s, "dt_s", true);
+            Eigen::VectorXd q = owned(checked(joint_position, "joint_position", {n}));
+            Eigen::VectorXd qd = owned(checked(joint_velocity, "joint_velocity", {n}));
+            const Array tau = checked(joint_torque, "joint_torque", {n});
+            Eigen::VectorXd gyro = owned(checked(imu_angular_velocity, "imu_angular_velocity", {3}));
+            Eigen::VectorXd acc = owned(checked(imu_linear_acceleration, "imu_linear_acceleration", {3}));
+            try {
+              p.process(t, dt, q, qd, vec(tau), gyro, acc);
+            } catch (const std::invalid_argument& e) {
+              throw nb::value_error(e.what());
+            }
+            return nb::make_tuple(std::move(q), std::move(qd), std::move(gyro), std::move(acc));
+          },
+          "time_s"_a, "dt_s"_a, "joint_position"_a, "joint_velocity"_a, "joint_torque"_a, "imu_angular_velocity"_a,
+          "imu_linear_acceleration"_a, "One tick: the processed (joint_position, joint_velocity, imu_angular_velocity, imu_linear_acceleration).");
 
   using atlas_core::StateEstimatorCore;
   nb::class_<StateEstimatorCore>(m, "StateEstimatorCore")
