@@ -30,13 +30,13 @@ from .capture_step import CaptureStep, CaptureStepConfig, CaptureStepKnobs
 from .balance import (BALANCE_FRAMES, CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, BalanceInput, BalanceOutput, ChestRotationGoal,
                       HandGoal, StandingBalance)
 from .dynamics import WholeBodyTerms, compute_terms
-from .estimation import EstimatorConfig, StateEstimator
+from .estimation import EstimatorConfig, make_state_estimator
 from .interfaces import ActuatorCommand, EstimatedState, SensorReadings
 from .joint_servo import JointServoGains, make_joint_servo
 from .config_io import ConfigIO
 from .contacts import center_of_pressure
 from .qp import QPFailure, QPSettings
-from .sensor_processing import SensorProcessingConfig, SensorProcessor
+from .sensor_processing import SensorProcessingConfig, make_sensor_processor
 from .tasks import stack_tasks
 from .walking import WalkingConfig, WalkingController, WalkingInput, WalkingKnobs, WalkingOutput
 from .whole_body import CORES, WholeBodySolution, make_whole_body_qp
@@ -128,13 +128,13 @@ class AtlasController:
         if config.core not in CORES:
             raise ValueError(f"unknown controller core {config.core!r}; cores are {sorted(CORES)}")
         self._data = robot.model.createData()
-        self.estimator = StateEstimator(robot, config.physics_dt_s, config.estimator)
+        self.estimator = make_state_estimator(config.core, robot, config.physics_dt_s, config.estimator)
         self.balance = StandingBalance(robot, config.balance)
         self.walking = WalkingController(robot, config.walking)
         self.capture_step = CaptureStep(config.capture_step, config.balance.support_margin_m)
         self.set_whole_body(make_whole_body_qp(config.core, robot, config.qp, config.balance.friction_coefficient))
         self.servo = make_joint_servo(config.core, config.servo)
-        self.sensor_processor = SensorProcessor(config.sensor_processing)
+        self.sensor_processor = make_sensor_processor(config.core, config.sensor_processing)
         self.diagnostics = TickDiagnostics()
         self.last_qp_tick: QPTickOutput | None = None
         self._state: EstimatedState | None = None
