@@ -55,6 +55,25 @@ def _tiny_config(tmp_path, total_timesteps: int = 32):
     return path
 
 
+def test_torch_threads_come_from_the_config_and_are_checked(tmp_path, monkeypatch):
+    import torch
+
+    assert TrainConfig.load(_tiny_config(tmp_path)).torch_threads == 1  # the default
+    with pytest.raises(ValueError, match="torch_threads must be >= 1"):
+        TrainConfig.load(_write_config(tmp_path / "zero.yaml", torch_threads=0))
+    with pytest.raises(ValueError, match="torch_threads must be int"):
+        TrainConfig.load(_write_config(tmp_path / "float.yaml", torch_threads=1.5))
+    # train() applies it before anything else (stopped here by a bad env id, after the threads are set)
+    seen = []
+    monkeypatch.setattr(torch, "set_num_threads", seen.append)
+    path = _write_config(tmp_path / "three.yaml", torch_threads=3, env_id="NoSuchEnv-v0")
+    with pytest.raises(Exception):
+        from training.train import train
+
+        train(path, tmp_path / "run", progress=False)
+    assert seen == [3]
+
+
 @pytest.mark.slow
 def test_resume_continues_the_step_count_and_the_curve(tmp_path):
     from stable_baselines3 import PPO

@@ -13,6 +13,9 @@ error that names it):
   keyword arguments, passed to ``gymnasium.make`` untouched.
 * ``ppo`` (mapping): Stable-Baselines3 ``PPO`` arguments (``learning_rate``, ``n_steps``, ``policy_kwargs``...).
 * ``normalize_observations`` (bool, default true): VecNormalize on the observations (not the rewards).
+* ``torch_threads`` (int, default 1): torch's intra-op threads in the learner's process. One: the policy is a
+  small MLP evaluated once per env step, and a second thread only waits for a core the env workers need
+  (with 2 threads on a loaded 2-core machine the learner's forward passes took a third of its time).
 * ``checkpoint_every_steps`` (int, default 20000) and ``checkpoint_every_s`` (float, default 300): a
   checkpoint (model and VecNormalize statistics) whenever either many steps or seconds of wall time have
   passed since the last one.
@@ -72,6 +75,7 @@ class TrainConfig:
     env: dict | None = None
     ppo: dict | None = None
     normalize_observations: bool = True
+    torch_threads: int = 1
     checkpoint_every_steps: int = 20000
     checkpoint_every_s: float = 300.0
     evaluation: dict | None = None
@@ -100,10 +104,10 @@ class TrainConfig:
     def validate(self, source: str) -> None:
         _check_type(source, "name", self.name, str)
         _check_type(source, "env_id", self.env_id, str)
-        for key in ("seed", "total_timesteps", "checkpoint_every_steps"):
+        for key in ("seed", "total_timesteps", "checkpoint_every_steps", "torch_threads"):
             _check_type(source, key, getattr(self, key), int)
-        if self.total_timesteps < 1 or self.checkpoint_every_steps < 1:
-            raise ValueError(f"{source}: total_timesteps and checkpoint_every_steps must be >= 1")
+        if self.total_timesteps < 1 or self.checkpoint_every_steps < 1 or self.torch_threads < 1:
+            raise ValueError(f"{source}: total_timesteps, checkpoint_every_steps and torch_threads must be >= 1")
         if self.n_envs is not None and (not _is_int(self.n_envs) or self.n_envs < 1):
             raise ValueError(f"{source}: n_envs must be an integer >= 1 or null (one per core), got {self.n_envs!r}")
         _check_type(source, "checkpoint_every_s", self.checkpoint_every_s, (int, float))

@@ -55,7 +55,12 @@ def run_episode(job: EpisodeJob) -> EpisodeResult:
 
     from .policy_files import load_policy
 
-    policy = load_policy(job.policy) if job.policy is not None else None
+    policy = None
+    if job.policy is not None:
+        import torch
+
+        torch.set_num_threads(1)  # one forward pass a step of a small MLP: more threads would contend with the workers
+        policy = load_policy(job.policy)
     # Unwrapped: the env truncates itself at its episode_s; the registered step limit is for the defaults.
     env = gym.make(job.env_id, **{**job.env_kwargs, "residual": policy is not None}).unwrapped
     try:

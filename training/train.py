@@ -35,6 +35,7 @@ def train(config_path: str | Path | None = None, out_dir: str | Path | None = No
     returns the run folder, also after a stop requested by SIGINT or SIGTERM. ``config_path`` None: the
     resumed run's own config.yaml, or the default config for a new run. ``progress``: a progress bar on a
     terminal, plain lines otherwise, and the throughput at the end."""
+    import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecNormalize
@@ -47,6 +48,7 @@ def train(config_path: str | Path | None = None, out_dir: str | Path | None = No
                 raise FileNotFoundError(f"{str(start_files.run)!r} has no config.yaml to resume with: pass a config")
             config_path = start_files.config if start_files is not None else DEFAULT_CONFIG
         config = TrainConfig.load(config_path)
+        torch.set_num_threads(config.torch_threads)
         stages = config.stages()
         evaluation = config.evaluation_config()
         obs_space, action_space = _check_spaces(config, evaluation)
