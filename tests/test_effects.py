@@ -12,8 +12,8 @@ from atlas_env.controller.sensor_processing import (
 )
 from atlas_env.envs.effects import (
     DEFAULT_EFFECT_NAMES, EFFECT_NAMES, ActuatorEffect, ActuatorModel, EffectsConfig, EncoderEffect,
-    FootSlipEffect, ImuEffect, JointFrictionEffect, ModelErrorEffect, ModelSnapshot, PushEffect, PushSchedule,
-    SensorEffects, apply_model_effects, hinge_dof_indices, matching_sensor_processing, parse_effects, quat_mul_wxyz,
+    FootSlipEffect, ForceTorqueSensorEffect, ImuEffect, JointFrictionEffect, JointTorqueSensorEffect,
+    ModelErrorEffect, ModelSnapshot, NoiseBlock, PushEffect, PushSchedule, SensorEffects, apply_model_effects, hinge_dof_indices, matching_sensor_processing, parse_effects, quat_mul_wxyz,
     yaw_quat_wxyz,
 )
 from atlas_env.envs.simulation import AtlasSimulation, Push
@@ -277,6 +277,60 @@ def test_same_seed_same_sequence_different_seed_different():
     effects.reset(np.random.default_rng(11))
     for x, y in zip(a, run(effects, readings)):
         assert_same(x, y)
+
+
+def test_a_block_of_normals_is_the_per_tick_draws_in_order():
+    # What NoiseBlock relies on: numpy's Generator fills normals element by element from its stream.
+    a, b = np.random.default_rng(3), np.random.default_rng(3)
+    per_tick = np.array([a.normal(size=(2, 3)) for _ in range(7)])
+    assert np.array_equal(b.normal(size=(7, 2, 3)), per_tick)
+    assert a.normal() == b.normal()  # and leaves the generator where the per-tick draws do
+
+
+def test_block_drawn_noise_is_one_draw_per_tick_from_each_sensors_generator():
+    # SensorEffects draws its white noise a block of ticks at a time; the readings must be those of one
+    # draw per tick (written out here, as the effects were before the blocks), across block refills.
+    imu = ImuEffect(attitude_filter_time_constant_s=None, orientation_yaw_drift=False)
+    enc = EncoderEffect(quantization_rad=0.0, stiffness_nm_per_rad=None, backlash_rad=0.0)
+    jt, ft = JointTorqueSensorEffect(), ForceTorqueSensorEffect()
+    config = EffectsConfig(imu=imu, encoders=enc, joint_torque=jt, force_torque=ft)
+    readings = [make_readings(t=k * DT, seed=k) for k in range(2 * NoiseBlock.TICKS + 3)]
+    out = run(started(config, seed=5), readings)
+
+    imu_rng, encoder_rng, torque_rng, ft_rng, _ = np.random.default_rng(5).spawn(5)
+    gyro_bias = imu_rng.normal(0.0, imu.gyro_bias_initial_std_rad_s, 3)
+    direction = imu_rng.normal(size=3)
+    acc_bias = imu.accelerometer_bias_m_s2 * direction / np.linalg.norm(direction)
+    torque_bias = jt.bias_std_nm.per_joint() * torque_rng.normal(size=NUM_JOINTS)
+    force_offset = ft.force_offset_std_n * ft_rng.normal(size=(2, 3))
+    torque_offset = ft.torque_offset_std_nm * ft_rng.normal(size=(2, 3))
+    t_prev = None
+    for r, o in zip(readings, out):
+        dt = 0.0 if t_prev is None else r.time_s - t_prev
+        t_prev = r.time_s
+        walk, gyro_noise, acc_noise = imu_rng.normal(size=(3, 3))
+        gyro_bias = gyro_bias + imu.gyro_bias_random_walk_rad_s_per_sqrt_s * np.sqrt(dt) * walk
+        position_noise, velocity_noise = encoder_rng.normal(size=(2, NUM_JOINTS))
+        force_noise, torque_noise = ft_rng.normal(size=(2, 2, 3))
+        expected = r.replaced(
+            imu_angular_velocity=r.imu_angular_velocity + gyro_bias + imu.gyro_noise_std_rad_s * gyro_noise,
+            imu_linear_acceleration=r.imu_linear_acceleration + acc_bias + imu.accelerometer_noise_std_m_s2 * acc_noise,
+            joint_position=r.joint_position + enc.position_noise_std_rad * position_noise,
+            joint_velocity=r.joint_velocity + enc.velocity_noise_std_rad_s * velocity_noise,
+            joint_torque=r.joint_torque + torque_bias + jt.noise_std_nm.per_joint() * torque_rng.normal(size=NUM_JOINTS),
+            foot_force=r.foot_force + force_offset + ft.force_noise_std_n * force_noise,
+            foot_torque=r.foot_torque + torque_offset + ft.torque_noise_std_nm * torque_noise)
+        assert_same(o, expected)
+
+
+def test_block_size_does_not_change_any_reading(monkeypatch):
+    # every sensor effect at its default (attitude filter, backlash, quantization, stiffness spread)
+    readings = [make_readings(t=k * DT, seed=k, quat=(np.cos(0.1), np.sin(0.1), 0.0, 0.0)) for k in range(300)]
+    config = parse_effects("default")
+    blocks = run(started(config, seed=9), readings)
+    monkeypatch.setattr(NoiseBlock, "TICKS", 1)
+    for a, b in zip(blocks, run(started(config, seed=9), readings)):
+        assert_same(a, b)
 
 
 def test_apply_before_reset_is_an_error():

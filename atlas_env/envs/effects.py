@@ -384,16 +384,49 @@ def matching_estimator(config: EffectsConfig, base: EstimatorConfig = EstimatorC
 # ---------------------------------------------------------------------------------------------------
 
 def quat_mul_wxyz(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a.tolist()  # float math: numpy scalars cost ~10x more (this runs at 1 kHz)
-    bw, bx, by, bz = b.tolist()
-    return np.array([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw])
+    # float math: numpy scalars cost ~10x more (this runs at 1 kHz)
+    return np.array(_quat_mul_floats(a.tolist(), b.tolist()))
+
+
+def _quat_mul_floats(a: list[float], b: list[float]) -> list[float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return [aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw]
 
 
 def yaw_quat_wxyz(yaw_rad: float) -> np.ndarray:
     return np.array([math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2)])
+
+
+class NoiseBlock:
+    """Per-tick standard normal draws of one generator, times ``scale``, drawn :attr:`TICKS` ticks at a time.
+
+    numpy's Generator fills normals one element after another from its bit stream, so a block of K ticks
+    holds exactly the numbers K per-tick draws of ``shape`` would give, in the same order; one call to the
+    generator per block instead of per tick saves its fixed cost (a few microseconds) at 1 kHz. The block is
+    drawn when the previous one is used up, never ahead, so the generator's stream is the per-tick one.
+    Scaling the block is the same elementwise product the per-tick code would take.
+    """
+
+    TICKS = 256  # per block: the generator's fixed cost spread thin, the block small (the tests change it)
+
+    def __init__(self, rng: np.random.Generator, shape: tuple[int, ...], scale: np.ndarray | float = 1.0):
+        self._rng, self._shape, self._scale, self._ticks = rng, shape, scale, self.TICKS
+        self._block = np.empty((0,) + shape)
+        self._next = 0
+
+    def next(self) -> np.ndarray:
+        """This tick's draws (a view into the block: read it, do not keep or change it)."""
+        if self._next == len(self._block):
+            self._block = self._rng.normal(size=(self._ticks,) + self._shape)
+            self._block *= self._scale
+            self._next = 0
+        row = self._block[self._next]
+        self._next += 1
+        return row
 
 
 class SensorEffects:
@@ -412,10 +445,14 @@ class SensorEffects:
         self._nominal_stiffness = (enc.stiffness_nm_per_rad.per_joint()
                                    if enc is not None and enc.stiffness_nm_per_rad is not None else None)
         self._stiffness = self._nominal_stiffness
+        # (the config is fixed for the object's life; read twice per tick)
+        self._active = any(e is not None for e in (config.imu, config.encoders, config.joint_torque,
+                                                   config.force_torque))
         self._imu_rng: np.random.Generator | None = None
-        self._encoder_rng: np.random.Generator | None = None
-        self._torque_rng: np.random.Generator | None = None
-        self._ft_rng: np.random.Generator | None = None
+        self._imu_noise: NoiseBlock | None = None
+        self._encoder_noise: NoiseBlock | None = None
+        self._torque_noise: NoiseBlock | None = None
+        self._ft_noise: NoiseBlock | None = None
         self.gyro_bias_rad_s = np.zeros(3)
         self.accelerometer_bias_m_s2 = np.zeros(3)
         self.yaw_drift_rad = 0.0
@@ -424,11 +461,12 @@ class SensorEffects:
         self.foot_force_offset_n = np.zeros((2, 3))
         self.foot_torque_offset_nm = np.zeros((2, 3))
         self._play: np.ndarray | None = None
+        self._scratch = np.empty(NUM_JOINTS)  # the encoders' per-tick temporaries
+        self._engaged = np.empty(NUM_JOINTS, dtype=bool)
 
     @property
     def active(self) -> bool:
-        c = self.config
-        return any(e is not None for e in (c.imu, c.encoders, c.joint_torque, c.force_torque))
+        return self._active
 
     @property
     def true_stiffness_nm_per_rad(self) -> np.ndarray | None:
@@ -437,7 +475,7 @@ class SensorEffects:
 
     def reset(self, rng: np.random.Generator) -> None:
         # imu and encoders first: their streams are those of the two-child split they had before
-        self._imu_rng, self._encoder_rng, self._torque_rng, self._ft_rng, stiffness_rng = rng.spawn(5)
+        self._imu_rng, encoder_rng, torque_rng, ft_rng, stiffness_rng = rng.spawn(5)
         c, imu = self.config, self.config.imu
         self.gyro_bias_rad_s = np.zeros(3)
         self.accelerometer_bias_m_s2 = np.zeros(3)
@@ -445,6 +483,9 @@ class SensorEffects:
             self.gyro_bias_rad_s = self._imu_rng.normal(0.0, imu.gyro_bias_initial_std_rad_s, 3)
             direction = self._imu_rng.normal(size=3)
             self.accelerometer_bias_m_s2 = imu.accelerometer_bias_m_s2 * direction / np.linalg.norm(direction)
+            # per tick: the bias walk's, the gyro's and the accelerometer's white noise
+            self._imu_noise = NoiseBlock(self._imu_rng, (3, 3), np.array(
+                [[1.0], [imu.gyro_noise_std_rad_s], [imu.accelerometer_noise_std_m_s2]]))
         self.yaw_drift_rad = 0.0
         self.attitude_wxyz = None
         self._play = None
@@ -452,19 +493,24 @@ class SensorEffects:
         if self._stiffness is not None and c.encoders.stiffness_spread_fraction > 0.0:
             spread = c.encoders.stiffness_spread_fraction
             self._stiffness = self._nominal_stiffness * stiffness_rng.uniform(1.0 - spread, 1.0 + spread, NUM_JOINTS)
+        if c.encoders is not None:
+            self._encoder_noise = NoiseBlock(encoder_rng, (2, NUM_JOINTS), np.array(
+                [[c.encoders.position_noise_std_rad], [c.encoders.velocity_noise_std_rad_s]]))
         self.joint_torque_bias_nm = np.zeros(NUM_JOINTS)
         if c.joint_torque is not None:
-            self.joint_torque_bias_nm = c.joint_torque.bias_std_nm.per_joint() * self._torque_rng.normal(size=NUM_JOINTS)
-            self._torque_noise_std = c.joint_torque.noise_std_nm.per_joint()
+            self.joint_torque_bias_nm = c.joint_torque.bias_std_nm.per_joint() * torque_rng.normal(size=NUM_JOINTS)
+            self._torque_noise = NoiseBlock(torque_rng, (NUM_JOINTS,), c.joint_torque.noise_std_nm.per_joint())
         self.foot_force_offset_n = np.zeros((2, 3))
         self.foot_torque_offset_nm = np.zeros((2, 3))
         if c.force_torque is not None:
             ft = c.force_torque
-            self.foot_force_offset_n = ft.force_offset_std_n * self._ft_rng.normal(size=(2, 3))
-            self.foot_torque_offset_nm = ft.torque_offset_std_nm * self._ft_rng.normal(size=(2, 3))
+            self.foot_force_offset_n = ft.force_offset_std_n * ft_rng.normal(size=(2, 3))
+            self.foot_torque_offset_nm = ft.torque_offset_std_nm * ft_rng.normal(size=(2, 3))
+            self._ft_noise = NoiseBlock(ft_rng, (2, 2, 3),
+                                        np.array([ft.force_noise_std_n, ft.torque_noise_std_nm])[:, None, None])
 
     def apply(self, readings: SensorReadings, dt_s: float) -> SensorReadings:
-        if not self.active:
+        if not self._active:
             return readings
         if self._imu_rng is None:
             raise RuntimeError("SensorEffects.apply before reset")
@@ -473,53 +519,57 @@ class SensorEffects:
         c = self.config
         changes = {}
         if c.imu is not None:
-            changes.update(self._imu(readings, dt_s))
+            self._imu(readings, dt_s, changes)
         if c.encoders is not None:
-            changes.update(self._encoders(readings))  # the elastic link deflects under the true torque
+            self._encoders(readings, changes)  # the elastic link deflects under the true torque
         if c.joint_torque is not None:
-            noise = self._torque_rng.normal(size=NUM_JOINTS)
-            changes["joint_torque"] = readings.joint_torque + self.joint_torque_bias_nm + self._torque_noise_std * noise
+            torque = np.add(readings.joint_torque, self.joint_torque_bias_nm)
+            changes["joint_torque"] = np.add(torque, self._torque_noise.next(), out=torque)
         if c.force_torque is not None:
-            ft = c.force_torque
-            force_noise, torque_noise = self._ft_rng.normal(size=(2, 2, 3))
-            changes["foot_force"] = readings.foot_force + self.foot_force_offset_n + ft.force_noise_std_n * force_noise
-            changes["foot_torque"] = (readings.foot_torque + self.foot_torque_offset_nm
-                                      + ft.torque_noise_std_nm * torque_noise)
+            force_noise, torque_noise = self._ft_noise.next()
+            force = np.add(readings.foot_force, self.foot_force_offset_n)
+            changes["foot_force"] = np.add(force, force_noise, out=force)
+            torque = np.add(readings.foot_torque, self.foot_torque_offset_nm)
+            changes["foot_torque"] = np.add(torque, torque_noise, out=torque)
         return readings.replaced(**changes)
 
-    def _imu(self, r: SensorReadings, dt_s: float) -> dict:
-        imu, rng = self.config.imu, self._imu_rng
-        # Draw every stream every tick, so the sequence does not depend on which magnitudes are zero.
-        walk, gyro_noise, acc_noise = rng.normal(size=(3, 3))
+    def _imu(self, r: SensorReadings, dt_s: float, out: dict) -> None:
+        # Float math on the 3-vectors (the same IEEE operations, in the same order, as numpy's: fewer calls).
+        # Every stream is drawn every tick, so the sequence does not depend on which magnitudes are zero.
+        imu = self.config.imu
+        walk, gyro_noise, acc_noise = self._imu_noise.next().tolist()
         step = imu.gyro_bias_random_walk_rad_s_per_sqrt_s * math.sqrt(dt_s)
-        self.gyro_bias_rad_s = self.gyro_bias_rad_s + step * walk
-        self.yaw_drift_rad += float(self.gyro_bias_rad_s[2]) * dt_s
-        gyro = r.imu_angular_velocity + self.gyro_bias_rad_s + imu.gyro_noise_std_rad_s * gyro_noise
-        acc = r.imu_linear_acceleration + self.accelerometer_bias_m_s2 + imu.accelerometer_noise_std_m_s2 * acc_noise
-        out = {"imu_angular_velocity": gyro, "imu_linear_acceleration": acc}
+        bias = [b + step * w for b, w in zip(self.gyro_bias_rad_s.tolist(), walk)]
+        self.gyro_bias_rad_s = np.array(bias)
+        self.yaw_drift_rad += bias[2] * dt_s
+        gyro = [m + b + n for m, b, n in zip(r.imu_angular_velocity.tolist(), bias, gyro_noise)]
+        acc = [m + b + n for m, b, n in zip(r.imu_linear_acceleration.tolist(), self.accelerometer_bias_m_s2.tolist(),
+                                            acc_noise)]
+        out["imu_angular_velocity"] = np.array(gyro)
+        out["imu_linear_acceleration"] = np.array(acc)
         if imu.attitude_filter_time_constant_s is not None:
             out["imu_orientation_wxyz"] = self._attitude_filter(r.imu_orientation_wxyz, gyro, acc, dt_s,
                                                                 imu.attitude_filter_time_constant_s)
         elif imu.orientation_yaw_drift:
             out["imu_orientation_wxyz"] = quat_mul_wxyz(yaw_quat_wxyz(self.yaw_drift_rad), r.imu_orientation_wxyz)
-        return out
 
-    def _attitude_filter(self, true_wxyz: np.ndarray, gyro: np.ndarray, acc: np.ndarray, dt_s: float,
+    def _attitude_filter(self, true_wxyz: np.ndarray, gyro: list[float], acc: list[float], dt_s: float,
                          tau_s: float) -> np.ndarray:
         """One step of the IMU's complementary filter (see :class:`ImuEffect`), in float math (1 kHz)."""
         if self.attitude_wxyz is None:  # aligned at the start of the episode
             self.attitude_wxyz = np.array(true_wxyz, dtype=float)
             return self.attitude_wxyz.copy()
-        w, x, y, z = self.attitude_wxyz.tolist()
+        attitude = self.attitude_wxyz.tolist()
+        w, x, y, z = attitude
         # estimated gravity direction in the sensor frame: R_hat^T e_z (the third row of R_hat)
         gx, gy, gz = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
-        fx, fy, fz = acc.tolist()
+        fx, fy, fz = acc
         norm = math.sqrt(fx * fx + fy * fy + fz * fz)
         # no correction while the specific force is far from g (impacts, hard accelerations)
         k = 1.0 / tau_s if abs(norm - GRAVITY_M_S2) < self.config.imu.attitude_filter_gate_m_s2 else 0.0
         if k > 0.0:
             fx, fy, fz = fx / norm, fy / norm, fz / norm
-        ox, oy, oz = gyro.tolist()
+        ox, oy, oz = gyro
         ox += k * (fy * gz - fz * gy)  # + (f_hat x g_hat) / tau
         oy += k * (fz * gx - fx * gz)
         oz += k * (fx * gy - fy * gx)
@@ -527,28 +577,36 @@ class SensorEffects:
         if angle > 0.0:
             half = 0.5 * angle
             s = math.sin(half) / (angle / dt_s)
-            q = quat_mul_wxyz(self.attitude_wxyz, np.array([math.cos(half), ox * s, oy * s, oz * s]))
-            self.attitude_wxyz = q / math.sqrt(float(q @ q))
+            q = np.array(_quat_mul_floats(attitude, [math.cos(half), ox * s, oy * s, oz * s]))
+            self.attitude_wxyz = q / math.sqrt(float(q @ q))  # (numpy's dot: its order of summation)
         return self.attitude_wxyz.copy()
 
-    def _encoders(self, r: SensorReadings) -> dict:
-        enc, rng = self.config.encoders, self._encoder_rng
-        position_noise, velocity_noise = rng.normal(size=(2, NUM_JOINTS))
-        x = r.joint_position - r.joint_torque / self._stiffness if self._stiffness is not None else r.joint_position
+    def _encoders(self, r: SensorReadings, out: dict) -> None:
+        # The per-tick arrays are new (the readings keep them); the temporaries and the play are reused.
+        enc = self.config.encoders
+        position_noise, velocity_noise = self._encoder_noise.next()
+        x = r.joint_position
+        if self._stiffness is not None:
+            x = np.divide(r.joint_torque, self._stiffness)
+            np.subtract(r.joint_position, x, out=x)
         qd = r.joint_velocity
         if enc.backlash_rad > 0.0:
             half = 0.5 * enc.backlash_rad
             if self._play is None:  # start centred in the play
                 self._play = x.copy()
             else:
-                engaged = np.abs(x - self._play) >= half
-                self._play = np.minimum(np.maximum(self._play, x - half), x + half)  # clip, cheaper on 30
+                play, scratch, engaged = self._play, self._scratch, self._engaged
+                np.greater_equal(np.abs(np.subtract(x, play, out=scratch), out=scratch), half, out=engaged)
+                # clip(play, x - half, x + half), cheaper on 30 as the two ufuncs
+                np.maximum(play, np.subtract(x, half, out=scratch), out=play)
+                np.minimum(play, np.add(x, half, out=scratch), out=play)
                 qd = np.where(engaged, qd, 0.0)
             x = self._play
-        q = x + enc.position_noise_std_rad * position_noise
-        if enc.quantization_rad > 0.0:
-            q = np.rint(q / enc.quantization_rad) * enc.quantization_rad  # (np.round's wrapper costs ~10 us)
-        return {"joint_position": q, "joint_velocity": qd + enc.velocity_noise_std_rad_s * velocity_noise}
+        q = np.add(x, position_noise)
+        if enc.quantization_rad > 0.0:  # rint(q / step) * step (np.round's wrapper costs ~10 us)
+            np.multiply(np.rint(np.divide(q, enc.quantization_rad, out=q), out=q), enc.quantization_rad, out=q)
+        out["joint_position"] = q
+        out["joint_velocity"] = np.add(qd, velocity_noise)
 
 
 # ---------------------------------------------------------------------------------------------------
