@@ -13,8 +13,8 @@ from atlas_env.controller.sensor_processing import (
 from atlas_env.envs.effects import (
     DEFAULT_EFFECT_NAMES, EFFECT_NAMES, ActuatorEffect, ActuatorModel, EffectsConfig, EncoderEffect,
     FootSlipEffect, ForceTorqueSensorEffect, ImuEffect, JointFrictionEffect, JointTorqueSensorEffect,
-    ModelErrorEffect, ModelSnapshot, NoiseBlock, PushEffect, PushSchedule, SensorEffects, apply_model_effects, hinge_dof_indices, matching_sensor_processing, parse_effects, quat_mul_wxyz,
-    yaw_quat_wxyz,
+    ModelErrorEffect, ModelSnapshot, NoiseBlock, PushEffect, PushSchedule, SensorEffects, apply_model_effects,
+    hinge_dof_indices, matching_sensor_processing, parse_effects, quat_mul_wxyz, yaw_quat_wxyz,
 )
 from atlas_env.envs.simulation import AtlasSimulation, Push
 from atlas_env.robot import JOINT_NAMES, NUM_JOINTS, load_mujoco
@@ -304,6 +304,7 @@ def test_block_drawn_noise_is_one_draw_per_tick_from_each_sensors_generator():
     torque_bias = jt.bias_std_nm.per_joint() * torque_rng.normal(size=NUM_JOINTS)
     force_offset = ft.force_offset_std_n * ft_rng.normal(size=(2, 3))
     torque_offset = ft.torque_offset_std_nm * ft_rng.normal(size=(2, 3))
+    torque_std = jt.noise_std_nm.per_joint()
     t_prev = None
     for r, o in zip(readings, out):
         dt = 0.0 if t_prev is None else r.time_s - t_prev
@@ -317,7 +318,7 @@ def test_block_drawn_noise_is_one_draw_per_tick_from_each_sensors_generator():
             imu_linear_acceleration=r.imu_linear_acceleration + acc_bias + imu.accelerometer_noise_std_m_s2 * acc_noise,
             joint_position=r.joint_position + enc.position_noise_std_rad * position_noise,
             joint_velocity=r.joint_velocity + enc.velocity_noise_std_rad_s * velocity_noise,
-            joint_torque=r.joint_torque + torque_bias + jt.noise_std_nm.per_joint() * torque_rng.normal(size=NUM_JOINTS),
+            joint_torque=r.joint_torque + torque_bias + torque_std * torque_rng.normal(size=NUM_JOINTS),
             foot_force=r.foot_force + force_offset + ft.force_noise_std_n * force_noise,
             foot_torque=r.foot_torque + torque_offset + ft.torque_noise_std_nm * torque_noise)
         assert_same(o, expected)

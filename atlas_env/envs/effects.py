@@ -401,6 +401,21 @@ def yaw_quat_wxyz(yaw_rad: float) -> np.ndarray:
     return np.array([math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2)])
 
 
+def _sum3(a: list[float], b: list[float], c: list[float]) -> list[float]:
+    """``a + b + c`` of 3-vectors as float lists (written out: a comprehension costs three times more)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    c0, c1, c2 = c
+    return [a0 + b0 + c0, a1 + b1 + c1, a2 + b2 + c2]
+
+
+def _add_scaled3(a: list[float], s: float, b: list[float]) -> list[float]:
+    """``a + s b`` of 3-vectors as float lists."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return [a0 + s * b0, a1 + s * b1, a2 + s * b2]
+
+
 class NoiseBlock:
     """Per-tick standard normal draws of one generator, times ``scale``, drawn :attr:`TICKS` ticks at a time.
 
@@ -436,7 +451,7 @@ class SensorEffects:
     :meth:`reset` with the episode's generator, then :meth:`apply` once per physics tick in time order
     (``dt_s`` is the time since the previous call, 0 for the first). Each sensor draws from its own child
     generator, so switching one on does not change another's samples. With every sensor effect off,
-    :meth:`apply` returns its input unchanged.
+    :meth:`apply` returns its input unchanged. The readings are float64, as the simulation gives them.
     """
 
     def __init__(self, config: EffectsConfig):
@@ -463,6 +478,8 @@ class SensorEffects:
         self._play: np.ndarray | None = None
         self._scratch = np.empty(NUM_JOINTS)  # the encoders' per-tick temporaries
         self._engaged = np.empty(NUM_JOINTS, dtype=bool)
+        self._half_play = np.array(0.5 * enc.backlash_rad if enc is not None else 0.0)
+        self._quantization = np.array(enc.quantization_rad if enc is not None else 0.0)
 
     @property
     def active(self) -> bool:
@@ -504,8 +521,11 @@ class SensorEffects:
         self.foot_torque_offset_nm = np.zeros((2, 3))
         if c.force_torque is not None:
             ft = c.force_torque
-            self.foot_force_offset_n = ft.force_offset_std_n * ft_rng.normal(size=(2, 3))
-            self.foot_torque_offset_nm = ft.torque_offset_std_nm * ft_rng.normal(size=(2, 3))
+            force_offset = ft.force_offset_std_n * ft_rng.normal(size=(2, 3))
+            torque_offset = ft.torque_offset_std_nm * ft_rng.normal(size=(2, 3))
+            # one (2, 2, 3) array, force then torque, as the noise is drawn: two additions a tick, not four
+            self._ft_offset = np.array([force_offset, torque_offset])
+            self.foot_force_offset_n, self.foot_torque_offset_nm = self._ft_offset
             self._ft_noise = NoiseBlock(ft_rng, (2, 2, 3),
                                         np.array([ft.force_noise_std_n, ft.torque_noise_std_nm])[:, None, None])
 
@@ -526,11 +546,10 @@ class SensorEffects:
             torque = np.add(readings.joint_torque, self.joint_torque_bias_nm)
             changes["joint_torque"] = np.add(torque, self._torque_noise.next(), out=torque)
         if c.force_torque is not None:
-            force_noise, torque_noise = self._ft_noise.next()
-            force = np.add(readings.foot_force, self.foot_force_offset_n)
-            changes["foot_force"] = np.add(force, force_noise, out=force)
-            torque = np.add(readings.foot_torque, self.foot_torque_offset_nm)
-            changes["foot_torque"] = np.add(torque, torque_noise, out=torque)
+            wrench = np.empty((2, 2, 3))
+            wrench[0], wrench[1] = readings.foot_force, readings.foot_torque
+            np.add(wrench, self._ft_offset, out=wrench)
+            changes["foot_force"], changes["foot_torque"] = np.add(wrench, self._ft_noise.next(), out=wrench)
         return readings.replaced(**changes)
 
     def _imu(self, r: SensorReadings, dt_s: float, out: dict) -> None:
@@ -539,12 +558,11 @@ class SensorEffects:
         imu = self.config.imu
         walk, gyro_noise, acc_noise = self._imu_noise.next().tolist()
         step = imu.gyro_bias_random_walk_rad_s_per_sqrt_s * math.sqrt(dt_s)
-        bias = [b + step * w for b, w in zip(self.gyro_bias_rad_s.tolist(), walk)]
+        bias = _add_scaled3(self.gyro_bias_rad_s.tolist(), step, walk)
         self.gyro_bias_rad_s = np.array(bias)
         self.yaw_drift_rad += bias[2] * dt_s
-        gyro = [m + b + n for m, b, n in zip(r.imu_angular_velocity.tolist(), bias, gyro_noise)]
-        acc = [m + b + n for m, b, n in zip(r.imu_linear_acceleration.tolist(), self.accelerometer_bias_m_s2.tolist(),
-                                            acc_noise)]
+        gyro = _sum3(r.imu_angular_velocity.tolist(), bias, gyro_noise)
+        acc = _sum3(r.imu_linear_acceleration.tolist(), self.accelerometer_bias_m_s2.tolist(), acc_noise)
         out["imu_angular_velocity"] = np.array(gyro)
         out["imu_linear_acceleration"] = np.array(acc)
         if imu.attitude_filter_time_constant_s is not None:
@@ -583,7 +601,9 @@ class SensorEffects:
 
     def _encoders(self, r: SensorReadings, out: dict) -> None:
         # The per-tick arrays are new (the readings keep them); the temporaries and the play are reused.
+        # The magnitudes are 0-d arrays: a Python float costs a ufunc a third more, to convert it.
         enc = self.config.encoders
+        half, step = self._half_play, self._quantization
         position_noise, velocity_noise = self._encoder_noise.next()
         x = r.joint_position
         if self._stiffness is not None:
@@ -591,7 +611,6 @@ class SensorEffects:
             np.subtract(r.joint_position, x, out=x)
         qd = r.joint_velocity
         if enc.backlash_rad > 0.0:
-            half = 0.5 * enc.backlash_rad
             if self._play is None:  # start centred in the play
                 self._play = x.copy()
             else:
@@ -600,11 +619,12 @@ class SensorEffects:
                 # clip(play, x - half, x + half), cheaper on 30 as the two ufuncs
                 np.maximum(play, np.subtract(x, half, out=scratch), out=play)
                 np.minimum(play, np.add(x, half, out=scratch), out=play)
-                qd = np.where(engaged, qd, 0.0)
+                qd = np.zeros(NUM_JOINTS)  # where(engaged, qd, 0), cheaper
+                np.copyto(qd, r.joint_velocity, where=engaged)
             x = self._play
         q = np.add(x, position_noise)
         if enc.quantization_rad > 0.0:  # rint(q / step) * step (np.round's wrapper costs ~10 us)
-            np.multiply(np.rint(np.divide(q, enc.quantization_rad, out=q), out=q), enc.quantization_rad, out=q)
+            np.multiply(np.rint(np.divide(q, step, out=q), out=q), step, out=q)
         out["joint_position"] = q
         out["joint_velocity"] = np.add(qd, velocity_noise)
 
@@ -683,22 +703,28 @@ class ActuatorModel:
     def reset(self) -> None:
         self._state: np.ndarray | None = None
         self._queue: deque | None = None
+        self._beta_dt_s: float | None = None  # the dt the lag's factor was last computed for
 
     def __call__(self, torque_cmd: np.ndarray, dt_s: float) -> np.ndarray:
         if self.config is None:
             return torque_cmd
-        u = np.array(torque_cmd, dtype=float)
-        if self._queue is None:
-            self._queue = deque([u.copy() for _ in range(self.config.delay_ticks)])
-        self._queue.append(u)
-        u = self._queue.popleft()
+        u = np.array(torque_cmd, dtype=float)  # (ours from here on: changed in place below)
+        if self.config.delay_ticks > 0:
+            if self._queue is None:
+                self._queue = deque([u.copy() for _ in range(self.config.delay_ticks)])
+            self._queue.append(u)
+            u = self._queue.popleft()
         if self.config.bandwidth_hz is None:
             return u.copy()
         if self._state is None:
             self._state = u.copy()
         else:
-            beta = 1.0 - math.exp(-2.0 * math.pi * self.config.bandwidth_hz * dt_s)
-            self._state = self._state + beta * (u - self._state)
+            # state + beta (u - state), in place; beta as a 0-d array (a Python float costs a ufunc more)
+            if dt_s != self._beta_dt_s:
+                self._beta = np.array(1.0 - math.exp(-2.0 * math.pi * self.config.bandwidth_hz * dt_s))
+                self._beta_dt_s = dt_s
+            np.multiply(np.subtract(u, self._state, out=u), self._beta, out=u)
+            np.add(self._state, u, out=self._state)
         return self._state.copy()
 
 
