@@ -93,6 +93,7 @@ class AtlasSimulation:
         self._is_ground[self._ground] = True
         self._is_sole = np.zeros(m.ngeom, dtype=bool)
         self._is_sole[self._sole_geoms] = True
+        self._is_ground_list, self._is_sole_list = self._is_ground.tolist(), self._is_sole.tolist()
         self.pushes: list[Push] = []
         self._body_ids: dict[str, int] = {}  # push bodies, by name
         self._pushing = False  # some force is in xfrc_applied
@@ -166,7 +167,8 @@ class AtlasSimulation:
 
     def step(self, torque: np.ndarray) -> None:
         torque = np.asarray(torque, dtype=float)
-        if torque.shape != (NUM_JOINTS,) or not math.isfinite(float(torque.sum())):  # NaN or inf anywhere
+        # NaN or inf anywhere (np.add.reduce: .sum()'s wrapper costs about 1 us)
+        if torque.shape != (NUM_JOINTS,) or not math.isfinite(np.add.reduce(torque)):
             raise ValueError("torque command must be 30 finite numbers")
         self.data.ctrl[:] = self.actuator(torque, self._dt)
         if self.pushes or self._pushing:
@@ -216,7 +218,10 @@ class AtlasSimulation:
 
     def robot_touches_floor_with_other_than_feet(self) -> bool:
         """A fall: some geom other than the soles touches the floor (or a terrain tile)."""
-        pairs = self.data.contact.geom  # (ncon, 2)
-        on_ground = self._is_ground[pairs]
-        robot_side = pairs[on_ground[:, ::-1] & ~on_ground]  # the other geom of each contact with the ground
-        return bool(not self._is_sole[robot_side].all())
+        # A loop over a few contacts in Python lists costs a third of numpy's fancy indexing of them.
+        is_ground, is_sole = self._is_ground_list, self._is_sole_list
+        for g1, g2 in self.data.contact.geom.tolist():
+            ground1 = is_ground[g1]
+            if ground1 != is_ground[g2] and not is_sole[g2 if ground1 else g1]:  # the robot's side of it
+                return True
+        return False
