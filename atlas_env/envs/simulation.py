@@ -94,6 +94,7 @@ class AtlasSimulation:
         self._is_sole = np.zeros(m.ngeom, dtype=bool)
         self._is_sole[self._sole_geoms] = True
         self._is_ground_list, self._is_sole_list = self._is_ground.tolist(), self._is_sole.tolist()
+        self._sole_geom_list = self._sole_geoms.tolist()
         self.pushes: list[Push] = []
         self._body_ids: dict[str, int] = {}  # push bodies, by name
         self._pushing = False  # some force is in xfrc_applied
@@ -208,10 +209,10 @@ class AtlasSimulation:
         """(2,) total normal force of the ground on each sole (truth: the env's slip measure)."""
         forces = np.zeros(2)
         wrench = np.zeros(6)
-        for i in range(self.data.ncon):
-            con = self.data.contact[i]
-            for k, geom in enumerate(self._sole_geoms):
-                if (con.geom1 == geom and con.geom2 in self._ground) or (con.geom2 == geom and con.geom1 in self._ground):
+        is_ground = self._is_ground_list  # (Python lists: MuJoCo's contact[i] wrapper costs more than the force)
+        for i, (geom1, geom2) in enumerate(self.data.contact.geom.tolist()):
+            for k, geom in enumerate(self._sole_geom_list):
+                if (geom1 == geom and is_ground[geom2]) or (geom2 == geom and is_ground[geom1]):
                     mujoco.mj_contactForce(self.model, self.data, i, wrench)
                     forces[k] += wrench[0]
         return forces
