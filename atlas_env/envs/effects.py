@@ -402,7 +402,7 @@ def yaw_quat_wxyz(yaw_rad: float) -> np.ndarray:
 
 
 def _sum3(a: list[float], b: list[float], c: list[float]) -> list[float]:
-    """``a + b + c`` of 3-vectors as float lists (written out: a comprehension costs three times more)."""
+    """``a + b + c`` of 3-vectors as float lists (written out: cheaper than a comprehension at 1 kHz)."""
     a0, a1, a2 = a
     b0, b1, b2 = b
     c0, c1, c2 = c
@@ -421,7 +421,7 @@ class NoiseBlock:
 
     numpy's Generator fills normals one element after another from its bit stream, so a block of K ticks
     holds exactly the numbers K per-tick draws of ``shape`` would give, in the same order; one call to the
-    generator per block instead of per tick saves its fixed cost (a few microseconds) at 1 kHz. The block is
+    generator per block instead of per tick saves its fixed cost, large beside a tick's few numbers. The block is
     drawn when the previous one is used up, never ahead, so the generator's stream is the per-tick one.
     Scaling the block is the same elementwise product the per-tick code would take.
     """
@@ -601,7 +601,7 @@ class SensorEffects:
 
     def _encoders(self, r: SensorReadings, out: dict) -> None:
         # The per-tick arrays are new (the readings keep them); the temporaries and the play are reused.
-        # The magnitudes are 0-d arrays: a Python float costs a ufunc a third more, to convert it.
+        # The magnitudes are 0-d arrays: a Python float would be converted at every ufunc call.
         enc = self.config.encoders
         half, step = self._half_play, self._quantization
         position_noise, velocity_noise = self._encoder_noise.next()
@@ -719,7 +719,7 @@ class ActuatorModel:
         if self._state is None:
             self._state = u.copy()
         else:
-            # state + beta (u - state), in place; beta as a 0-d array (a Python float costs a ufunc more)
+            # state + beta (u - state), in place; beta a 0-d array (a Python float is converted every call)
             if dt_s != self._beta_dt_s:
                 self._beta = np.array(1.0 - math.exp(-2.0 * math.pi * self.config.bandwidth_hz * dt_s))
                 self._beta_dt_s = dt_s

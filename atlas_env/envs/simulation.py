@@ -168,7 +168,7 @@ class AtlasSimulation:
 
     def step(self, torque: np.ndarray) -> None:
         torque = np.asarray(torque, dtype=float)
-        # NaN or inf anywhere (np.add.reduce: .sum()'s wrapper costs about 1 us)
+        # NaN or inf anywhere (np.add.reduce: .sum()'s Python wrapper shows at 1 kHz)
         if torque.shape != (NUM_JOINTS,) or not math.isfinite(np.add.reduce(torque)):
             raise ValueError("torque command must be 30 finite numbers")
         self.data.ctrl[:] = self.actuator(torque, self._dt)
@@ -219,7 +219,7 @@ class AtlasSimulation:
 
     def robot_touches_floor_with_other_than_feet(self) -> bool:
         """A fall: some geom other than the soles touches the floor (or a terrain tile)."""
-        # A loop over a few contacts in Python lists costs a third of numpy's fancy indexing of them.
+        # A few contacts: a loop over Python lists is cheaper than numpy's fancy indexing of them.
         is_ground, is_sole = self._is_ground_list, self._is_sole_list
         for g1, g2 in self.data.contact.geom.tolist():
             ground1 = is_ground[g1]
