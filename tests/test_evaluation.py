@@ -121,6 +121,13 @@ def test_evaluations_on_disjoint_seeds_merge_into_the_evaluation_of_all(tmp_path
     assert merged == whole
     assert main(["evaluate", "--merge", str(paths[0]), str(paths[0])]) == 2  # the same seeds twice
     assert "share seeds: [0, 1, 2]" in capsys.readouterr().err
+    old = json.loads(paths[1].read_text())  # an evaluation of an older version: no capture_steps
+    for e in old["policy"]["episodes_detail"]:
+        del e["capture_steps"]
+    paths[1].write_text(json.dumps(old))
+    assert main(["evaluate", "--merge", *map(str, paths)]) == 2
+    assert "an episode of 'policy' (seed 3) is not of this version's evaluation: missing ['capture_steps']" in \
+        capsys.readouterr().err
 
 
 def test_evaluate_pairs_the_policy_with_the_baseline_and_plots_its_knobs(tmp_path, capsys):

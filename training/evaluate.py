@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -178,7 +178,7 @@ def merge_summaries(summaries: list[dict]) -> dict:
             if side is None or (side["env_id"], side["env_kwargs"]) != (first["env_id"], first["env_kwargs"]):
                 raise ValueError(f"the evaluations to merge differ: each needs a {name!r} of {first['env_id']} "
                                  f"{first['env_kwargs']}")
-            rows += [EpisodeResult(**episode) for episode in side["episodes_detail"]]
+            rows += [_episode_from_dict(episode, name) for episode in side["episodes_detail"]]
         seeds = [r.seed for r in rows]
         if len(set(seeds)) != len(seeds):
             raise ValueError(f"the evaluations to merge share seeds: {sorted({s for s in seeds if seeds.count(s) > 1})}")
@@ -187,6 +187,18 @@ def merge_summaries(summaries: list[dict]) -> dict:
     if len(merged) == 2:
         summary["paired"] = paired_comparison(merged["baseline"], merged["policy"])
     return summary
+
+
+def _episode_from_dict(episode: dict, side: str) -> EpisodeResult:
+    """An episode of an evaluation's JSON; one written by another version (a field missing or unknown) is a
+    clear error, not a TypeError from the constructor."""
+    names = {f.name for f in fields(EpisodeResult)}
+    required = {f.name for f in fields(EpisodeResult) if f.default is MISSING and f.default_factory is MISSING}
+    missing, unknown = sorted(required - episode.keys()), sorted(episode.keys() - names)
+    if missing or unknown:
+        raise ValueError(f"an episode of {side!r} (seed {episode.get('seed')}) is not of this version's evaluation: "
+                         f"missing {missing}, unknown {unknown}; re-run the evaluation")
+    return EpisodeResult(**episode)
 
 
 def evaluation_lines(summary: dict) -> list[str]:
