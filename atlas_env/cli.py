@@ -241,6 +241,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         return _merge_evaluations(args)
     env_id, env_kwargs = evaluation_env(args.config, args.env, args.env_kwargs, args.episode_s, args.nominal,
                                         args.randomization)
+    if args.video:
+        return _episode_video(args, env_id, env_kwargs)
     backend = make_backend(args.backend, workers=args.workers, address=args.address)
     if args.backend == "ray":
         try:
@@ -259,6 +261,20 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                  for name in ("baseline", "policy") if name in summary}
         title = f"{env_id} {env_kwargs}, seeds {args.seed} to {args.seed + args.episodes - 1}"
         print(f"knob plot: {plot_knobs(sides, args.knob_plot, title)}")
+    return 0
+
+
+def _episode_video(args: argparse.Namespace, env_id: str, env_kwargs: dict) -> int:
+    """``evaluate --video PATH --seed S``: seed S's episode, controller only then with the policy, as one MP4."""
+    from training.evaluate import episode_video
+
+    if args.knob_plot or args.plot or args.json:
+        raise ValueError("--video records one episode (--seed) a side: no --json, --plot or --knob-plot with it")
+    results = episode_video(args.policy, env_kwargs, args.seed, args.video, env_id)
+    for name, r in results.items():
+        outcome = f"fell at {r.seconds:.2f} s" if r.fell else f"lasted the {r.seconds:.2f} s"
+        print(f"{name:9s}: seed {args.seed}, {outcome}, success {r.is_success}, distance {r.distance_m:.2f} m")
+    print(f"video: {args.video} ({' then '.join(results)})")
     return 0
 
 
@@ -378,6 +394,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--plot", metavar="PNG", help="each episode's outcome against its randomization draws")
     ev.add_argument("--merge", nargs="+", metavar="JSON",
                     help="merge evaluations on disjoint seeds (their --json files) into one, running nothing")
+    ev.add_argument("--video", metavar="MP4",
+                    help="instead of an evaluation: the episode of --seed with the controller alone, then with "
+                         "--policy, rendered into one video (MUJOCO_GL=egl without a screen)")
     ev.add_argument("--knob-plot", metavar="PNG",
                     help="what the residual does: its knobs against gait phase, friction, terrain and pushes")
     ev.add_argument("--backend", choices=("local", "ray"), default="local",

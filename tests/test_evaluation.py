@@ -169,3 +169,26 @@ def test_the_command_line_evaluates_on_worker_processes(tmp_path):
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     assert json.loads(out.read_text())["baseline"]["episodes"] == 2
+
+
+def test_evaluate_video_renders_the_seed_with_the_controller_then_with_the_policy(tmp_path, capsys):
+    import imageio.v2 as imageio
+
+    from training.evaluate import EpisodeJob, run_episode
+
+    video = tmp_path / "episode.mp4"
+    args = ["evaluate", "--policy", str(POLICY), "--env", "AtlasWalk-v1", "--randomization", "hard",
+            "--episode-s", "0.4", "--seed", "7", "--video", str(video)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "baseline : seed 7, lasted the 0.40 s" in out and f"video: {video} (baseline then policy)" in out
+    frames = imageio.mimread(video)
+    # 0.4 s at 25 Hz: the reset and 10 steps a side, and half a second of black between them
+    assert len(frames) == 11 + 12 + 11 and frames[0].shape == (480, 640, 3)
+    assert frames[11].max() == 0 and frames[0].std() > 5 and frames[-1].std() > 5
+    # rendering does not change the episode
+    rendered, plain = run_episode(EpisodeJob("AtlasWalk-v1", {"randomization": "hard", "episode_s": 0.4}, 7), []), \
+        run_episode(EpisodeJob("AtlasWalk-v1", {"randomization": "hard", "episode_s": 0.4}, 7))
+    assert rendered == plain
+    assert main(args + ["--json", str(tmp_path / "x.json")]) == 2
+    assert "--video records one episode" in capsys.readouterr().err

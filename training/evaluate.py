@@ -45,8 +45,9 @@ class EpisodeJob:
     policy: str | None = None  # a policy folder or checkpoint; None: the controller-only baseline
 
 
-def run_episode(job: EpisodeJob) -> EpisodeResult:
-    """One episode, with the env (and the policy) built here, in the worker that runs it."""
+def run_episode(job: EpisodeJob, frames: list | None = None) -> EpisodeResult:
+    """One episode, with the env (and the policy) built here, in the worker that runs it. With ``frames``
+    (a list), the env renders ``rgb_array`` frames into it, one at the reset and one a step."""
     import gymnasium as gym
 
     # Registers the envs in any order: a spawned worker re-runs the parent's main script (the atlas-env
@@ -62,15 +63,20 @@ def run_episode(job: EpisodeJob) -> EpisodeResult:
         torch.set_num_threads(1)  # one forward pass a step of a small MLP: more threads would contend with the workers
         policy = load_policy(job.policy)
     # Unwrapped: the env truncates itself at its episode_s; the registered step limit is for the defaults.
-    env = gym.make(job.env_id, **{**job.env_kwargs, "residual": policy is not None}).unwrapped
+    render = {"render_mode": "rgb_array"} if frames is not None else {}
+    env = gym.make(job.env_id, **{**job.env_kwargs, "residual": policy is not None, **render}).unwrapped
     try:
         obs, reset_info = env.reset(seed=job.seed)
+        if frames is not None:
+            frames.append(env.render())
         zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
         total, icp, localization, done, info = 0.0, [], [], False, {}
         records = StepRecords() if "knobs" in reset_info else None
         while not done:
             action = policy(obs) if policy is not None else zero
             obs, reward, terminated, truncated, info = env.step(action)
+            if frames is not None:
+                frames.append(env.render())
             total += reward
             icp.append(info["icp_tracking_error_m"])
             localization.append(info.get("localization_error_m", np.nan))
@@ -120,6 +126,31 @@ def evaluate(policy_folder: str | Path | None, env_kwargs: dict, episodes: int, 
     if len(rows) == 2:
         summary["paired"] = paired_comparison(rows["baseline"], rows["policy"])
     return summary
+
+
+def episode_video(policy_folder: str | Path | None, env_kwargs: dict, seed: int, path: str | Path,
+                  env_id: str = DEFAULT_ENV_ID) -> dict[str, EpisodeResult]:
+    """The episode of ``seed`` with the controller alone and then, given ``policy_folder``, with the policy,
+    rendered one after the other into one MP4 at the env's policy rate (a frame a step), with half a second of
+    black between them. Returns each side's :class:`EpisodeResult`."""
+    import imageio.v2 as imageio
+
+    from .policy_files import load_policy
+
+    jobs = {"baseline": EpisodeJob(env_id, dict(env_kwargs), seed)}
+    if policy_folder is not None:
+        load_policy(policy_folder)  # a missing or corrupt policy is an error before anything runs
+        jobs["policy"] = EpisodeJob(env_id, dict(env_kwargs), seed, str(Path(policy_folder).resolve()))
+    fps = int(round(float(env_kwargs.get("policy_rate_hz", 25.0))))
+    frames, results = [], {}
+    for name, job in jobs.items():
+        if frames:
+            frames += [np.zeros_like(frames[-1])] * max(1, fps // 2)
+        results[name] = run_episode(job, frames)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    imageio.mimwrite(path, frames, fps=fps, macro_block_size=1)
+    return results
 
 
 def paired_comparison(baseline: list[EpisodeResult], policy: list[EpisodeResult]) -> dict:
