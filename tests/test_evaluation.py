@@ -171,6 +171,7 @@ def test_the_command_line_evaluates_on_worker_processes(tmp_path):
     assert json.loads(out.read_text())["baseline"]["episodes"] == 2
 
 
+@pytest.mark.slow  # renders two episodes offscreen
 def test_evaluate_video_renders_the_seed_with_the_controller_then_with_the_policy(tmp_path, capsys):
     import imageio.v2 as imageio
 
