@@ -243,6 +243,7 @@ def test_nominal_pose_has_flat_soles_under_a_level_pelvis(robot):
         assert np.linalg.norm(normal[:2]) < 1e-6
 
 
+@pytest.mark.slow  # 80 simulated seconds of the estimator in Python
 def test_tilt_correction_removes_a_gyro_bias_tilt_error(robot):
     """The IMU's attitude filter turns a 2 mrad/s-class gyro bias into ~0.02 rad of roll / pitch error; the
     estimator's tilt correction from the flat feet takes it out, and without the correction it stays."""
