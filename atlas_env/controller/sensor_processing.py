@@ -159,6 +159,11 @@ class SensorProcessingConfig(ConfigIO):
                    accelerometer_break_frequency_hz=None)
 
     @property
+    def uses_backlash_filter(self) -> bool:
+        """The backlash filter runs when it low-passes the joint velocity or fades it in after reversals."""
+        return not (self.joint_velocity_break_frequency_hz is None and self.backlash_window_s == 0.0)
+
+    @property
     def is_disabled(self) -> bool:
         return self == SensorProcessingConfig.disabled()
 
@@ -174,8 +179,7 @@ class SensorProcessor:
         self._position_lp = _optional_low_pass(config.joint_position_break_frequency_hz)
         self._gyro_lp = _optional_low_pass(config.gyro_break_frequency_hz)
         self._acc_lp = _optional_low_pass(config.accelerometer_break_frequency_hz)
-        self._backlash = (None if config.joint_velocity_break_frequency_hz is None and config.backlash_window_s == 0.0
-                          else BacklashFilter(0.0, config.backlash_window_s))
+        self._backlash = BacklashFilter(0.0, config.backlash_window_s) if config.uses_backlash_filter else None
         self.reset()
 
     def reset(self) -> None:
@@ -222,9 +226,9 @@ class CompiledSensorProcessor:
         self._disabled = config.is_disabled
         c = config
         stiffness = c.stiffness_nm_per_rad.per_joint() if c.stiffness_nm_per_rad is not None else None
-        backlash = not (c.joint_velocity_break_frequency_hz is None and c.backlash_window_s == 0.0)
         self._core = SensorProcessorCore(len(JOINT_NAMES), stiffness, c.joint_position_break_frequency_hz,
-                                         c.gyro_break_frequency_hz, c.accelerometer_break_frequency_hz, backlash,
+                                         c.gyro_break_frequency_hz, c.accelerometer_break_frequency_hz,
+                                         c.uses_backlash_filter,
                                          c.joint_velocity_break_frequency_hz, float(c.backlash_window_s))
 
     def reset(self) -> None:
