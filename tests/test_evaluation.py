@@ -175,7 +175,7 @@ def test_the_command_line_evaluates_on_worker_processes(tmp_path):
 def test_evaluate_video_renders_the_seed_with_the_controller_then_with_the_policy(tmp_path, capsys):
     import imageio.v2 as imageio
 
-    from training.evaluate import EpisodeJob, run_episode
+    from training.evaluate import EpisodeJob, RenderedFrames, run_episode
 
     video = tmp_path / "episode.mp4"
     args = ["evaluate", "--policy", str(POLICY), "--env", "AtlasWalk-v1", "--randomization", "hard",
@@ -188,7 +188,8 @@ def test_evaluate_video_renders_the_seed_with_the_controller_then_with_the_polic
     assert len(frames) == 11 + 12 + 11 and frames[0].shape == (480, 640, 3)
     assert frames[11].max() == 0 and frames[0].std() > 5 and frames[-1].std() > 5
     # rendering does not change the episode
-    rendered, plain = run_episode(EpisodeJob("AtlasWalk-v1", {"randomization": "hard", "episode_s": 0.4}, 7), []), \
+    rendered, plain = run_episode(EpisodeJob("AtlasWalk-v1", {"randomization": "hard", "episode_s": 0.4}, 7),
+                                  RenderedFrames()), \
         run_episode(EpisodeJob("AtlasWalk-v1", {"randomization": "hard", "episode_s": 0.4}, 7))
     assert rendered == plain
     assert main(args + ["--json", str(tmp_path / "x.json")]) == 2

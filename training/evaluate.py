@@ -45,9 +45,16 @@ class EpisodeJob:
     policy: str | None = None  # a policy folder or checkpoint; None: the controller-only baseline
 
 
-def run_episode(job: EpisodeJob, frames: list | None = None) -> EpisodeResult:
-    """One episode, with the env (and the policy) built here, in the worker that runs it. With ``frames``
-    (a list), the env renders ``rgb_array`` frames into it, one at the reset and one a step."""
+class RenderedFrames(list):
+    """``rgb_array`` frames of rendered episodes, and the rate the env renders them at (its ``render_fps``: one
+    frame a policy step)."""
+
+    fps: float | None = None
+
+
+def run_episode(job: EpisodeJob, frames: RenderedFrames | None = None) -> EpisodeResult:
+    """One episode, with the env (and the policy) built here, in the worker that runs it. With ``frames``, the
+    env renders ``rgb_array`` frames into it, one at the reset and one a step."""
     import gymnasium as gym
 
     # Registers the envs in any order: a spawned worker re-runs the parent's main script (the atlas-env
@@ -68,6 +75,7 @@ def run_episode(job: EpisodeJob, frames: list | None = None) -> EpisodeResult:
     try:
         obs, reset_info = env.reset(seed=job.seed)
         if frames is not None:
+            frames.fps = env.metadata["render_fps"]
             frames.append(env.render())
         zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
         total, icp, localization, done, info = 0.0, [], [], False, {}
@@ -141,15 +149,14 @@ def episode_video(policy_folder: str | Path | None, env_kwargs: dict, seed: int,
     if policy_folder is not None:
         load_policy(policy_folder)  # a missing or corrupt policy is an error before anything runs
         jobs["policy"] = EpisodeJob(env_id, dict(env_kwargs), seed, str(Path(policy_folder).resolve()))
-    fps = int(round(float(env_kwargs.get("policy_rate_hz", 25.0))))
-    frames, results = [], {}
+    frames, results = RenderedFrames(), {}
     for name, job in jobs.items():
         if frames:
-            frames += [np.zeros_like(frames[-1])] * max(1, fps // 2)
+            frames += [np.zeros_like(frames[-1])] * max(1, int(frames.fps) // 2)
         results[name] = run_episode(job, frames)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimwrite(path, frames, fps=fps, macro_block_size=1)
+    imageio.mimwrite(path, frames, fps=frames.fps, macro_block_size=1)
     return results
 
 
