@@ -11,7 +11,8 @@ import pytest
 
 import atlas_env  # noqa: F401  (registers the envs)
 from atlas_env.envs.atlas_stand import STAND_LAYOUT, AtlasStandEnv
-from atlas_env.envs.atlas_walk import ACTION_SIZE, OBSERVATION_SIZE, WALK_LAYOUT, AtlasWalkEnv, AtlasWalkV0Env
+from atlas_env.envs.atlas_walk import (ACTION_SIZE, OBSERVATION_SIZE, WALK_LAYOUT, AtlasWalkEnv, AtlasWalkV0Env,
+                                       WalkRewardScales, _true_yaw)
 from atlas_env.envs.commands import COMMAND_LIMITS
 from atlas_env.envs.residual_env import OBSERVATION_BOUND, PRIVILEGED_LAYOUT
 
@@ -313,11 +314,15 @@ def test_observation_reads_the_command_and_the_privileged_one_the_truth():
 
 
 def test_reward_terms_follow_their_definitions_and_info_has_the_measurements():
-    env = AtlasWalkEnv(episode_s=0.6, reward_scales={"alive": 2.0, "fall": -10.0})
+    env = AtlasWalkEnv(episode_s=0.6, reward_scales={"alive": 2.0, "fall": -10.0, "progress": 3.0})
     steps = _rollout(env, 1, 100, action=np.full(ACTION_SIZE, 0.2, np.float32))
     scales = env.reward_scales
     for k, (_, reward, info) in enumerate(steps[1:]):
-        terms = info["reward_terms"]
+        terms, before = info["reward_terms"], steps[k][2]
+        # progress: this step's share of the commanded distance covered, at most 1
+        fraction = ((info["distance_m"] - before.get("distance_m", 0.0))
+                    / (info["commanded_distance_m"] - before.get("commanded_distance_m", 0.0)))
+        assert terms["progress"] == pytest.approx(3.0 * min(fraction, 1.0))
         # each term against what the test knows: the scales it set, no fall, a constant action (so no
         # action change after the first step), tracking errors of a walking robot (signs and sizes)
         assert terms["alive"] == 2.0 and terms["fall"] == 0.0 and not info["fell"]
@@ -332,6 +337,24 @@ def test_reward_terms_follow_their_definitions_and_info_has_the_measurements():
         assert key in final
     assert "is_success" not in steps[-2][2] and "randomization" in steps[0][2]
     assert final["distance_m"] > 0.03 and final["commanded_distance_m"] > 0.1
+    assert WalkRewardScales().progress == 0.0  # v1's reward without it
+
+
+def test_progress_pays_the_commanded_share_of_distance_at_most_once_per_step():
+    env = AtlasWalkEnv(randomization="none", episode_s=0.4, reward_scales={"progress": 2.0},
+                       command={"forward_mps": 0.4})
+    env.reset(seed=0)
+    yaw = _true_yaw(env)
+    forward = np.array([np.cos(yaw), np.sin(yaw)])  # the commanded direction in the world
+    commanded_m = 0.4 * env.dt
+    zero = np.zeros(ACTION_SIZE)
+    def progress(displacement):
+        return env._reward_terms(zero, np.zeros(2), 0.0, displacement, 0.0)["progress"]
+    assert progress(0.5 * commanded_m * forward) == pytest.approx(1.0)
+    assert progress(3.0 * commanded_m * forward) == pytest.approx(2.0)  # outrunning the command pays no more
+    assert progress(-0.25 * commanded_m * forward) == pytest.approx(-0.5)  # walking back costs
+    sideways = np.array([-forward[1], forward[0]])
+    assert progress(commanded_m * sideways) == pytest.approx(0.0, abs=1e-12)
 
 
 def test_success_needs_the_commanded_distance():

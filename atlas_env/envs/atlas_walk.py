@@ -61,6 +61,11 @@ class WalkRewardScales:
     icp_tracking: float = -20.0  # per m of the controller's ICP tracking error (estimate vs plan, its frame)
     action_rate: float = -0.05  # per unit^2 of action change
     fall: float = -50.0  # once, at the fall
+    # Per step, times the true CoM progress along the commanded direction as a fraction of the commanded
+    # speed, at most 1 (no pay for outrunning the command): 0 by default (v1's reward). It pays for the
+    # distance half of ``is_success``, which velocity_tracking alone (symmetric) lets a policy trade for
+    # fewer falls by walking slower everywhere.
+    progress: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -240,9 +245,12 @@ class AtlasWalkEnv(AtlasResidualEnv):
         yaw = _true_yaw(self)
         commanded_world = _rot2(yaw) @ np.array([c.forward_mps, c.lateral_mps])
         speed = float(np.linalg.norm(commanded_world))
+        progress_fraction = 0.0
         if speed > 0:
-            self._distance_m += float(displacement_xy @ commanded_world) / speed
+            along_m = float(displacement_xy @ commanded_world) / speed
+            self._distance_m += along_m
             self._commanded_distance_m += speed * self.dt
+            progress_fraction = min(along_m / (speed * self.dt), 1.0)
         terms = {
             "alive": s.alive,
             "velocity_tracking": s.velocity_tracking * float(np.linalg.norm(velocity_heading - [c.forward_mps,
@@ -251,6 +259,7 @@ class AtlasWalkEnv(AtlasResidualEnv):
             "icp_tracking": s.icp_tracking * icp_error,
             "action_rate": s.action_rate * float(np.sum((used - self._last_action) ** 2)),
             "fall": s.fall if self._fell else 0.0,
+            "progress": s.progress * progress_fraction,
         }
         return terms
 
