@@ -30,13 +30,13 @@ from .capture_step import CaptureStep, CaptureStepConfig, CaptureStepKnobs
 from .balance import (BALANCE_FRAMES, CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, BalanceInput, BalanceOutput, ChestRotationGoal,
                       HandGoal, StandingBalance)
 from .dynamics import WholeBodyTerms, compute_terms
-from .estimation import EstimatorConfig, make_state_estimator
+from .estimation import CompiledStateEstimator, EstimatorConfig, make_state_estimator
 from .interfaces import ActuatorCommand, EstimatedState, SensorReadings
-from .joint_servo import JointServoGains, make_joint_servo
+from .joint_servo import CompiledJointServo, JointServoGains, make_joint_servo
 from .config_io import ConfigIO
 from .contacts import center_of_pressure
 from .qp import QPFailure, QPSettings
-from .sensor_processing import SensorProcessingConfig, make_sensor_processor
+from .sensor_processing import CompiledSensorProcessor, SensorProcessingConfig, make_sensor_processor
 from .tasks import stack_tasks
 from .walking import WalkingConfig, WalkingController, WalkingInput, WalkingKnobs, WalkingOutput
 from .whole_body import CORES, WholeBodySolution, make_whole_body_qp
@@ -145,6 +145,7 @@ class AtlasController:
         self._last_torque = np.zeros(robot.model.nv - 6)
         self._lower_effort = -robot.effort_limit
         self._torque_ratio = np.empty(robot.model.nv - 6)  # scratch of the diagnostics
+        self._compiled_tick = None  # (stages, _core.ControllerTickCore) built by compiled_tick()
 
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> None:
         readings.validate()
@@ -241,6 +242,50 @@ class AtlasController:
         np.minimum(torque, self.robot.effort_limit, out=torque)
         self._last_torque = torque
         return ActuatorCommand(torque=torque)
+
+    @property
+    def ticks_to_qp_tick(self) -> int:
+        """How many ticks come before the next QP tick (0: the next tick is one)."""
+        return -self._tick % self.qp_period_ticks
+
+    def compiled_tick(self):
+        """:meth:`tick` between QP ticks as one compiled call over this controller's compiled stages
+        (``_core.ControllerTickCore``: the same torques bit for bit), for a physics loop in compiled code; None
+        with the Python core (or a Python stage put in). After such a loop ran ticks, :meth:`ticked` tells the
+        controller; before one, ``set_last_torque(controller.last_torque)`` gives it the command to hold."""
+        stages = (self.sensor_processor, self.estimator, self.servo)
+        if self._compiled_tick is not None and all(a is b for a, b in zip(self._compiled_tick[0], stages)):
+            return self._compiled_tick[1]
+        if not (isinstance(self.sensor_processor, CompiledSensorProcessor)
+                and isinstance(self.estimator, CompiledStateEstimator) and isinstance(self.servo, CompiledJointServo)):
+            return None
+        from ._core import ControllerTickCore  # the compiled module: built by the package's install
+
+        dt = self.config.physics_dt_s
+        velocity_leak, position_leak = self.servo.reference._leaks(dt)
+        processor = None if self.sensor_processor.config.is_disabled else self.sensor_processor._core
+        core = ControllerTickCore(processor, self.estimator._core, self.servo._core, dt, velocity_leak, position_leak,
+                                  self._lower_effort, self.robot.effort_limit)
+        self._compiled_tick = (stages, core)
+        return core
+
+    @property
+    def last_torque(self) -> np.ndarray:
+        """The last torque command (what a non-finite one would be replaced with)."""
+        return self._last_torque
+
+    def ticked(self, ticks: int, time_s: float, last_torque: np.ndarray) -> None:
+        """``ticks`` ticks (none a QP tick) ran in :meth:`compiled_tick`'s core, the last at ``time_s`` sending
+        ``last_torque``."""
+        if not (isinstance(ticks, int) and 0 <= ticks <= self.ticks_to_qp_tick):
+            raise ValueError(f"ticks must be an integer in [0, {self.ticks_to_qp_tick}] (none a QP tick), got {ticks!r}")
+        if ticks == 0:
+            return
+        self._tick += ticks
+        self._time = time_s
+        self._state = None
+        self.qp_ticked = False
+        self._last_torque = last_torque
 
     def _qp_tick(self, readings: SensorReadings, t0: float, t_est: float) -> None:
         terms = self._compute_terms(self.state)

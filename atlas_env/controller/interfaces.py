@@ -27,6 +27,22 @@ class SensorReadings:
     _FIELDS = ("joint_position", "joint_velocity", "joint_torque", "imu_orientation_wxyz",
                "imu_angular_velocity", "imu_linear_acceleration", "foot_force", "foot_torque")
 
+    ARRAY_SIZE = 113  # as_array's length: time, 3 x 30 joint values, 4 + 3 + 3 IMU values, 2 x (2, 3) foot wrenches
+
+    def as_array(self) -> np.ndarray:
+        """The readings as one float64 array: ``time_s``, then the fields in ``_FIELDS`` order, flattened
+        row-major (the layout compiled code takes them in: src/common/controller_tick_api.hpp)."""
+        return np.concatenate([[self.time_s]] + [getattr(self, f) for f in self._FIELDS], axis=None).astype(float)
+
+    @classmethod
+    def from_array(cls, values: np.ndarray) -> "SensorReadings":
+        """:meth:`as_array`'s inverse (copies)."""
+        v = np.array(values, dtype=float)
+        if v.shape != (cls.ARRAY_SIZE,):
+            raise ValueError(f"readings array must have shape ({cls.ARRAY_SIZE},), got {v.shape}")
+        return cls(float(v[0]), v[1:31], v[31:61], v[61:91], v[91:95], v[95:98], v[98:101], v[101:107].reshape(2, 3),
+                   v[107:113].reshape(2, 3))
+
     def replaced(self, **changes: np.ndarray) -> "SensorReadings":
         """A copy with some fields changed: ``dataclasses.replace`` without its per-call introspection
         (effects and sensor processing do this at 1 kHz; there is no ``__post_init__`` to skip)."""

@@ -1,5 +1,6 @@
 // Python bindings of the whole-body core (atlas_env.controller._core). Every argument is checked here,
 // before any C++ computation: a wrong shape, a wrong type or a NaN/inf is a ValueError naming it.
+#include "controller_tick.hpp"
 #include "estimator.hpp"
 #include "sensor_processing.hpp"
 #include "servo.hpp"
@@ -561,6 +562,64 @@ NB_MODULE(_core, m) {
       })
       .def_prop_ro("slipping", [](const StateEstimatorCore& e) { return nb::make_tuple(e.slipping[0], e.slipping[1]); })
       .def_prop_ro("slip_detections", [](const StateEstimatorCore& e) { return e.slip_detections; });
+
+  using atlas_core::ControllerTick;
+  nb::class_<ControllerTick>(m, "ControllerTickCore")
+      .def(
+          "__init__",
+          [](ControllerTick* t, SensorProcessorCore* processor, StateEstimatorCore& estimator, JointServoCore& servo,
+             nb::handle dt_s, nb::handle velocity_leak, nb::handle position_leak, nb::handle lower_effort,
+             nb::handle upper_effort) {
+            atlas_core::ControllerTickSettings s;
+            s.dt_s = finite_number(dt_s, "dt_s", true);
+            s.velocity_leak = finite_number(velocity_leak, "velocity_leak");
+            s.position_leak = finite_number(position_leak, "position_leak");
+            s.lower_effort = owned(checked(lower_effort, "lower_effort", {atlas_tick::kJoints}));
+            s.upper_effort = owned(checked(upper_effort, "upper_effort", {atlas_tick::kJoints}));
+            try {
+              new (t) ControllerTick(processor, estimator, servo, s);
+            } catch (const std::invalid_argument& e) {
+              throw nb::value_error(e.what());
+            }
+          },
+          "processor"_a.none(), "estimator"_a, "servo"_a, "dt_s"_a, "velocity_leak"_a, "position_leak"_a,
+          "lower_effort"_a, "upper_effort"_a, nb::keep_alive<1, 2>(), nb::keep_alive<1, 3>(), nb::keep_alive<1, 4>(),
+          "AtlasController.tick between QP ticks over these stages (processor None: the processing is off).")
+      .def(
+          "set_last_torque",
+          [](ControllerTick& t, nb::handle torque) {
+            t.set_last_torque(vec(checked(torque, "torque", {atlas_tick::kJoints})));
+          },
+          "torque"_a, "The command a non-finite one falls back to.")
+      .def_prop_ro("last_torque", [](const ControllerTick& t) { return Eigen::VectorXd(t.last_torque()); })
+      .def(
+          "tick",
+          [](ControllerTick& t, nb::handle readings) {
+            // (the shape only: the tick's own check names a non-finite reading)
+            Array r;
+            if (!nb::try_cast(readings, r, false) || r.ndim() != 1 || r.shape(0) != atlas_tick::kReadingsSize) {
+              throw nb::value_error("readings must be a C-contiguous float64 array of shape (113,)");
+            }
+            Eigen::VectorXd torque(atlas_tick::kJoints);
+            try {
+              t.tick(r.data(), torque.data());
+            } catch (const std::invalid_argument& e) {
+              throw nb::value_error(e.what());
+            } catch (const std::logic_error& e) {
+              throw std::runtime_error(e.what());
+            }
+            return torque;
+          },
+          "readings"_a, "One tick on readings laid out as controller_tick_api.hpp's: the torque command.")
+      .def(
+          "capsule",
+          [](ControllerTick& t) {
+            auto* api = new atlas_tick::ControllerTickApi(t.api());
+            return nb::capsule(api, atlas_tick::kCapsuleName,
+                               [](void* p) noexcept { delete static_cast<atlas_tick::ControllerTickApi*>(p); });
+          },
+          "The tick as controller_tick_api.hpp's C ABI, for a physics loop in another module (keep this object "
+          "alive while it is used).");
 
   using atlas_core::TickResult;
   nb::class_<TickResult>(m, "TickResult")

@@ -1,0 +1,34 @@
+// The C ABI between two compiled modules: the controller's (atlas_env.controller._core) offers its 1 kHz
+// tick between QP ticks, and the simulation's (atlas_env.envs._sim) calls it from its physics loop. Plain C
+// types only: the two modules share no C++ classes, and the controller's module knows nothing of MuJoCo.
+#pragma once
+
+namespace atlas_tick {
+
+constexpr int kJoints = 30;
+
+// One tick of the robot's sensors as one float64 array: SensorReadings' fields in order, (2, 3) arrays
+// row-major (left foot then right).
+constexpr int kTime = 0;
+constexpr int kJointPosition = 1;
+constexpr int kJointVelocity = kJointPosition + kJoints;
+constexpr int kJointTorque = kJointVelocity + kJoints;
+constexpr int kImuOrientationWxyz = kJointTorque + kJoints;
+constexpr int kImuAngularVelocity = kImuOrientationWxyz + 4;
+constexpr int kImuLinearAcceleration = kImuAngularVelocity + 3;
+constexpr int kFootForce = kImuLinearAcceleration + 3;
+constexpr int kFootTorque = kFootForce + 6;
+constexpr int kReadingsSize = kFootTorque + 6;
+
+constexpr int kApiVersion = 1;
+constexpr const char* kCapsuleName = "atlas_env.controller_tick";
+
+struct ControllerTickApi {
+  int version;  // kApiVersion
+  void* self;
+  // One controller tick that is not a QP tick: returns 0 with the torque command in torque (kJoints), or
+  // nonzero with a message (a reading not finite, the servo without a reference) and torque untouched.
+  int (*tick)(void* self, const double* readings, double* torque, char* message, int message_size);
+};
+
+}  // namespace atlas_tick

@@ -1,0 +1,45 @@
+// AtlasController.tick between QP ticks (atlas_env/controller/controller.py) in one call: the readings'
+// check, the sensor processing, the estimator's advance, the joint servo, the hold of the last command on a
+// non-finite one and the effort limits, over the compiled stages the Python controller owns. A physics loop
+// in another compiled module reaches it through controller_tick_api.hpp's C ABI.
+#pragma once
+
+#include "../common/controller_tick_api.hpp"
+#include "estimator.hpp"
+#include "sensor_processing.hpp"
+#include "servo.hpp"
+
+#include <Eigen/Core>
+
+namespace atlas_core {
+
+struct ControllerTickSettings {
+  double dt_s = 0.001;
+  double velocity_leak = 1.0, position_leak = 1.0;  // the servo's per-tick leak factors at dt_s
+  Eigen::VectorXd lower_effort, upper_effort;       // (joints,)
+};
+
+class ControllerTick {
+ public:
+  // processor: null when the controller's sensor processing is off (it passes the readings through).
+  ControllerTick(SensorProcessorCore* processor, StateEstimatorCore& estimator, JointServoCore& servo,
+                 const ControllerTickSettings& settings);
+  // The command the hold falls back to (the Python controller's last torque) before a run of ticks.
+  void set_last_torque(const Eigen::Ref<const Eigen::VectorXd>& torque);
+  const Eigen::VectorXd& last_torque() const { return last_torque_; }
+  // One tick on readings laid out as atlas_tick's (kReadingsSize); throws std::invalid_argument naming a
+  // non-finite reading or a bad quaternion, std::logic_error before the servo's first reference.
+  void tick(const double* readings, double* torque);
+  atlas_tick::ControllerTickApi api();
+
+ private:
+  void check(const double* readings) const;
+
+  SensorProcessorCore* processor_;
+  StateEstimatorCore& estimator_;
+  JointServoCore& servo_;
+  ControllerTickSettings s_;
+  Eigen::VectorXd q_, qd_, gyro_, acc_, last_torque_;
+};
+
+}  // namespace atlas_core
