@@ -51,3 +51,26 @@ set_target_properties(_core PROPERTIES
   BUILD_WITH_INSTALL_RPATH OFF)
 
 install(TARGETS _core LIBRARY DESTINATION atlas_env/controller)
+
+# The simulation's module (atlas_env.envs._sim): the env's ticks between QP ticks over MuJoCo's C API. Its
+# headers and library come from the mujoco wheel of the interpreter that runs the build, pinned exactly
+# as at run time (pyproject.toml); at run time the library is the installing environment's
+# site-packages/mujoco, beside atlas_env.
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -c "import mujoco, os; print(os.path.dirname(mujoco.__file__))"
+  OUTPUT_VARIABLE MUJOCO_PACKAGE_DIR OUTPUT_STRIP_TRAILING_WHITESPACE COMMAND_ERROR_IS_FATAL ANY)
+file(GLOB MUJOCO_LIBRARY "${MUJOCO_PACKAGE_DIR}/libmujoco.so.*")
+if(NOT MUJOCO_LIBRARY)
+  message(FATAL_ERROR "no libmujoco.so.* in ${MUJOCO_PACKAGE_DIR}")
+endif()
+nanobind_add_module(_sim NB_STATIC NOMINSIZE
+  src/sim_core/bindings.cpp
+  src/sim_core/physics_loop.cpp
+  src/sim_core/physics_loop_bindings.cpp)
+target_include_directories(_sim PRIVATE "${MUJOCO_PACKAGE_DIR}/include")
+target_link_libraries(_sim PRIVATE ${MUJOCO_LIBRARY})
+target_compile_options(_sim PRIVATE -ffp-contract=off -fno-fast-math)
+set_target_properties(_sim PROPERTIES
+  INSTALL_RPATH "$ORIGIN/../../mujoco"
+  BUILD_WITH_INSTALL_RPATH OFF)
+install(TARGETS _sim LIBRARY DESTINATION atlas_env/envs)

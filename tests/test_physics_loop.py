@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -36,8 +38,8 @@ def test_readings_array_round_trips(robot):
 
 def test_compiled_tick_equals_the_controllers_tick_bit_for_bit_on_a_walk_with_every_effect(robot):
     (sim_a, ctrl_a), (sim_b, ctrl_b) = _walking_run(robot), _walking_run(robot)
-    compiled = ctrl_b.compiled_tick()
-    assert compiled is not None and ctrl_b.compiled_tick() is compiled  # built once
+    compiled = ctrl_b.compiled_tick().core
+    assert ctrl_b.compiled_tick().core is compiled  # built once
     steps_before = len(ctrl_a.walking.plan)
     for k in range(TICKS):
         torque_a = ctrl_a.tick(sim_a.readings()).torque
@@ -60,7 +62,7 @@ def test_compiled_tick_equals_the_controllers_tick_bit_for_bit_on_a_walk_with_ev
 def test_compiled_tick_refuses_bad_readings_and_the_python_core_has_none(robot):
     sim, ctrl = _walking_run(robot)
     ctrl.tick(sim.readings())  # a QP tick: the servo has its reference
-    compiled = ctrl.compiled_tick()
+    compiled = ctrl.compiled_tick().core
     good = sim.readings().as_array()
     for index, name in ((5, "joint_position"), (92, "imu_orientation_wxyz"), (110, "foot_torque")):
         bad = good.copy()
@@ -76,3 +78,73 @@ def test_compiled_tick_refuses_bad_readings_and_the_python_core_has_none(robot):
     with pytest.raises(ValueError, match="ticks must be"):
         ctrl.ticked(ctrl.ticks_to_qp_tick + 1, 0.0, good[:30])
     assert AtlasController(robot, ControllerConfig(core="python")).compiled_tick() is None
+
+
+def _rollout(env_id, kwargs, seed, steps, compiled_loop):
+    import gymnasium as gym
+
+    env = gym.make(env_id, **kwargs)
+    sim = env.unwrapped
+    obs, info = env.reset(seed=seed)
+    if not compiled_loop:
+        sim.sim._loop_covers_effects = lambda: False  # every tick in Python
+    out = [obs]
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        out.append((obs, reward, terminated, truncated, info["reward_terms"], info["knobs"]))
+        if terminated or truncated:
+            break
+    return out, sim.sim
+
+
+@pytest.mark.parametrize("env_id, kwargs", [
+    ("AtlasWalk-v1", {"randomization": "none"}),
+    ("AtlasStand-v0", {"randomization": "none"}),
+])
+def test_env_with_the_compiled_loop_equals_the_python_ticks(env_id, kwargs):
+    fast, sim = _rollout(env_id, kwargs, 7, 60, True)
+    assert sim._loop is not None  # the loop ran
+    slow, sim = _rollout(env_id, kwargs, 7, 60, False)
+    assert sim._loop is None
+    assert len(fast) == len(slow)
+    for k, (a, b) in enumerate(zip(fast, slow)):
+        assert pickle.dumps(a) == pickle.dumps(b), f"step {k}"  # bit for bit
+
+
+def _pushed_walk(robot, effects):
+    from atlas_env.envs.simulation import Push
+    from atlas_env.envs.standing import make_run
+    from atlas_env.envs.walk import plan_from_command
+
+    robot, sim, ctrl = make_run(effects, 5, 250.0, robot)
+    feet = ctrl.walking.feet_from_terms(ctrl.terms)
+    ctrl.walk(plan_from_command(0.4, 0.0, 0.0, 6, feet["l"].position, feet["r"].position))
+    # two overlapping pushes, one on the chest, starting between QP ticks
+    sim.pushes = [Push((120.0, -40.0, 0.0), 0.3013, 0.15), Push((0.0, 60.0, 10.0), 0.35, 0.1, body="utorso")]
+    return sim, ctrl
+
+
+@pytest.mark.parametrize("effects", ["none"])
+def test_simulation_run_equals_python_ticks_with_pushes(robot, effects):
+    (sim_a, ctrl_a), (sim_b, ctrl_b) = _pushed_walk(robot, effects), _pushed_walk(robot, effects)
+    sim_a._loop_covers_effects = lambda: False
+    qp_ticks = []
+    for chunk in (1, 2, 5, 40, 400, 1000):  # chunks that start and end off QP ticks
+        assert sim_a.run(ctrl_a, chunk) == sim_b.run(ctrl_b, chunk, lambda: qp_ticks.append(sim_b.time) and False)
+        for name in ("qpos", "qvel", "act", "ctrl", "xfrc_applied", "sensordata", "actuator_force"):
+            np.testing.assert_array_equal(getattr(sim_a.data, name), getattr(sim_b.data, name), err_msg=name)
+        np.testing.assert_array_equal(ctrl_a.state.q, ctrl_b.state.q)
+        np.testing.assert_array_equal(ctrl_a.last_torque, ctrl_b.last_torque)
+        assert ctrl_a._tick == ctrl_b._tick and ctrl_a.time_s == ctrl_b.time_s
+    assert sim_b._loop is not None and sim_a._loop is None
+    assert len(qp_ticks) == 1448 // 4  # on_qp_tick after every QP tick (ticks 0, 4, ..., 1444)
+    assert abs(ctrl_b.state.q[0] - ctrl_a.state.q[0]) == 0.0 and sim_b.data.qpos[0] > 0.2  # it walked
+
+
+def test_simulation_run_stops_where_on_qp_tick_says_and_refuses_bad_ticks(robot):
+    sim, ctrl = _pushed_walk(robot, "none")
+    calls = []
+    assert sim.run(ctrl, 100, lambda: calls.append(1) or len(calls) == 3) == 9  # QP ticks 0, 4, 8
+    with pytest.raises(ValueError, match="ticks must be"):
+        sim.run(ctrl, -1)

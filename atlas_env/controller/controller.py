@@ -117,6 +117,15 @@ class QPTickOutput:
     balance: BalanceOutput
 
 
+@dataclass(frozen=True)
+class CompiledTick:
+    """The controller's tick between QP ticks, compiled: ``core`` (``_core.ControllerTickCore``, callable from
+    Python) and ``capsule`` (its C ABI, src/common/controller_tick_api.hpp, for a compiled physics loop)."""
+
+    core: object
+    capsule: object
+
+
 class AtlasController:
     def __init__(self, robot: RobotModel, config: ControllerConfig = ControllerConfig()):
         self.robot, self.config = robot, config
@@ -250,9 +259,9 @@ class AtlasController:
 
     def compiled_tick(self):
         """:meth:`tick` between QP ticks as one compiled call over this controller's compiled stages
-        (``_core.ControllerTickCore``: the same torques bit for bit), for a physics loop in compiled code; None
-        with the Python core (or a Python stage put in). After such a loop ran ticks, :meth:`ticked` tells the
-        controller; before one, ``set_last_torque(controller.last_torque)`` gives it the command to hold."""
+        (:class:`CompiledTick`: the same torques bit for bit), for a physics loop in compiled code; None with
+        the Python core (or a Python stage put in). After such a loop ran ticks, :meth:`ticked` tells the
+        controller; before one, ``core.set_last_torque(controller.last_torque)`` gives it the command to hold."""
         stages = (self.sensor_processor, self.estimator, self.servo)
         if self._compiled_tick is not None and all(a is b for a, b in zip(self._compiled_tick[0], stages)):
             return self._compiled_tick[1]
@@ -266,8 +275,9 @@ class AtlasController:
         processor = None if self.sensor_processor.config.is_disabled else self.sensor_processor._core
         core = ControllerTickCore(processor, self.estimator._core, self.servo._core, dt, velocity_leak, position_leak,
                                   self._lower_effort, self.robot.effort_limit)
-        self._compiled_tick = (stages, core)
-        return core
+        compiled = CompiledTick(core, core.capsule())
+        self._compiled_tick = (stages, compiled)
+        return compiled
 
     @property
     def last_torque(self) -> np.ndarray:

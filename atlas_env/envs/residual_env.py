@@ -233,15 +233,16 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         feet0, loaded0 = self._feet_xy(), self._loaded()
         step_start_s, retimings = sim.time, len(ctrl.walking.swing_retimings)
         icp_errors = []
-        for _ in range(self.policy_ticks):
-            sim.step(ctrl.tick(sim.readings()).torque)
-            if ctrl.qp_ticked:
-                d = ctrl.diagnostics
-                icp_errors.append(math.dist(d.icp, d.icp_des))  # the controller's own tracking, its frame
-                com, _ = sim.com_state()
-                if sim.has_fallen(com[2]):
-                    self._fell = True
-                    break
+
+        def after_qp_tick() -> bool:
+            d = ctrl.diagnostics
+            icp_errors.append(math.dist(d.icp, d.icp_des))  # the controller's own tracking, its frame
+            com, _ = sim.com_state()
+            if sim.has_fallen(com[2]):
+                self._fell = True
+            return self._fell
+
+        sim.run(ctrl, self.policy_ticks, after_qp_tick)
         self._step_count += 1
         # The re-timing the controller applied in this step (after its bounds), planned remaining after - before.
         self._swing_retime_s = sum(after - before for _, before, after in ctrl.walking.swing_retimings[retimings:])

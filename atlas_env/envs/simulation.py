@@ -61,6 +61,9 @@ class AtlasSimulation:
         self.sensor_effects = SensorEffects(effects)
         self.actuator = ActuatorModel(effects.actuator)
         self._last_readings: SensorReadings | None = None
+        self._last_readings_time_s: float | None = None  # of the readings the effects saw last
+        self._loop = None  # the compiled physics loop (_sim.PhysicsLoop), built when first run
+        self._push_rows: tuple[tuple, np.ndarray] | None = None  # (pushes, their rows for the loop)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._sensor = {name: (m.sensor(name).adr[0], m.sensor(name).dim[0]) for name in (
@@ -121,6 +124,7 @@ class AtlasSimulation:
         self.sensor_effects.reset(sensor_rng)
         self.actuator.reset()
         self._last_readings = None
+        self._last_readings_time_s = None
         self.pushes = ([] if self.effects.pushes is None or episode_length_s is None else
                        PushSchedule(self.effects.pushes, float(self.model.body_subtreemass[self._root_id]))
                        .pushes(episode_length_s, push_rng))
@@ -135,7 +139,9 @@ class AtlasSimulation:
         ideal = self.ideal_readings()
         if not self.sensor_effects.active:
             return ideal
-        self._last_readings = self.sensor_effects.apply(ideal, 0.0 if last is None else t - last.time_s)
+        previous = self._last_readings_time_s
+        self._last_readings = self.sensor_effects.apply(ideal, 0.0 if previous is None else t - previous)
+        self._last_readings_time_s = t
         return self._last_readings
 
     def ideal_readings(self) -> SensorReadings:
@@ -176,6 +182,61 @@ class AtlasSimulation:
             self._apply_pushes()
         mujoco.mj_step(self.model, self.data)
 
+    def run(self, controller, ticks: int, on_qp_tick=None) -> int:
+        """``ticks`` physics ticks of ``controller`` (an AtlasController): ``step(controller.tick(readings()))``
+        each; ``on_qp_tick()`` after each QP tick's step, True to stop there. Returns the ticks run.
+
+        Between QP ticks the ticks run in the compiled physics loop (``_sim.PhysicsLoop``: the same readings,
+        commands and physics bit for bit, without Python between ticks) when the controller's stages and
+        this simulation's effects are compiled; otherwise, and at every QP tick, in Python.
+        """
+        if not (isinstance(ticks, int) and ticks >= 0):
+            raise ValueError(f"ticks must be an integer >= 0, got {ticks!r}")
+        compiled = controller.compiled_tick() if self._loop_covers_effects() else None
+        done = 0
+        while done < ticks:
+            between = min(controller.ticks_to_qp_tick, ticks - done) if compiled is not None else 0
+            if between > 0:
+                done += self._run_compiled(controller, compiled, between)
+                continue
+            self.step(controller.tick(self.readings()).torque)
+            done += 1
+            if controller.qp_ticked and on_qp_tick is not None and on_qp_tick():
+                break
+        return done
+
+    def _loop_covers_effects(self) -> bool:
+        """The compiled loop has the sensor effects and the actuator model of this simulation."""
+        return not self.sensor_effects.active and self.effects.actuator is None
+
+    def _run_compiled(self, controller, compiled, ticks: int) -> int:
+        if self._loop is None:
+            from ._sim import PhysicsLoop  # the compiled module: built by the package's install
+
+            self._loop = PhysicsLoop(self.model, self.data, self._qpos_gather, self._qvel_gather, self._sensor_gather)
+        compiled.core.set_last_torque(controller.last_torque)
+        done, time_s, self._pushing, torque = self._loop.run(ticks, self._last_readings_time_s, self._pushing,
+                                                             self._push_table(), compiled.capsule)
+        if self.sensor_effects.active:
+            self._last_readings_time_s = time_s
+        self._last_readings = None
+        controller.ticked(done, time_s, torque)
+        return done
+
+    def _push_table(self) -> np.ndarray:
+        """The pushes as the loop takes them: rows of body id, start_s, duration_s, force_n."""
+        key = tuple(self.pushes)
+        if self._push_rows is None or self._push_rows[0] != key:
+            rows = [(self._body_id(p.body), p.start_s, p.duration_s, *p.force_n) for p in key]
+            self._push_rows = (key, np.array(rows, dtype=float).reshape(len(rows), 6))
+        return self._push_rows[1]
+
+    def _body_id(self, name: str) -> int:
+        body = self._body_ids.get(name)
+        if body is None:
+            body = self._body_ids[name] = self.model.body(name).id
+        return body
+
     def _apply_pushes(self) -> None:
         xfrc = self.data.xfrc_applied
         xfrc[:] = 0.0
@@ -183,10 +244,7 @@ class AtlasSimulation:
         t = self.data.time
         for push in self.pushes:
             if push.active(t):
-                body = self._body_ids.get(push.body)
-                if body is None:
-                    body = self._body_ids[push.body] = self.model.body(push.body).id
-                xfrc[body, :3] += push.force_n
+                xfrc[self._body_id(push.body), :3] += push.force_n
                 self._pushing = True
 
     def truth(self) -> Truth:

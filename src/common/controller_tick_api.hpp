@@ -23,11 +23,16 @@ constexpr int kReadingsSize = kFootTorque + 6;
 constexpr int kApiVersion = 1;
 constexpr const char* kCapsuleName = "atlas_env.controller_tick";
 
+// tick's return codes
+constexpr int kTicked = 0;
+constexpr int kBadReadings = 1;  // a reading not finite, not a unit quaternion (Python: ValueError)
+constexpr int kFailed = 2;       // before a reset or the servo's first reference (Python: RuntimeError)
+
 struct ControllerTickApi {
   int version;  // kApiVersion
   void* self;
-  // One controller tick that is not a QP tick: returns 0 with the torque command in torque (kJoints), or
-  // nonzero with a message (a reading not finite, the servo without a reference) and torque untouched.
+  // One controller tick that is not a QP tick: kTicked with the torque command in torque (kJoints), or
+  // another code with a message and torque untouched.
   int (*tick)(void* self, const double* readings, double* torque, char* message, int message_size);
 };
 

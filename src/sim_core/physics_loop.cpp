@@ -1,0 +1,84 @@
+// physics_loop.hpp: the env's ticks between QP ticks (tests/test_physics_loop.py compares them with the
+// Python loop bit for bit).
+#include "physics_loop.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace atlas_sim {
+
+using namespace atlas_tick;
+
+void ideal_readings(const mjData* d, const Gathers& g, double* r) {
+  r[kTime] = d->time;
+  for (int i = 0; i < kJoints; ++i) {
+    r[kJointPosition + i] = d->qpos[g.qpos[i]];
+    r[kJointVelocity + i] = d->qvel[g.qvel[i]];
+    r[kJointTorque + i] = d->actuator_force[i];
+  }
+  for (int i = 0; i < 4; ++i) r[kImuOrientationWxyz + i] = d->qpos[g.qpos[kJoints + i]];
+  for (int i = 0; i < 3; ++i) {
+    r[kImuAngularVelocity + i] = d->qvel[g.qvel[kJoints + i]];
+    r[kImuLinearAcceleration + i] = d->sensordata[g.sensor[i]];
+  }
+  // MuJoCo's force-torque sensor gives what the foot exerts on the ankle; the robot's sensor reads the load
+  // the foot carries: the sign flipped (ideal_readings). Sensors l force, l torque, r force, r torque.
+  for (int foot = 0; foot < 2; ++foot) {
+    for (int i = 0; i < 3; ++i) {
+      r[kFootForce + 3 * foot + i] = -d->sensordata[g.sensor[3 + 6 * foot + i]];
+      r[kFootTorque + 3 * foot + i] = -d->sensordata[g.sensor[6 + 6 * foot + i]];
+    }
+  }
+}
+
+namespace {
+
+// AtlasSimulation._apply_pushes: xfrc_applied zeroed, then every active push added.
+bool apply_pushes(const mjModel* m, mjData* d, const std::vector<Push>& pushes) {
+  for (int i = 0; i < 6 * m->nbody; ++i) d->xfrc_applied[i] = 0.0;
+  bool pushing = false;
+  const double t = d->time;
+  for (const Push& p : pushes) {
+    if (p.start_s <= t && t < p.start_s + p.duration_s) {
+      for (int i = 0; i < 3; ++i) d->xfrc_applied[6 * p.body + i] += p.force_n[i];
+      pushing = true;
+    }
+  }
+  return pushing;
+}
+
+}  // namespace
+
+LoopResult run_ticks(const mjModel* m, mjData* d, const Gathers& g, int ticks, double previous_time_s, bool pushing,
+                     const std::vector<Push>& pushes, const ControllerTickApi& controller, const Effects& effects) {
+  if (ticks < 0) throw std::invalid_argument("ticks must be >= 0");
+  if (m->nu != kJoints) throw std::invalid_argument("the model must have 30 actuators");
+  LoopResult out;
+  out.last_readings_time_s = previous_time_s;
+  out.pushing = pushing;
+  double readings[kReadingsSize];
+  double torque[kJoints];
+  char message[256];
+  const double dt = m->opt.timestep;
+  for (int k = 0; k < ticks; ++k) {
+    ideal_readings(d, g, readings);
+    if (effects.sense != nullptr) {
+      const double since = std::isnan(out.last_readings_time_s) ? 0.0 : readings[kTime] - out.last_readings_time_s;
+      effects.sense(effects.sense_self, readings, since);
+    }
+    out.last_readings_time_s = readings[kTime];
+    const int code = controller.tick(controller.self, readings, torque, message, sizeof(message));
+    if (code == kBadReadings) throw std::invalid_argument(message);
+    if (code != kTicked) throw std::runtime_error(message);
+    for (int i = 0; i < kJoints; ++i) out.last_torque[i] = torque[i];
+    if (effects.actuate != nullptr) effects.actuate(effects.actuate_self, torque, dt);
+    for (int i = 0; i < kJoints; ++i) d->ctrl[i] = torque[i];
+    if (!pushes.empty() || out.pushing) out.pushing = apply_pushes(m, d, pushes);
+    mj_step(m, d);
+    out.ticks = k + 1;
+  }
+  return out;
+}
+
+}  // namespace atlas_sim

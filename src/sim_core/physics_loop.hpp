@@ -1,0 +1,57 @@
+// The env's physics ticks between two QP ticks in one call: for each tick, the robot's ideal sensor readings
+// from MjData (AtlasSimulation.ideal_readings), the sensor effects, the controller's compiled tick (through
+// controller_tick_api.hpp's C ABI), the actuator model, the pushes, and mj_step: AtlasSimulation.readings,
+// AtlasController.tick and AtlasSimulation.step, operation for operation, without Python between them.
+#pragma once
+
+#include "../common/controller_tick_api.hpp"
+
+#include <mujoco/mujoco.h>
+
+#include <array>
+#include <vector>
+
+namespace atlas_sim {
+
+struct Push {  // simulation.Push: force_n on body from start_s for duration_s
+  int body;
+  double start_s, duration_s;
+  std::array<double, 3> force_n;
+};
+
+// Where ideal_readings gathers from: encoders then the pelvis quaternion (qpos), encoder rates then the
+// pelvis rate (qvel), the accelerometer then the ankle force-torque sensors l force, l torque, r force,
+// r torque (sensordata).
+struct Gathers {
+  std::array<int, atlas_tick::kJoints + 4> qpos;
+  std::array<int, atlas_tick::kJoints + 3> qvel;
+  std::array<int, 15> sensor;
+};
+
+struct LoopResult {
+  int ticks = 0;                        // ticks run
+  double last_readings_time_s = 0.0;    // the time of the last readings the controller got
+  bool pushing = false;                 // some force is in xfrc_applied
+  std::array<double, atlas_tick::kJoints> last_torque{};  // the controller's last command
+};
+
+// The per-tick hooks of the env's effects; null: the effect is off (readings and commands pass through).
+struct Effects {
+  // readings (kReadingsSize, ideal in, sensed out), dt since the previous readings (0 for the first)
+  void (*sense)(void* self, double* readings, double dt_s) = nullptr;
+  void* sense_self = nullptr;
+  // torque command in, applied torque out (kJoints), the physics dt
+  void (*actuate)(void* self, double* torque, double dt_s) = nullptr;
+  void* actuate_self = nullptr;
+};
+
+void ideal_readings(const mjData* d, const Gathers& g, double* readings);
+
+// Runs ticks (>= 0) ticks. previous_time_s: the time of the readings before these (NaN: none yet).
+// The controller's failed tick throws its message: std::invalid_argument for bad readings, else
+// std::runtime_error (as the Python controller would raise in that tick; the episode cannot go on).
+LoopResult run_ticks(const mjModel* m, mjData* d, const Gathers& g, int ticks, double previous_time_s, bool pushing,
+                     const std::vector<Push>& pushes, const atlas_tick::ControllerTickApi& controller,
+                     const Effects& effects);
+
+}  // namespace atlas_sim

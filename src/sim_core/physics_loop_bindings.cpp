@@ -1,0 +1,127 @@
+// Python bindings of the physics loop (atlas_env.envs._sim.PhysicsLoop). Every argument is checked here:
+// a wrong shape, an index outside the model or a capsule of another kind is a ValueError naming it.
+#include "physics_loop_bindings.hpp"
+
+#include "physics_loop.hpp"
+
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/tuple.h>
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <string>
+#include <vector>
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace {
+
+using IntArray = nb::ndarray<const long, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Array = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+
+template <std::size_t N>
+std::array<int, N> indices(nb::handle obj, const char* name, long bound) {
+  IntArray a;
+  if (!nb::try_cast(obj, a, false) || a.shape(0) != N) {
+    throw nb::value_error((std::string(name) + " must be an int64 array of " + std::to_string(N) + " indices").c_str());
+  }
+  std::array<int, N> out{};
+  for (std::size_t i = 0; i < N; ++i) {
+    if (a.data()[i] < 0 || a.data()[i] >= bound) throw nb::value_error((std::string(name) + " has an index outside the model").c_str());
+    out[i] = static_cast<int>(a.data()[i]);
+  }
+  return out;
+}
+
+// A MuJoCo struct's address, from the Python object (kept alive by the loop).
+template <typename T>
+T* address_of(nb::handle obj, const char* name) {
+  if (!nb::hasattr(obj, "_address")) throw nb::value_error((std::string(name) + " must be a mujoco object").c_str());
+  return reinterpret_cast<T*>(nb::cast<std::uintptr_t>(obj.attr("_address")));
+}
+
+class PhysicsLoop {
+ public:
+  PhysicsLoop(nb::object model, nb::object data, nb::handle qpos_gather, nb::handle qvel_gather, nb::handle sensor_gather)
+      : model_obj_(std::move(model)), data_obj_(std::move(data)) {
+    m_ = address_of<mjModel>(model_obj_, "model");
+    d_ = address_of<mjData>(data_obj_, "data");
+    if (m_->nu != atlas_tick::kJoints) throw nb::value_error("the model must have 30 actuators");
+    g_.qpos = indices<atlas_tick::kJoints + 4>(qpos_gather, "qpos_gather", m_->nq);
+    g_.qvel = indices<atlas_tick::kJoints + 3>(qvel_gather, "qvel_gather", m_->nv);
+    g_.sensor = indices<15>(sensor_gather, "sensor_gather", m_->nsensordata);
+  }
+
+  nb::tuple run(int ticks, nb::handle previous_time_s, bool pushing, nb::handle pushes, nb::capsule controller) {
+    if (ticks < 0) throw nb::value_error("ticks must be >= 0");
+    if (std::strcmp(controller.name(), atlas_tick::kCapsuleName) != 0) {
+      throw nb::value_error("controller must be a ControllerTickCore.capsule()");
+    }
+    const auto* api = static_cast<const atlas_tick::ControllerTickApi*>(controller.data());
+    if (api->version != atlas_tick::kApiVersion) throw nb::value_error("the controller tick's API version differs");
+    double previous = std::nan("");
+    if (!previous_time_s.is_none()) previous = nb::cast<double>(previous_time_s);
+    const std::vector<atlas_sim::Push> p = checked_pushes(pushes);
+    atlas_sim::LoopResult r;
+    {
+      nb::gil_scoped_release release;  // (MjData is this env's own; nothing in the loop touches Python)
+      r = atlas_sim::run_ticks(m_, d_, g_, ticks, previous, pushing, p, *api, effects_);
+    }
+    return nb::make_tuple(r.ticks, r.last_readings_time_s, r.pushing, last_torque_array(r));
+  }
+
+  // The readings ideal_readings gives now (for the tests: AtlasSimulation.ideal_readings' layout).
+  nb::ndarray<nb::numpy, double> ideal() const {
+    auto* out = new double[atlas_tick::kReadingsSize];
+    atlas_sim::ideal_readings(d_, g_, out);
+    nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    return nb::ndarray<nb::numpy, double>(out, {static_cast<std::size_t>(atlas_tick::kReadingsSize)}, owner);
+  }
+
+  atlas_sim::Effects effects_;
+
+ private:
+  std::vector<atlas_sim::Push> checked_pushes(nb::handle pushes) const {
+    Array a;
+    if (!nb::try_cast(pushes, a, false) || a.ndim() != 2 || a.shape(1) != 6) {
+      throw nb::value_error("pushes must be a float64 array of shape (k, 6): body, start_s, duration_s, force_n");
+    }
+    std::vector<atlas_sim::Push> out;
+    for (std::size_t k = 0; k < a.shape(0); ++k) {
+      const double* row = a.data() + 6 * k;
+      for (int i = 0; i < 6; ++i) {
+        if (!std::isfinite(row[i])) throw nb::value_error("pushes must be finite");
+      }
+      const int body = static_cast<int>(row[0]);
+      if (body != row[0] || body < 0 || body >= m_->nbody) throw nb::value_error("pushes name a body outside the model");
+      out.push_back({body, row[1], row[2], {row[3], row[4], row[5]}});
+    }
+    return out;
+  }
+
+  static nb::ndarray<nb::numpy, double> last_torque_array(const atlas_sim::LoopResult& r) {
+    auto* out = new double[atlas_tick::kJoints];
+    for (int i = 0; i < atlas_tick::kJoints; ++i) out[i] = r.last_torque[i];
+    nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    return nb::ndarray<nb::numpy, double>(out, {static_cast<std::size_t>(atlas_tick::kJoints)}, owner);
+  }
+
+  nb::object model_obj_, data_obj_;
+  mjModel* m_;
+  mjData* d_;
+  atlas_sim::Gathers g_;
+};
+
+}  // namespace
+
+void bind_physics_loop(nb::module_& m) {
+  nb::class_<PhysicsLoop>(m, "PhysicsLoop")
+      .def(nb::init<nb::object, nb::object, nb::handle, nb::handle, nb::handle>(), "model"_a, "data"_a, "qpos_gather"_a,
+           "qvel_gather"_a, "sensor_gather"_a,
+           "The ticks between QP ticks over this MjModel and MjData (AtlasSimulation's gathers).")
+      .def("run", &PhysicsLoop::run, "ticks"_a, "previous_time_s"_a.none(), "pushing"_a, "pushes"_a, "controller"_a,
+           "Run ticks ticks: (ticks run, the last readings' time, pushing, the controller's last torque).")
+      .def("ideal_readings", &PhysicsLoop::ideal, "AtlasSimulation.ideal_readings now, as one array.");
+}
