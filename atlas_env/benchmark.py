@@ -114,22 +114,38 @@ class RealtimeReport:
         return "\n".join(lines)
 
 
+def _realtime_walk(qp_rate_hz: float, steps: int, speed_mps: float, core: str):
+    """The real-time benchmarks' walk: (simulation, controller, physics ticks to run)."""
+    from .controller.controller import ControllerConfig
+    from .envs.standing import make_run
+    from .envs.walk import plan_from_command
+
+    robot, sim, controller = make_run(None, 0, qp_rate_hz, None, ControllerConfig(core=core))
+    feet = controller.walking.feet_from_terms(controller.terms)
+    controller.walk(plan_from_command(speed_mps, 0.0, 0.0, steps, feet["l"].position, feet["r"].position))
+    knobs = controller.walking.knobs
+    return sim, controller, int(round((steps + 1) * (knobs.swing_duration_s + knobs.transfer_duration_s) / sim.dt))
+
+
+def loop_realtime_factor(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4) -> tuple[float, bool]:
+    """:func:`realtime_benchmark`'s walk, compiled core, run by ``AtlasSimulation.run`` (the ticks between QP
+    ticks in the compiled physics loop, as the envs run them): (real-time factor, fell)."""
+    import time
+
+    sim, controller, n = _realtime_walk(qp_rate_hz, steps, speed_mps, "compiled")
+    wall0 = time.perf_counter()
+    sim.run(controller, n)
+    wall = time.perf_counter() - wall0
+    return n * sim.dt / wall, sim.has_fallen(sim.truth().com[2])
+
+
 def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4,
                        core: str = "compiled") -> RealtimeReport:
     import time
 
     import mujoco
 
-    from .envs.standing import make_run
-    from .envs.walk import plan_from_command
-
-    from .controller.controller import ControllerConfig
-
-    robot, sim, controller = make_run(None, 0, qp_rate_hz, None, ControllerConfig(core=core))
-    feet = controller.walking.feet_from_terms(controller.terms)
-    controller.walk(plan_from_command(speed_mps, 0.0, 0.0, steps, feet["l"].position, feet["r"].position))
-    knobs = controller.walking.knobs
-    n = int(round((steps + 1) * (knobs.swing_duration_s + knobs.transfer_duration_s) / sim.dt))
+    sim, controller, n = _realtime_walk(qp_rate_hz, steps, speed_mps, core)
     step_s = readings_s = tick_s = qp_tick_s = solver_s = 0.0
     clock = time.perf_counter
     wall0 = clock()

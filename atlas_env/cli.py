@@ -149,6 +149,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
                     payload.setdefault("bare_mujoco_realtime_factor", report.bare_mujoco_realtime_factor)
                 else:
                     payload[f"python_realtime_factor_{_rate_name(rate)}"] = report.realtime_factor
+            # as the envs run it: the ticks between QP ticks in the compiled physics loop (no stage timings)
+            factor, fell = b.loop_realtime_factor(rate)
+            bare = payload[f"compiled_{rate:g}"]["bare_mujoco_realtime_factor"]
+            print(f"compiled core and physics loop, QP {rate:6g} Hz: {factor:6.2f}x real time (ratio to the "
+                  f"compiled run's bare MuJoCo {factor / bare:.3f}){'  FELL' if fell else ''}")
+            payload[f"loop_realtime_factor_{_rate_name(rate)}"] = factor
     elif args.which == "env":
         payload = {"reports": []}
         for env_id in ("AtlasWalk-v1", "AtlasStand-v0"):

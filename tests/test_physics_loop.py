@@ -121,7 +121,8 @@ def _pushed_walk(robot, effects):
     feet = ctrl.walking.feet_from_terms(ctrl.terms)
     ctrl.walk(plan_from_command(0.4, 0.0, 0.0, 6, feet["l"].position, feet["r"].position))
     # two overlapping pushes, one on the chest, starting between QP ticks
-    sim.pushes = [Push((120.0, -40.0, 0.0), 0.3013, 0.15), Push((0.0, 60.0, 10.0), 0.35, 0.1, body="utorso")]
+    sim.pushes = [Push((120.0, -40.0, 0.0), 0.3013, 0.15), Push((0.0, 60.0, 10.0), 0.35, 0.1, body="utorso"),
+                  Push((-30.0, 25.0, 5.0), 0.4, 0.1)]  # the last overlaps the first on the pelvis
     return sim, ctrl
 
 
@@ -148,3 +149,25 @@ def test_simulation_run_stops_where_on_qp_tick_says_and_refuses_bad_ticks(robot)
     assert sim.run(ctrl, 100, lambda: calls.append(1) or len(calls) == 3) == 9  # QP ticks 0, 4, 8
     with pytest.raises(ValueError, match="ticks must be"):
         sim.run(ctrl, -1)
+
+
+def test_the_loops_ideal_readings_are_the_simulations(robot):
+    sim, ctrl = _pushed_walk(robot, "none")
+    sim.run(ctrl, 321)
+    sim._run_compiled(ctrl, ctrl.compiled_tick(), 1)  # builds the loop
+    np.testing.assert_array_equal(sim._loop.ideal_readings(), sim.ideal_readings().as_array())
+    assert np.abs(sim.ideal_readings().foot_torque).min() > 0  # every entry checked against a nonzero one
+
+
+def test_compiled_tick_holds_the_effort_limits(robot):
+    (sim_a, ctrl_a), (sim_b, ctrl_b) = _walking_run(robot), _walking_run(robot)
+    for ctrl in (ctrl_a, ctrl_b):
+        ctrl.tick(sim_a.readings())  # a QP tick, then a reference far beyond the limits
+        n = robot.nv - 6
+        tau = np.where(np.arange(n) % 2 == 0, 1e4, -1e4)
+        ctrl.servo._core.set_reference(ctrl.servo._core.q_des, ctrl.servo._core.qd_des, np.zeros(n), tau)
+    readings = sim_a.readings()
+    a = ctrl_a.tick(readings).torque
+    b = ctrl_b.compiled_tick().core.tick(readings.as_array())
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(np.abs(b), robot.effort_limit)  # every joint at its limit, each side
