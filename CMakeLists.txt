@@ -50,3 +50,16 @@ set_target_properties(_core PROPERTIES
   BUILD_WITH_INSTALL_RPATH OFF)
 
 install(TARGETS _core LIBRARY DESTINATION atlas_env/controller)
+
+# The simulation's per-tick sensor effects and actuator model (atlas_env.envs._sim), bit for bit those of
+# atlas_env.envs.effects: plain C++ (no Pinocchio, proxsuite or Eigen), the same floating-point rules as _core.
+nanobind_add_module(_sim NB_STATIC NOMINSIZE
+  src/sim_core/bindings.cpp
+  src/sim_core/array_io.cpp
+  src/sim_core/sensor_effects.cpp
+  src/sim_core/sensor_effects_bindings.cpp
+  src/sim_core/actuator.cpp
+  src/sim_core/actuator_bindings.cpp)
+target_compile_options(_sim PRIVATE -ffp-contract=off -fno-fast-math)
+
+install(TARGETS _sim LIBRARY DESTINATION atlas_env/envs)

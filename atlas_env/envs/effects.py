@@ -436,12 +436,69 @@ class NoiseBlock:
     def next(self) -> np.ndarray:
         """This tick's draws (a view into the block: read it, do not keep or change it)."""
         if self._next == len(self._block):
-            self._block = self._rng.normal(size=(self._ticks,) + self._shape)
-            self._block *= self._scale
+            self._block = self.draw()
             self._next = 0
         row = self._block[self._next]
         self._next += 1
         return row
+
+    def draw(self) -> np.ndarray:
+        """The next block, ``(TICKS,) + shape``, scaled: the generator's next :attr:`TICKS` ticks of draws, for a
+        consumer that takes whole blocks (:class:`CompiledSensorEffects`). Use either this or :meth:`next` on
+        one NoiseBlock, not both (:meth:`next` hands out the rest of its own block first)."""
+        block = self._rng.normal(size=(self._ticks,) + self._shape)
+        block *= self._scale
+        return block
+
+
+class _EpisodeDraws:
+    """An episode's sensor draws (:meth:`SensorEffects.reset`'s, shared with :class:`CompiledSensorEffects`):
+    the child generators in their spawn order, the biases, the true stiffness, the offsets, and one
+    :class:`NoiseBlock` per active sensor (None when off) for the per-tick noise."""
+
+    @classmethod
+    def draw(cls, config: EffectsConfig, nominal_stiffness: np.ndarray | None, rng: np.random.Generator) -> "_EpisodeDraws":
+        d = cls()
+        # imu and encoders first: their streams are those of the two-child split they had before
+        d.imu_rng, encoder_rng, torque_rng, ft_rng, stiffness_rng = rng.spawn(5)
+        c, imu = config, config.imu
+        d.gyro_bias_rad_s = np.zeros(3)
+        d.accelerometer_bias_m_s2 = np.zeros(3)
+        d.imu_noise = d.encoder_noise = d.torque_noise = d.ft_noise = None
+        if imu is not None:
+            d.gyro_bias_rad_s = d.imu_rng.normal(0.0, imu.gyro_bias_initial_std_rad_s, 3)
+            direction = d.imu_rng.normal(size=3)
+            d.accelerometer_bias_m_s2 = imu.accelerometer_bias_m_s2 * direction / np.linalg.norm(direction)
+            # per tick: the bias walk's, the gyro's and the accelerometer's white noise
+            d.imu_noise = NoiseBlock(d.imu_rng, (3, 3), np.array(
+                [[1.0], [imu.gyro_noise_std_rad_s], [imu.accelerometer_noise_std_m_s2]]))
+        d.stiffness = nominal_stiffness
+        if nominal_stiffness is not None and c.encoders.stiffness_spread_fraction > 0.0:
+            spread = c.encoders.stiffness_spread_fraction
+            d.stiffness = nominal_stiffness * stiffness_rng.uniform(1.0 - spread, 1.0 + spread, NUM_JOINTS)
+        if c.encoders is not None:
+            d.encoder_noise = NoiseBlock(encoder_rng, (2, NUM_JOINTS), np.array(
+                [[c.encoders.position_noise_std_rad], [c.encoders.velocity_noise_std_rad_s]]))
+        d.joint_torque_bias_nm = np.zeros(NUM_JOINTS)
+        if c.joint_torque is not None:
+            d.joint_torque_bias_nm = c.joint_torque.bias_std_nm.per_joint() * torque_rng.normal(size=NUM_JOINTS)
+            d.torque_noise = NoiseBlock(torque_rng, (NUM_JOINTS,), c.joint_torque.noise_std_nm.per_joint())
+        d.ft_offset = np.zeros((2, 2, 3))
+        if c.force_torque is not None:
+            ft = c.force_torque
+            force_offset = ft.force_offset_std_n * ft_rng.normal(size=(2, 3))
+            torque_offset = ft.torque_offset_std_nm * ft_rng.normal(size=(2, 3))
+            # one (2, 2, 3) array, force then torque, as the noise is drawn: two additions a tick, not four
+            d.ft_offset = np.array([force_offset, torque_offset])
+            d.ft_noise = NoiseBlock(ft_rng, (2, 2, 3),
+                                    np.array([ft.force_noise_std_n, ft.torque_noise_std_nm])[:, None, None])
+        return d
+
+    def noise_blocks(self) -> dict[str, NoiseBlock]:
+        """The active sensors' noise, by stream name (``atlas_env.envs._sim.NOISE_STREAMS``)."""
+        blocks = {"imu": self.imu_noise, "encoders": self.encoder_noise, "joint_torque": self.torque_noise,
+                  "force_torque": self.ft_noise}
+        return {name: block for name, block in blocks.items() if block is not None}
 
 
 class SensorEffects:
@@ -491,43 +548,17 @@ class SensorEffects:
         return None if self._stiffness is None else self._stiffness.copy()
 
     def reset(self, rng: np.random.Generator) -> None:
-        # imu and encoders first: their streams are those of the two-child split they had before
-        self._imu_rng, encoder_rng, torque_rng, ft_rng, stiffness_rng = rng.spawn(5)
-        c, imu = self.config, self.config.imu
-        self.gyro_bias_rad_s = np.zeros(3)
-        self.accelerometer_bias_m_s2 = np.zeros(3)
-        if imu is not None:
-            self.gyro_bias_rad_s = self._imu_rng.normal(0.0, imu.gyro_bias_initial_std_rad_s, 3)
-            direction = self._imu_rng.normal(size=3)
-            self.accelerometer_bias_m_s2 = imu.accelerometer_bias_m_s2 * direction / np.linalg.norm(direction)
-            # per tick: the bias walk's, the gyro's and the accelerometer's white noise
-            self._imu_noise = NoiseBlock(self._imu_rng, (3, 3), np.array(
-                [[1.0], [imu.gyro_noise_std_rad_s], [imu.accelerometer_noise_std_m_s2]]))
+        d = _EpisodeDraws.draw(self.config, self._nominal_stiffness, rng)
+        self._imu_rng = d.imu_rng
+        self.gyro_bias_rad_s, self.accelerometer_bias_m_s2 = d.gyro_bias_rad_s, d.accelerometer_bias_m_s2
+        self._imu_noise, self._encoder_noise = d.imu_noise, d.encoder_noise
         self.yaw_drift_rad = 0.0
         self.attitude_wxyz = None
         self._play = None
-        self._stiffness = self._nominal_stiffness
-        if self._stiffness is not None and c.encoders.stiffness_spread_fraction > 0.0:
-            spread = c.encoders.stiffness_spread_fraction
-            self._stiffness = self._nominal_stiffness * stiffness_rng.uniform(1.0 - spread, 1.0 + spread, NUM_JOINTS)
-        if c.encoders is not None:
-            self._encoder_noise = NoiseBlock(encoder_rng, (2, NUM_JOINTS), np.array(
-                [[c.encoders.position_noise_std_rad], [c.encoders.velocity_noise_std_rad_s]]))
-        self.joint_torque_bias_nm = np.zeros(NUM_JOINTS)
-        if c.joint_torque is not None:
-            self.joint_torque_bias_nm = c.joint_torque.bias_std_nm.per_joint() * torque_rng.normal(size=NUM_JOINTS)
-            self._torque_noise = NoiseBlock(torque_rng, (NUM_JOINTS,), c.joint_torque.noise_std_nm.per_joint())
-        self.foot_force_offset_n = np.zeros((2, 3))
-        self.foot_torque_offset_nm = np.zeros((2, 3))
-        if c.force_torque is not None:
-            ft = c.force_torque
-            force_offset = ft.force_offset_std_n * ft_rng.normal(size=(2, 3))
-            torque_offset = ft.torque_offset_std_nm * ft_rng.normal(size=(2, 3))
-            # one (2, 2, 3) array, force then torque, as the noise is drawn: two additions a tick, not four
-            self._ft_offset = np.array([force_offset, torque_offset])
-            self.foot_force_offset_n, self.foot_torque_offset_nm = self._ft_offset
-            self._ft_noise = NoiseBlock(ft_rng, (2, 2, 3),
-                                        np.array([ft.force_noise_std_n, ft.torque_noise_std_nm])[:, None, None])
+        self._stiffness = d.stiffness
+        self.joint_torque_bias_nm, self._torque_noise = d.joint_torque_bias_nm, d.torque_noise
+        self._ft_offset, self._ft_noise = d.ft_offset, d.ft_noise
+        self.foot_force_offset_n, self.foot_torque_offset_nm = d.ft_offset  # zeros without the effect
 
     def apply(self, readings: SensorReadings, dt_s: float) -> SensorReadings:
         if not self._active:
@@ -595,8 +626,11 @@ class SensorEffects:
         if angle > 0.0:
             half = 0.5 * angle
             s = math.sin(half) / (angle / dt_s)
-            q = np.array(_quat_mul_floats(attitude, [math.cos(half), ox * s, oy * s, oz * s]))
-            self.attitude_wxyz = q / math.sqrt(float(q @ q))  # (numpy's dot: its order of summation)
+            qw, qx, qy, qz = _quat_mul_floats(attitude, [math.cos(half), ox * s, oy * s, oz * s])
+            # The squared norm summed left to right, in float math: a fixed order that a compiled port can
+            # repeat (numpy's dot of 4 leaves its order to the BLAS kernel; this one's gives the same bits).
+            norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            self.attitude_wxyz = np.array([qw / norm, qx / norm, qy / norm, qz / norm])
         return self.attitude_wxyz.copy()
 
     def _encoders(self, r: SensorReadings, out: dict) -> None:
@@ -627,6 +661,112 @@ class SensorEffects:
             np.multiply(np.rint(np.divide(q, step, out=q), out=q), step, out=q)
         out["joint_position"] = q
         out["joint_velocity"] = np.add(qd, velocity_noise)
+
+
+class CompiledSensorEffects:
+    """:class:`SensorEffects`' tick in the compiled module (``atlas_env.envs._sim.SensorEffectsCore``, the
+    C++ object is :attr:`core`): the same effects with the same IEEE arithmetic in the same order, so the same
+    readings bit for bit (``tests/test_sim_effects.py``), with the same public API.
+
+    Everything random stays here: :meth:`reset` makes the episode's draws exactly as :class:`SensorEffects`
+    does (the same spawn order and calls) and hands them to the core; the per-tick noise comes from the same
+    :class:`NoiseBlock` generators, pushed into the core's buffers a whole block at a time. Drawing rows
+    before the tick that uses them is safe only because each stream's generator is used by nothing else
+    after reset: the rows a stream gets, and their order, are those of the per-tick draws. :meth:`apply`
+    draws a block for each stream left with fewer than :attr:`MIN_TICKS_AHEAD` ticks of rows;
+    :meth:`ensure_rows` lets a compiled loop run ``n`` ticks on the core without coming back.
+    """
+
+    MIN_TICKS_AHEAD = 1  # apply draws more noise when fewer ticks than this are left in some stream
+
+    def __init__(self, config: EffectsConfig):
+        from . import _sim  # the compiled module: built by the package's install
+
+        if _sim.NUM_JOINTS != NUM_JOINTS:
+            raise RuntimeError(f"atlas_env.envs._sim was built for {_sim.NUM_JOINTS} joints, not {NUM_JOINTS}")
+        self.config = config
+        imu, enc = config.imu, config.encoders
+        self._nominal_stiffness = (enc.stiffness_nm_per_rad.per_joint()
+                                   if enc is not None and enc.stiffness_nm_per_rad is not None else None)
+        self._active = any(e is not None for e in (imu, enc, config.joint_torque, config.force_torque))
+        filtered = imu is not None and imu.attitude_filter_time_constant_s is not None
+        self.core = _sim.SensorEffectsCore(
+            imu=imu is not None,
+            gyro_bias_random_walk_rad_s_per_sqrt_s=imu.gyro_bias_random_walk_rad_s_per_sqrt_s if imu else 0.0,
+            orientation_yaw_drift=bool(imu.orientation_yaw_drift) if imu else False,
+            attitude_filter_time_constant_s=imu.attitude_filter_time_constant_s if filtered else None,
+            attitude_filter_gate_m_s2=imu.attitude_filter_gate_m_s2 if filtered else 0.0,
+            gravity_m_s2=GRAVITY_M_S2,
+            encoders=enc is not None,
+            stiffness_nm_per_rad=self._nominal_stiffness,
+            backlash_rad=enc.backlash_rad if enc else 0.0,
+            quantization_rad=enc.quantization_rad if enc else 0.0,
+            joint_torque=config.joint_torque is not None,
+            force_torque=config.force_torque is not None)
+        self._changed = self.core.changed_fields  # the fields apply returns, in its order
+        self._noise: dict[str, NoiseBlock] | None = None  # by stream, from reset on
+
+    @property
+    def active(self) -> bool:
+        return self._active
+
+    @property
+    def true_stiffness_nm_per_rad(self) -> np.ndarray | None:
+        """This episode's simulated transmission stiffness per joint (the controller knows the nominal)."""
+        return self.core.true_stiffness_nm_per_rad
+
+    gyro_bias_rad_s = property(lambda self: self.core.gyro_bias_rad_s)
+    yaw_drift_rad = property(lambda self: self.core.yaw_drift_rad)
+    attitude_wxyz = property(lambda self: self.core.attitude_wxyz, doc="the IMU filter's orientation (filter model)")
+    accelerometer_bias_m_s2 = property(lambda self: self.core.accelerometer_bias_m_s2)
+    joint_torque_bias_nm = property(lambda self: self.core.joint_torque_bias_nm)
+    foot_force_offset_n = property(lambda self: self.core.foot_force_offset_n)
+    foot_torque_offset_nm = property(lambda self: self.core.foot_torque_offset_nm)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        d = _EpisodeDraws.draw(self.config, self._nominal_stiffness, rng)
+        self.core.reset(d.gyro_bias_rad_s, d.accelerometer_bias_m_s2, d.stiffness, d.joint_torque_bias_nm, d.ft_offset)
+        self._noise = d.noise_blocks()  # the core's rows are dropped by its reset; drawn on first use
+
+    def ensure_rows(self, n_ticks: int) -> None:
+        """Draw noise blocks until every active stream holds rows for at least ``n_ticks`` ticks: then the core
+        can :meth:`apply` ``n_ticks`` times (from C++ too) without coming back for noise."""
+        if self._noise is None:
+            raise RuntimeError("SensorEffects.ensure_rows before reset")
+        if isinstance(n_ticks, bool) or not isinstance(n_ticks, (int, np.integer)) or n_ticks < 0:
+            raise ValueError(f"n_ticks must be an integer >= 0, got {n_ticks!r}")
+        core = self.core
+        for stream, block in self._noise.items():
+            while core.rows_available(stream) < n_ticks:
+                core.push_noise(stream, block.draw())
+
+    def apply(self, readings: SensorReadings, dt_s: float) -> SensorReadings:
+        if not self._active:
+            return readings
+        if self._noise is None:
+            raise RuntimeError("SensorEffects.apply before reset")
+        core = self.core
+        if core.ticks_available() < self.MIN_TICKS_AHEAD:
+            self.ensure_rows(self.MIN_TICKS_AHEAD)
+        r = readings
+        out = core.apply(r.time_s, dt_s, r.joint_position, r.joint_velocity, r.joint_torque, r.imu_orientation_wxyz,
+                         r.imu_angular_velocity, r.imu_linear_acceleration, r.foot_force, r.foot_torque)
+        return readings.replaced(**dict(zip(self._changed, out)))
+
+
+EFFECTS_CORES = ("compiled", "python")  # ControllerConfig.core's words: the C++ port, the Python reference
+
+
+def _check_core(core: str) -> None:
+    if core not in EFFECTS_CORES:
+        raise ValueError(f"unknown effects core {core!r}; cores are {sorted(EFFECTS_CORES)}")
+
+
+def make_sensor_effects(config: EffectsConfig, core: str = "compiled"):
+    """The sensor effects of ``core`` ("compiled": :class:`CompiledSensorEffects`; "python": the reference
+    :class:`SensorEffects`)."""
+    _check_core(core)
+    return CompiledSensorEffects(config) if core == "compiled" else SensorEffects(config)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -726,6 +866,37 @@ class ActuatorModel:
             np.multiply(np.subtract(u, self._state, out=u), self._beta, out=u)
             np.add(self._state, u, out=self._state)
         return self._state.copy()
+
+
+class CompiledActuatorModel:
+    """:class:`ActuatorModel` in the compiled module (``atlas_env.envs._sim.ActuatorCore``, the C++ object is
+    :attr:`core`; None with the effect off): the same delay line, lag and first-command fill, so the same
+    torques bit for bit. The command is checked at the boundary (30 finite numbers, dt finite and >= 0:
+    ValueError). With the effect off, the identity."""
+
+    def __init__(self, config: ActuatorEffect | None):
+        self.config = config
+        self.core = None
+        if config is not None:
+            from ._sim import ActuatorCore  # the compiled module: built by the package's install
+
+            self.core = ActuatorCore(int(config.delay_ticks), config.bandwidth_hz)
+
+    def reset(self) -> None:
+        if self.core is not None:
+            self.core.reset()
+
+    def __call__(self, torque_cmd: np.ndarray, dt_s: float) -> np.ndarray:
+        if self.core is None:
+            return torque_cmd
+        return self.core.apply(torque_cmd, dt_s)
+
+
+def make_actuator_model(config: ActuatorEffect | None, core: str = "compiled"):
+    """The actuator model of ``core`` ("compiled": :class:`CompiledActuatorModel`; "python": the reference
+    :class:`ActuatorModel`)."""
+    _check_core(core)
+    return CompiledActuatorModel(config) if core == "compiled" else ActuatorModel(config)
 
 
 # ---------------------------------------------------------------------------------------------------
