@@ -18,7 +18,8 @@ from ..constants import (ANKLE_FORCE_SENSORS, ANKLE_TORQUE_SENSORS, FALL_COM_HEI
                          SOLE_FRAMES)
 from ..robot import NUM_JOINTS, load_mujoco, mj_qvel_to_pin_v, mj_qpos_to_pin_q, pin_q_to_mj_qpos
 from .terrain import TILE_PREFIX, Terrain
-from .effects import ActuatorModel, EffectsConfig, ModelSnapshot, PushSchedule, SensorEffects, apply_model_effects
+from .effects import (EFFECTS_CORES, EffectsConfig, ModelSnapshot, PushSchedule, apply_model_effects, make_actuator_model,
+                      make_sensor_effects)
 
 
 @dataclass(frozen=True)
@@ -43,14 +44,21 @@ class Truth:
 
 
 class AtlasSimulation:
-    """Atlas in MuJoCo with the real-robot effects of ``effects`` (none by default)."""
+    """Atlas in MuJoCo with the real-robot effects of ``effects`` (none by default).
+
+    ``core`` computes the per-tick sensor effects and actuator model, as ``ControllerConfig.core`` does the
+    controller's tick: "compiled" (``atlas_env.envs._sim``, the same numbers bit for bit, faster; its C++
+    objects are ``sensor_effects.core`` and ``actuator.core``) or "python" (the reference)."""
 
     def __init__(self, physics_dt_s: float = PHYSICS_DT_S, effects: EffectsConfig = EffectsConfig(),
-                 terrain: "Terrain | None" = None):
+                 terrain: "Terrain | None" = None, core: str = "compiled"):
         if not (np.isfinite(physics_dt_s) and 0.0 < physics_dt_s <= 0.002):
             raise ValueError(f"physics_dt_s must be in (0, 0.002], got {physics_dt_s}")
         if not isinstance(effects, EffectsConfig):
             raise TypeError("effects must be an EffectsConfig (see atlas_env.envs.effects.parse_effects)")
+        if core not in EFFECTS_CORES:
+            raise ValueError(f"unknown effects core {core!r}; cores are {sorted(EFFECTS_CORES)}")
+        self.core = core
         # ``terrain`` (atlas_env.envs.terrain.Terrain): raised tiles the controller does not know of.
         self.model = load_mujoco() if terrain is None else terrain.scene_model()
         self.terrain = terrain
@@ -58,8 +66,8 @@ class AtlasSimulation:
         self._dt = float(physics_dt_s)  # fixed for the simulation's life (read at 1 kHz)
         self.effects = effects
         self._nominal_model = ModelSnapshot.capture(self.model)
-        self.sensor_effects = SensorEffects(effects)
-        self.actuator = ActuatorModel(effects.actuator)
+        self.sensor_effects = make_sensor_effects(effects, core)
+        self.actuator = make_actuator_model(effects.actuator, core)
         self._last_readings: SensorReadings | None = None
         self.data = mujoco.MjData(self.model)
         m = self.model

@@ -27,7 +27,7 @@ void bind_actuator(nb::module_& m) {
             }
             new (p) ActuatorCore(static_cast<int>(delay), lag, f);
           },
-          "delay_ticks"_a, "bandwidth_hz"_a,
+          "delay_ticks"_a.none(), "bandwidth_hz"_a.none(),
           "ActuatorModel's delay line and first-order lag (bandwidth_hz None: no lag).")
       .def_prop_ro("delay_ticks", &ActuatorCore::delay_ticks)
       .def_prop_ro("bandwidth_hz", [](const ActuatorCore& a) -> nb::object {
@@ -43,7 +43,7 @@ void bind_actuator(nb::module_& m) {
             a.apply(u, dt_s, out);
             return new_array(out, {NUM_JOINTS});
           },
-          "torque_cmd"_a, "dt_s"_a, "One tick: the torque applied (a new array) for the command.");
+          "torque_cmd"_a.none(), "dt_s"_a, "One tick: the torque applied (a new array) for the command.");
 }
 
 }  // namespace atlas_sim::py

@@ -68,9 +68,14 @@ nb::tuple changed_fields(const SensorEffectsSettings& s) {
   return nb::tuple(names);
 }
 
+// A new NumPy array holding a copy (a Python object: a property's default policy would refer to the core).
+nb::object owned(const double* data, std::initializer_list<std::size_t> shape) {
+  return nb::cast(new_array(data, shape), nb::rv_policy::move);
+}
+
 template <std::size_t N>
-OutArray copy_of(const std::array<double, N>& a, std::initializer_list<std::size_t> shape) {
-  return new_array(a.data(), shape);
+nb::object copy_of(const std::array<double, N>& a, std::initializer_list<std::size_t> shape) {
+  return owned(a.data(), shape);
 }
 
 }  // namespace
@@ -112,11 +117,11 @@ void bind_sensor_effects(nb::module_& m) {
             s.force_torque = flag(force_torque, "force_torque");
             new (p) SensorEffectsCore(s);  // validate(s): std::invalid_argument is a ValueError
           },
-          nb::kw_only(), "imu"_a = false, "gyro_bias_random_walk_rad_s_per_sqrt_s"_a = 0.0,
-          "orientation_yaw_drift"_a = false, "attitude_filter_time_constant_s"_a = nb::none(),
-          "attitude_filter_gate_m_s2"_a = 0.0, "gravity_m_s2"_a = 9.81, "encoders"_a = false,
-          "stiffness_nm_per_rad"_a = nb::none(), "backlash_rad"_a = 0.0, "quantization_rad"_a = 0.0,
-          "joint_torque"_a = false, "force_torque"_a = false,
+          nb::kw_only(), "imu"_a.none() = false, "gyro_bias_random_walk_rad_s_per_sqrt_s"_a.none() = 0.0,
+          "orientation_yaw_drift"_a.none() = false, "attitude_filter_time_constant_s"_a.none() = nb::none(),
+          "attitude_filter_gate_m_s2"_a.none() = 0.0, "gravity_m_s2"_a.none() = 9.81, "encoders"_a.none() = false,
+          "stiffness_nm_per_rad"_a.none() = nb::none(), "backlash_rad"_a.none() = 0.0, "quantization_rad"_a.none() = 0.0,
+          "joint_torque"_a.none() = false, "force_torque"_a.none() = false,
           "SensorEffects' tick for these effects (each off unless True; stiffness_nm_per_rad None: no elasticity; "
           "attitude_filter_time_constant_s None: the older yaw-drift model).")
       .def_prop_ro("active", &SensorEffectsCore::active)
@@ -145,7 +150,7 @@ void bind_sensor_effects(nb::module_& m) {
             read_into(ft_offset, "ft_offset", {2, 2, 3}, ft.data());
             c.reset(gb, ab, k, tb, ft);
           },
-          "gyro_bias"_a, "accelerometer_bias"_a, "stiffness"_a, "joint_torque_bias"_a, "ft_offset"_a,
+          "gyro_bias"_a.none(), "accelerometer_bias"_a.none(), "stiffness"_a.none(), "joint_torque_bias"_a.none(), "ft_offset"_a.none(),
           "A new episode with its draws (zeros for an effect off; stiffness None or empty: the nominal); "
           "drops every noise row left.")
       .def("stream_active", [](const SensorEffectsCore& c, const std::string& s) { return c.stream_active(stream_of(s)); })
@@ -163,7 +168,7 @@ void bind_sensor_effects(nb::module_& m) {
             copy_to(a, values.data());
             c.push_noise(stream, values.data(), a.shape(0));
           },
-          "stream"_a, "rows"_a, "Append rows (k, *NOISE_STREAMS[stream]): the stream's next k ticks of scaled draws.")
+          "stream"_a, "rows"_a.none(), "Append rows (k, *NOISE_STREAMS[stream]): the stream's next k ticks of scaled draws.")
       .def(
           "apply",
           [](SensorEffectsCore& c, double time_s, double dt_s, nb::handle joint_position, nb::handle joint_velocity,
@@ -199,20 +204,20 @@ void bind_sensor_effects(nb::module_& m) {
             }
             return nb::tuple(out);
           },
-          "time_s"_a, "dt_s"_a, "joint_position"_a, "joint_velocity"_a, "joint_torque"_a, "imu_orientation_wxyz"_a,
-          "imu_angular_velocity"_a, "imu_linear_acceleration"_a, "foot_force"_a, "foot_torque"_a,
+          "time_s"_a, "dt_s"_a, "joint_position"_a.none(), "joint_velocity"_a.none(), "joint_torque"_a.none(), "imu_orientation_wxyz"_a.none(),
+          "imu_angular_velocity"_a.none(), "imu_linear_acceleration"_a.none(), "foot_force"_a.none(), "foot_torque"_a.none(),
           "One tick: the changed fields (changed_fields' names), new arrays; one noise row of each active stream used.")
       .def_prop_ro("gyro_bias_rad_s", [](const SensorEffectsCore& c) { return copy_of(c.gyro_bias_rad_s(), {3}); })
       .def_prop_ro("yaw_drift_rad", &SensorEffectsCore::yaw_drift_rad)
       .def_prop_ro("attitude_wxyz", [](const SensorEffectsCore& c) -> nb::object {
-        return c.has_attitude() ? nb::cast(copy_of(c.attitude_wxyz(), {4})) : nb::none();
+        return c.has_attitude() ? copy_of(c.attitude_wxyz(), {4}) : nb::none();
       }, "the IMU filter's orientation (None until its first tick, and without the filter)")
       .def_prop_ro("accelerometer_bias_m_s2", [](const SensorEffectsCore& c) { return copy_of(c.accelerometer_bias_m_s2(), {3}); })
       .def_prop_ro("joint_torque_bias_nm", [](const SensorEffectsCore& c) { return copy_of(c.joint_torque_bias_nm(), {NUM_JOINTS}); })
-      .def_prop_ro("foot_force_offset_n", [](const SensorEffectsCore& c) { return new_array(c.ft_offset().data(), {2, 3}); })
-      .def_prop_ro("foot_torque_offset_nm", [](const SensorEffectsCore& c) { return new_array(c.ft_offset().data() + 6, {2, 3}); })
+      .def_prop_ro("foot_force_offset_n", [](const SensorEffectsCore& c) { return owned(c.ft_offset().data(), {2, 3}); })
+      .def_prop_ro("foot_torque_offset_nm", [](const SensorEffectsCore& c) { return owned(c.ft_offset().data() + 6, {2, 3}); })
       .def_prop_ro("true_stiffness_nm_per_rad", [](const SensorEffectsCore& c) -> nb::object {
-        return c.settings().encoders && c.settings().elasticity ? nb::cast(copy_of(c.true_stiffness_nm_per_rad(), {NUM_JOINTS}))
+        return c.settings().encoders && c.settings().elasticity ? copy_of(c.true_stiffness_nm_per_rad(), {NUM_JOINTS})
                                                                 : nb::none();
       });
 }
