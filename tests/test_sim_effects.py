@@ -49,7 +49,7 @@ def varying_readings(n: int, seed: int = 0, dt_pattern=(DT,)) -> list[tuple[Sens
         dt = 0.0 if k == 0 else dt_pattern[(k - 1) % len(dt_pattern)]
         t += dt
         w = 2 * np.pi * 1.5
-        angle = 0.3 * np.sin(0.7 * t)
+        angle = 0.2 + 0.3 * np.sin(0.7 * t)  # (not the identity at the start: the filter aligns to it)
         quat = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
         acc = np.array([0.3, -0.2, 9.81]) + rng.normal(size=3) * (3.0 if k % 97 < 10 else 0.2)  # impacts
         r = SensorReadings(
@@ -231,7 +231,7 @@ def test_compiled_actuator_is_the_python_one_bit_for_bit(effect):
         python.reset()
         compiled.reset()
         for k in range(1500):
-            u = rng.uniform(-300, 300, NUM_JOINTS) if k % 50 else np.zeros(NUM_JOINTS)
+            u = rng.uniform(-300, 300, NUM_JOINTS) if k % 50 != 7 else np.zeros(NUM_JOINTS)  # (the first is not 0)
             dt = (DT, 0.0005, DT, 0.002, DT, 0.0)[k % 6] if k > 300 else DT  # the lag's factor recomputed
             a, b = python(u, dt), compiled(u, dt)
             assert a.shape == b.shape and np.array_equal(a, b), (episode, k)
