@@ -310,9 +310,13 @@ def test_the_core_refuses_to_run_out_of_noise_or_take_bad_rows():
     core.push_noise("joint_torque", np.zeros((1, NUM_JOINTS)))
     core.push_noise("force_torque", np.zeros((2, 2, 2, 3)))
     assert core.ticks_available() == 1 and core.rows_available("imu") == 2
+    with pytest.raises(ValueError, match=r"out must be .* \(%d,\)" % core.changed_size):
+        core.apply_into(np.empty(core.changed_size + 1), *args)
+    with pytest.raises(ValueError, match="out must be"):
+        core.apply_into(np.empty(core.changed_size, dtype=np.float32), *args)
     core.apply(*args)
     with pytest.raises(RuntimeError, match="no noise row left for joint_torque"):
-        core.apply(*args)
+        core.apply_into(np.empty(core.changed_size), *args)
     assert core.rows_available("imu") == 1  # nothing consumed by the failed tick
     with pytest.raises(ValueError, match="rows must have shape"):
         core.push_noise("imu", np.zeros((2, 9)))

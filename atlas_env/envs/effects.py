@@ -703,7 +703,16 @@ class CompiledSensorEffects:
             quantization_rad=enc.quantization_rad if enc else 0.0,
             joint_torque=config.joint_torque is not None,
             force_torque=config.force_torque is not None)
-        self._changed = self.core.changed_fields  # the fields apply returns, in its order
+        # apply's output: one new array a tick, which the changed fields view (the core writes them flat, in
+        # changed_fields' order): one NumPy allocation instead of one per field
+        self._size, self._views, start = self.core.changed_size, [], 0
+        for name in self.core.changed_fields:
+            shape = _FIELD_SHAPES[name]
+            stop = start + math.prod(shape)
+            self._views.append((name, slice(start, stop), shape if len(shape) > 1 else None))
+            start = stop
+        if start != self._size:
+            raise RuntimeError(f"atlas_env.envs._sim writes {self._size} numbers a tick, not {start}")
         self._noise: dict[str, NoiseBlock] | None = None  # by stream, from reset on
 
     @property
@@ -748,11 +757,16 @@ class CompiledSensorEffects:
         core = self.core
         if core.ticks_available() < self.MIN_TICKS_AHEAD:
             self.ensure_rows(self.MIN_TICKS_AHEAD)
-        r = readings
-        out = core.apply(r.time_s, dt_s, r.joint_position, r.joint_velocity, r.joint_torque, r.imu_orientation_wxyz,
-                         r.imu_angular_velocity, r.imu_linear_acceleration, r.foot_force, r.foot_torque)
-        return readings.replaced(**dict(zip(self._changed, out)))
+        r, out = readings, np.empty(self._size)
+        core.apply_into(out, r.time_s, dt_s, r.joint_position, r.joint_velocity, r.joint_torque, r.imu_orientation_wxyz,
+                        r.imu_angular_velocity, r.imu_linear_acceleration, r.foot_force, r.foot_torque)
+        return readings.replaced(**{name: out[part] if shape is None else out[part].reshape(shape)
+                                    for name, part, shape in self._views})
 
+
+_FIELD_SHAPES = {"joint_position": (NUM_JOINTS,), "joint_velocity": (NUM_JOINTS,), "joint_torque": (NUM_JOINTS,),
+                 "imu_orientation_wxyz": (4,), "imu_angular_velocity": (3,), "imu_linear_acceleration": (3,),
+                 "foot_force": (2, 3), "foot_torque": (2, 3)}
 
 EFFECTS_CORES = ("compiled", "python")  # ControllerConfig.core's words: the C++ port, the Python reference
 

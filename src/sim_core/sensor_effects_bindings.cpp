@@ -6,6 +6,7 @@
 
 #include <nanobind/stl/string.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <optional>
@@ -48,6 +49,51 @@ bool flag(nb::handle obj, const char* name) {
   return nb::cast<bool>(obj);
 }
 
+using FlatOut = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+bool changes_orientation(const SensorEffectsSettings& s) { return s.imu && (s.attitude_filter || s.orientation_yaw_drift); }
+
+// The readings from their arrays: shapes checked here, finiteness in the core (SensorReadings.validate's message).
+Readings read_readings(double time_s, nb::handle joint_position, nb::handle joint_velocity, nb::handle joint_torque,
+                       nb::handle imu_orientation_wxyz, nb::handle imu_angular_velocity,
+                       nb::handle imu_linear_acceleration, nb::handle foot_force, nb::handle foot_torque) {
+  Readings r;
+  r.time_s = time_s;
+  read_into(joint_position, "joint_position", {NUM_JOINTS}, r.joint_position.data(), false);
+  read_into(joint_velocity, "joint_velocity", {NUM_JOINTS}, r.joint_velocity.data(), false);
+  read_into(joint_torque, "joint_torque", {NUM_JOINTS}, r.joint_torque.data(), false);
+  read_into(imu_orientation_wxyz, "imu_orientation_wxyz", {4}, r.imu_orientation_wxyz.data(), false);
+  read_into(imu_angular_velocity, "imu_angular_velocity", {3}, r.imu_angular_velocity.data(), false);
+  read_into(imu_linear_acceleration, "imu_linear_acceleration", {3}, r.imu_linear_acceleration.data(), false);
+  read_into(foot_force, "foot_force", {2, 3}, r.foot_force.data(), false);
+  read_into(foot_torque, "foot_torque", {2, 3}, r.foot_torque.data(), false);
+  return r;
+}
+
+// The changed fields of r, flat in changed_fields' order, into dst (nullptr: only count); the doubles written.
+std::size_t write_changed(const SensorEffectsSettings& s, const Readings& r, double* dst) {
+  std::size_t n = 0;
+  auto put = [&](const auto& field) {
+    if (dst != nullptr) std::copy(field.begin(), field.end(), dst + n);
+    n += field.size();
+  };
+  if (s.encoders) {
+    put(r.joint_position);
+    put(r.joint_velocity);
+  }
+  if (s.joint_torque) put(r.joint_torque);
+  if (changes_orientation(s)) put(r.imu_orientation_wxyz);
+  if (s.imu) {
+    put(r.imu_angular_velocity);
+    put(r.imu_linear_acceleration);
+  }
+  if (s.force_torque) {
+    put(r.foot_force);
+    put(r.foot_torque);
+  }
+  return n;
+}
+
 // The fields apply changes, in SensorReadings._FIELDS order.
 nb::tuple changed_fields(const SensorEffectsSettings& s) {
   nb::list names;
@@ -56,7 +102,7 @@ nb::tuple changed_fields(const SensorEffectsSettings& s) {
     names.append("joint_velocity");
   }
   if (s.joint_torque) names.append("joint_torque");
-  if (s.imu && (s.attitude_filter || s.orientation_yaw_drift)) names.append("imu_orientation_wxyz");
+  if (changes_orientation(s)) names.append("imu_orientation_wxyz");
   if (s.imu) {
     names.append("imu_angular_velocity");
     names.append("imu_linear_acceleration");
@@ -169,22 +215,36 @@ void bind_sensor_effects(nb::module_& m) {
             c.push_noise(stream, values.data(), a.shape(0));
           },
           "stream"_a, "rows"_a.none(), "Append rows (k, *NOISE_STREAMS[stream]): the stream's next k ticks of scaled draws.")
+      .def_prop_ro("changed_size", [](const SensorEffectsCore& c) { return write_changed(c.settings(), Readings{}, nullptr); },
+                   "the doubles apply_into writes: the changed fields, flat, in changed_fields' order")
+      .def(
+          "apply_into",
+          [](SensorEffectsCore& c, nb::handle out, double time_s, double dt_s, nb::handle joint_position,
+             nb::handle joint_velocity, nb::handle joint_torque, nb::handle imu_orientation_wxyz,
+             nb::handle imu_angular_velocity, nb::handle imu_linear_acceleration, nb::handle foot_force,
+             nb::handle foot_torque) {
+            const std::size_t n = write_changed(c.settings(), Readings{}, nullptr);
+            FlatOut o;
+            if (!nb::try_cast(out, o, false) || o.shape(0) != n) {
+              throw nb::value_error(("out must be a writable C-contiguous float64 array of shape (" + std::to_string(n) + ",)").c_str());
+            }
+            Readings r = read_readings(time_s, joint_position, joint_velocity, joint_torque, imu_orientation_wxyz,
+                                       imu_angular_velocity, imu_linear_acceleration, foot_force, foot_torque);
+            c.apply(r, dt_s, r);
+            write_changed(c.settings(), r, o.data());
+          },
+          "out"_a.none(), "time_s"_a, "dt_s"_a, "joint_position"_a.none(), "joint_velocity"_a.none(), "joint_torque"_a.none(),
+          "imu_orientation_wxyz"_a.none(), "imu_angular_velocity"_a.none(), "imu_linear_acceleration"_a.none(),
+          "foot_force"_a.none(), "foot_torque"_a.none(),
+          "One tick: the changed fields written flat into out (changed_size,), in changed_fields' order (the "
+          "facade's fast path: one array a tick, the fields its views); one noise row of each active stream used.")
       .def(
           "apply",
           [](SensorEffectsCore& c, double time_s, double dt_s, nb::handle joint_position, nb::handle joint_velocity,
              nb::handle joint_torque, nb::handle imu_orientation_wxyz, nb::handle imu_angular_velocity,
              nb::handle imu_linear_acceleration, nb::handle foot_force, nb::handle foot_torque) {
-            Readings r;
-            r.time_s = time_s;
-            // shapes here; finiteness in the core (SensorReadings.validate's message)
-            read_into(joint_position, "joint_position", {NUM_JOINTS}, r.joint_position.data(), false);
-            read_into(joint_velocity, "joint_velocity", {NUM_JOINTS}, r.joint_velocity.data(), false);
-            read_into(joint_torque, "joint_torque", {NUM_JOINTS}, r.joint_torque.data(), false);
-            read_into(imu_orientation_wxyz, "imu_orientation_wxyz", {4}, r.imu_orientation_wxyz.data(), false);
-            read_into(imu_angular_velocity, "imu_angular_velocity", {3}, r.imu_angular_velocity.data(), false);
-            read_into(imu_linear_acceleration, "imu_linear_acceleration", {3}, r.imu_linear_acceleration.data(), false);
-            read_into(foot_force, "foot_force", {2, 3}, r.foot_force.data(), false);
-            read_into(foot_torque, "foot_torque", {2, 3}, r.foot_torque.data(), false);
+            Readings r = read_readings(time_s, joint_position, joint_velocity, joint_torque, imu_orientation_wxyz,
+                                       imu_angular_velocity, imu_linear_acceleration, foot_force, foot_torque);
             c.apply(r, dt_s, r);
             const SensorEffectsSettings& s = c.settings();
             nb::list out;  // changed_fields' order
@@ -193,7 +253,7 @@ void bind_sensor_effects(nb::module_& m) {
               out.append(copy_of(r.joint_velocity, {NUM_JOINTS}));
             }
             if (s.joint_torque) out.append(copy_of(r.joint_torque, {NUM_JOINTS}));
-            if (s.imu && (s.attitude_filter || s.orientation_yaw_drift)) out.append(copy_of(r.imu_orientation_wxyz, {4}));
+            if (changes_orientation(s)) out.append(copy_of(r.imu_orientation_wxyz, {4}));
             if (s.imu) {
               out.append(copy_of(r.imu_angular_velocity, {3}));
               out.append(copy_of(r.imu_linear_acceleration, {3}));
