@@ -250,6 +250,12 @@ def test_compiled_actuator_checks_its_input():
         actuator(np.full(NUM_JOINTS, np.nan), DT)
     with pytest.raises(ValueError, match="dt_s"):
         actuator(np.zeros(NUM_JOINTS), -DT)
+    with pytest.raises(ValueError, match="out must be"):
+        actuator.core.apply_into(np.empty(NUM_JOINTS - 1), np.zeros(NUM_JOINTS), DT)
+    a, b = (CompiledActuatorModel(ActuatorEffect(delay_ticks=1)) for _ in range(2))
+    for k in range(5):  # the binding's two paths (a new array, or into one) are one tick
+        u = np.full(NUM_JOINTS, float(k))
+        assert np.array_equal(a.core.apply(u, DT), b(u, DT))
     with pytest.raises(ValueError, match="delay_ticks"):
         _sim.ActuatorCore(-1, 100.0)
     with pytest.raises(ValueError, match="bandwidth_hz"):

@@ -903,7 +903,9 @@ class CompiledActuatorModel:
     def __call__(self, torque_cmd: np.ndarray, dt_s: float) -> np.ndarray:
         if self.core is None:
             return torque_cmd
-        return self.core.apply(torque_cmd, dt_s)
+        out = np.empty(NUM_JOINTS)  # (NumPy's allocation is cheaper than one exported by the module)
+        self.core.apply_into(out, torque_cmd, dt_s)
+        return out
 
 
 def make_actuator_model(config: ActuatorEffect | None, core: str = "compiled"):

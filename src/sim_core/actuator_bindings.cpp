@@ -43,7 +43,21 @@ void bind_actuator(nb::module_& m) {
             a.apply(u, dt_s, out);
             return new_array(out, {NUM_JOINTS});
           },
-          "torque_cmd"_a.none(), "dt_s"_a, "One tick: the torque applied (a new array) for the command.");
+          "torque_cmd"_a.none(), "dt_s"_a, "One tick: the torque applied (a new array) for the command.")
+      .def(
+          "apply_into",
+          [](ActuatorCore& a, nb::handle out, nb::handle torque_cmd, double dt_s) {
+            nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> o;
+            if (!nb::try_cast(out, o, false) || o.shape(0) != NUM_JOINTS) {
+              throw nb::value_error("out must be a writable C-contiguous float64 array of shape (30,)");
+            }
+            if (!(std::isfinite(dt_s) && dt_s >= 0.0)) throw nb::value_error("dt_s must be finite and >= 0");
+            double u[NUM_JOINTS];
+            read_into(torque_cmd, "torque_cmd", {NUM_JOINTS}, u);
+            a.apply(u, dt_s, o.data());
+          },
+          "out"_a.none(), "torque_cmd"_a.none(), "dt_s"_a,
+          "One tick, the torque applied written into out (30,) (the facade's fast path: NumPy allocates it).");
 }
 
 }  // namespace atlas_sim::py
