@@ -9,6 +9,10 @@ switched on by being present in :class:`EffectsConfig`. Three kinds of code appl
   friction, the chest mass) and :class:`ActuatorModel` lags the torque command.
 * :class:`PushSchedule` draws random pushes on the pelvis.
 
+:class:`CompiledSensorEffects` and :class:`CompiledActuatorModel` compute the same ticks in C++
+(``atlas_env.envs._sim``, ``src/sim_core/``) bit for bit (``tests/test_sim_effects.py``); the simulation runs them
+by default (``AtlasSimulation(core="compiled")``; ``core="python"`` runs the references here).
+
 All randomness comes from the ``numpy.random.Generator`` handed in; nothing here keeps global state.
 The controller's own model is built from the same MJCF and knows none of this.
 """
