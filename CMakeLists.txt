@@ -52,10 +52,11 @@ set_target_properties(_core PROPERTIES
 
 install(TARGETS _core LIBRARY DESTINATION atlas_env/controller)
 
-# The simulation's module (atlas_env.envs._sim): the env's ticks between QP ticks over MuJoCo's C API. Its
-# headers and library come from the mujoco wheel of the interpreter that runs the build, pinned exactly
-# as at run time (pyproject.toml); at run time the library is the installing environment's
-# site-packages/mujoco, beside atlas_env.
+# The simulation's module (atlas_env.envs._sim): the per-tick sensor effects and actuator model, bit for bit
+# those of atlas_env.envs.effects, and the env's ticks between QP ticks over MuJoCo's C API (no Pinocchio
+# or proxsuite; the same floating-point rules as _core). MuJoCo's headers and library come from the mujoco
+# wheel of the interpreter that runs the build, pinned exactly as at run time (pyproject.toml); at run time
+# the library is the installing environment's site-packages/mujoco, beside atlas_env.
 execute_process(
   COMMAND "${Python_EXECUTABLE}" -c "import mujoco, os; print(os.path.dirname(mujoco.__file__))"
   OUTPUT_VARIABLE MUJOCO_PACKAGE_DIR OUTPUT_STRIP_TRAILING_WHITESPACE COMMAND_ERROR_IS_FATAL ANY)
@@ -65,6 +66,11 @@ if(NOT MUJOCO_LIBRARY)
 endif()
 nanobind_add_module(_sim NB_STATIC NOMINSIZE
   src/sim_core/bindings.cpp
+  src/sim_core/array_io.cpp
+  src/sim_core/sensor_effects.cpp
+  src/sim_core/sensor_effects_bindings.cpp
+  src/sim_core/actuator.cpp
+  src/sim_core/actuator_bindings.cpp
   src/sim_core/physics_loop.cpp
   src/sim_core/physics_loop_bindings.cpp)
 target_include_directories(_sim PRIVATE "${MUJOCO_PACKAGE_DIR}/include")

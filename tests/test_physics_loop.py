@@ -87,7 +87,7 @@ def _rollout(env_id, kwargs, seed, steps, compiled_loop):
     sim = env.unwrapped
     obs, info = env.reset(seed=seed)
     if not compiled_loop:
-        sim.sim._loop_covers_effects = lambda: False  # every tick in Python
+        sim.sim.use_physics_loop = False  # every tick in Python
     out = [obs]
     rng = np.random.default_rng(seed)
     for _ in range(steps):
@@ -100,7 +100,8 @@ def _rollout(env_id, kwargs, seed, steps, compiled_loop):
 
 @pytest.mark.parametrize("env_id, kwargs", [
     ("AtlasWalk-v1", {"randomization": "none"}),
-    ("AtlasStand-v0", {"randomization": "none"}),
+    ("AtlasWalk-v1", {"randomization": "hard"}),
+    ("AtlasStand-v0", {"randomization": "nominal"}),
 ])
 def test_env_with_the_compiled_loop_equals_the_python_ticks(env_id, kwargs):
     fast, sim = _rollout(env_id, kwargs, 7, 60, True)
@@ -126,10 +127,10 @@ def _pushed_walk(robot, effects):
     return sim, ctrl
 
 
-@pytest.mark.parametrize("effects", ["none"])
+@pytest.mark.parametrize("effects", ["none", "all"])
 def test_simulation_run_equals_python_ticks_with_pushes(robot, effects):
     (sim_a, ctrl_a), (sim_b, ctrl_b) = _pushed_walk(robot, effects), _pushed_walk(robot, effects)
-    sim_a._loop_covers_effects = lambda: False
+    sim_a.use_physics_loop = False
     qp_ticks = []
     for chunk in (1, 2, 5, 40, 400, 1000):  # chunks that start and end off QP ticks
         assert sim_a.run(ctrl_a, chunk) == sim_b.run(ctrl_b, chunk, lambda: qp_ticks.append(sim_b.time) and False)

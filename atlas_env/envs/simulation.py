@@ -18,7 +18,8 @@ from ..constants import (ANKLE_FORCE_SENSORS, ANKLE_TORQUE_SENSORS, FALL_COM_HEI
                          SOLE_FRAMES)
 from ..robot import NUM_JOINTS, load_mujoco, mj_qvel_to_pin_v, mj_qpos_to_pin_q, pin_q_to_mj_qpos
 from .terrain import TILE_PREFIX, Terrain
-from .effects import ActuatorModel, EffectsConfig, ModelSnapshot, PushSchedule, SensorEffects, apply_model_effects
+from .effects import (EFFECTS_CORES, EffectsConfig, ModelSnapshot, PushSchedule, apply_model_effects, make_actuator_model,
+                      make_sensor_effects)
 
 
 @dataclass(frozen=True)
@@ -43,14 +44,21 @@ class Truth:
 
 
 class AtlasSimulation:
-    """Atlas in MuJoCo with the real-robot effects of ``effects`` (none by default)."""
+    """Atlas in MuJoCo with the real-robot effects of ``effects`` (none by default).
+
+    ``core`` computes the per-tick sensor effects and actuator model, as ``ControllerConfig.core`` does the
+    controller's tick: "compiled" (``atlas_env.envs._sim``, the same numbers bit for bit, faster; its C++
+    objects are ``sensor_effects.core`` and ``actuator.core``) or "python" (the reference)."""
 
     def __init__(self, physics_dt_s: float = PHYSICS_DT_S, effects: EffectsConfig = EffectsConfig(),
-                 terrain: "Terrain | None" = None):
+                 terrain: "Terrain | None" = None, core: str = "compiled"):
         if not (np.isfinite(physics_dt_s) and 0.0 < physics_dt_s <= 0.002):
             raise ValueError(f"physics_dt_s must be in (0, 0.002], got {physics_dt_s}")
         if not isinstance(effects, EffectsConfig):
             raise TypeError("effects must be an EffectsConfig (see atlas_env.envs.effects.parse_effects)")
+        if core not in EFFECTS_CORES:
+            raise ValueError(f"unknown effects core {core!r}; cores are {sorted(EFFECTS_CORES)}")
+        self.core = core
         # ``terrain`` (atlas_env.envs.terrain.Terrain): raised tiles the controller does not know of.
         self.model = load_mujoco() if terrain is None else terrain.scene_model()
         self.terrain = terrain
@@ -58,10 +66,11 @@ class AtlasSimulation:
         self._dt = float(physics_dt_s)  # fixed for the simulation's life (read at 1 kHz)
         self.effects = effects
         self._nominal_model = ModelSnapshot.capture(self.model)
-        self.sensor_effects = SensorEffects(effects)
-        self.actuator = ActuatorModel(effects.actuator)
+        self.sensor_effects = make_sensor_effects(effects, core)
+        self.actuator = make_actuator_model(effects.actuator, core)
         self._last_readings: SensorReadings | None = None
         self._last_readings_time_s: float | None = None  # of the readings the effects saw last
+        self.use_physics_loop = True  # run() between QP ticks in the compiled loop (with the compiled core)
         self._loop = None  # the compiled physics loop (_sim.PhysicsLoop), built when first run
         self._push_rows: tuple[tuple, np.ndarray] | None = None  # (pushes, their rows for the loop)
         self.data = mujoco.MjData(self.model)
@@ -188,11 +197,12 @@ class AtlasSimulation:
 
         Between QP ticks the ticks run in the compiled physics loop (``_sim.PhysicsLoop``: the same readings,
         commands and physics bit for bit, without Python between ticks) when the controller's stages and
-        this simulation's effects are compiled; otherwise, and at every QP tick, in Python.
+        this simulation's effects are compiled (``core``) and ``use_physics_loop`` is on (the default; off for
+        comparisons); otherwise, and at every QP tick, in Python.
         """
         if not (isinstance(ticks, int) and ticks >= 0):
             raise ValueError(f"ticks must be an integer >= 0, got {ticks!r}")
-        compiled = controller.compiled_tick() if self._loop_covers_effects() else None
+        compiled = controller.compiled_tick() if self.use_physics_loop and self.core == "compiled" else None
         done = 0
         while done < ticks:
             between = min(controller.ticks_to_qp_tick, ticks - done) if compiled is not None else 0
@@ -205,18 +215,18 @@ class AtlasSimulation:
                 break
         return done
 
-    def _loop_covers_effects(self) -> bool:
-        """The compiled loop has the sensor effects and the actuator model of this simulation."""
-        return not self.sensor_effects.active and self.effects.actuator is None
-
     def _run_compiled(self, controller, compiled, ticks: int) -> int:
         if self._loop is None:
             from ._sim import PhysicsLoop  # the compiled module: built by the package's install
 
             self._loop = PhysicsLoop(self.model, self.data, self._qpos_gather, self._qvel_gather, self._sensor_gather)
+        effects = self.sensor_effects.core if self.sensor_effects.active else None
+        if effects is not None:
+            self.sensor_effects.ensure_rows(ticks)
         compiled.core.set_last_torque(controller.last_torque)
         done, time_s, self._pushing, torque = self._loop.run(ticks, self._last_readings_time_s, self._pushing,
-                                                             self._push_table(), compiled.capsule)
+                                                             self._push_table(), compiled.capsule, effects,
+                                                             self.actuator.core)
         if self.sensor_effects.active:
             self._last_readings_time_s = time_s
         self._last_readings = None

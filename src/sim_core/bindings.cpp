@@ -1,5 +1,9 @@
-// The simulation's compiled module (atlas_env.envs._sim): the env's per-tick work between QP ticks.
+// The simulation's compiled module (atlas_env.envs._sim): the per-tick sensor effects and actuator model
+// of atlas_env.envs.effects, bit for bit, and the physics loop between QP ticks. Each part binds itself; a
+// part is added by one call here.
+#include "bindings.hpp"
 #include "physics_loop_bindings.hpp"
+#include "readings.hpp"
 
 #include <mujoco/mujoco.h>
 
@@ -14,5 +18,10 @@ NB_MODULE(_sim, m) {
     throw nb::import_error(("atlas_env.envs._sim was built against MuJoCo " + std::to_string(mjVERSION_HEADER) +
                             " but loads " + std::to_string(mj_version()) + ": reinstall the package").c_str());
   }
+  m.doc() = "The simulation's compiled per-tick work: sensor effects, actuator model (atlas_env.envs.effects), "
+            "and the physics loop between QP ticks.";
+  m.attr("NUM_JOINTS") = atlas_sim::NUM_JOINTS;
+  atlas_sim::py::bind_sensor_effects(m);
+  atlas_sim::py::bind_actuator(m);
   bind_physics_loop(m);
 }

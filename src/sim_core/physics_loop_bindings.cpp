@@ -2,7 +2,9 @@
 // a wrong shape, an index outside the model or a capsule of another kind is a ValueError naming it.
 #include "physics_loop_bindings.hpp"
 
+#include "actuator.hpp"
 #include "physics_loop.hpp"
+#include "sensor_effects.hpp"
 
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/tuple.h>
@@ -35,6 +37,52 @@ std::array<int, N> indices(nb::handle obj, const char* name, long bound) {
   return out;
 }
 
+static_assert(atlas_sim::NUM_JOINTS == atlas_tick::kJoints, "one joint count for the effects and the controller tick");
+
+// The loop's per-tick hooks over this module's effects (the flat readings as the effects' Readings).
+struct Hooks {
+  atlas_sim::SensorEffectsCore* effects = nullptr;
+  atlas_sim::ActuatorCore* actuator = nullptr;
+  atlas_sim::Readings readings;
+};
+
+void copy_in(const double* flat, atlas_sim::Readings& r) {
+  using namespace atlas_tick;
+  r.time_s = flat[kTime];
+  std::memcpy(r.joint_position.data(), flat + kJointPosition, sizeof(double) * kJoints);
+  std::memcpy(r.joint_velocity.data(), flat + kJointVelocity, sizeof(double) * kJoints);
+  std::memcpy(r.joint_torque.data(), flat + kJointTorque, sizeof(double) * kJoints);
+  std::memcpy(r.imu_orientation_wxyz.data(), flat + kImuOrientationWxyz, sizeof(double) * 4);
+  std::memcpy(r.imu_angular_velocity.data(), flat + kImuAngularVelocity, sizeof(double) * 3);
+  std::memcpy(r.imu_linear_acceleration.data(), flat + kImuLinearAcceleration, sizeof(double) * 3);
+  std::memcpy(r.foot_force.data(), flat + kFootForce, sizeof(double) * 6);
+  std::memcpy(r.foot_torque.data(), flat + kFootTorque, sizeof(double) * 6);
+}
+
+void copy_out(const atlas_sim::Readings& r, double* flat) {
+  using namespace atlas_tick;
+  flat[kTime] = r.time_s;
+  std::memcpy(flat + kJointPosition, r.joint_position.data(), sizeof(double) * kJoints);
+  std::memcpy(flat + kJointVelocity, r.joint_velocity.data(), sizeof(double) * kJoints);
+  std::memcpy(flat + kJointTorque, r.joint_torque.data(), sizeof(double) * kJoints);
+  std::memcpy(flat + kImuOrientationWxyz, r.imu_orientation_wxyz.data(), sizeof(double) * 4);
+  std::memcpy(flat + kImuAngularVelocity, r.imu_angular_velocity.data(), sizeof(double) * 3);
+  std::memcpy(flat + kImuLinearAcceleration, r.imu_linear_acceleration.data(), sizeof(double) * 3);
+  std::memcpy(flat + kFootForce, r.foot_force.data(), sizeof(double) * 6);
+  std::memcpy(flat + kFootTorque, r.foot_torque.data(), sizeof(double) * 6);
+}
+
+void sense(void* self, double* flat, double dt_s) {
+  auto* h = static_cast<Hooks*>(self);
+  copy_in(flat, h->readings);
+  h->effects->apply(h->readings, dt_s, h->readings);
+  copy_out(h->readings, flat);
+}
+
+void actuate(void* self, double* torque, double dt_s) {
+  static_cast<Hooks*>(self)->actuator->apply(torque, dt_s, torque);
+}
+
 // A MuJoCo struct's address, from the Python object (kept alive by the loop).
 template <typename T>
 T* address_of(nb::handle obj, const char* name) {
@@ -54,7 +102,8 @@ class PhysicsLoop {
     g_.sensor = indices<15>(sensor_gather, "sensor_gather", m_->nsensordata);
   }
 
-  nb::tuple run(int ticks, nb::handle previous_time_s, bool pushing, nb::handle pushes, nb::capsule controller) {
+  nb::tuple run(int ticks, nb::handle previous_time_s, bool pushing, nb::handle pushes, nb::capsule controller,
+                atlas_sim::SensorEffectsCore* sensor_effects, atlas_sim::ActuatorCore* actuator) {
     if (ticks < 0) throw nb::value_error("ticks must be >= 0");
     if (std::strcmp(controller.name(), atlas_tick::kCapsuleName) != 0) {
       throw nb::value_error("controller must be a ControllerTickCore.capsule()");
@@ -64,10 +113,26 @@ class PhysicsLoop {
     double previous = std::nan("");
     if (!previous_time_s.is_none()) previous = nb::cast<double>(previous_time_s);
     const std::vector<atlas_sim::Push> p = checked_pushes(pushes);
+    atlas_sim::Effects effects;
+    hooks_.effects = sensor_effects != nullptr && sensor_effects->active() ? sensor_effects : nullptr;
+    hooks_.actuator = actuator;
+    if (hooks_.effects != nullptr) {
+      // the noise for every tick up front (the facade's ensure_rows), so that no tick fails half-way
+      if (!hooks_.effects->is_reset()) throw std::runtime_error("the sensor effects are not reset");
+      if (hooks_.effects->ticks_available() < static_cast<std::size_t>(ticks)) {
+        throw nb::value_error("the sensor effects hold noise for fewer ticks than asked (ensure_rows first)");
+      }
+      effects.sense = &sense;
+      effects.sense_self = &hooks_;
+    }
+    if (actuator != nullptr) {
+      effects.actuate = &actuate;
+      effects.actuate_self = &hooks_;
+    }
     atlas_sim::LoopResult r;
     {
       nb::gil_scoped_release release;  // (MjData is this env's own; nothing in the loop touches Python)
-      r = atlas_sim::run_ticks(m_, d_, g_, ticks, previous, pushing, p, *api, effects_);
+      r = atlas_sim::run_ticks(m_, d_, g_, ticks, previous, pushing, p, *api, effects);
     }
     return nb::make_tuple(r.ticks, r.last_readings_time_s, r.pushing, last_torque_array(r));
   }
@@ -79,8 +144,6 @@ class PhysicsLoop {
     nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<double*>(p); });
     return nb::ndarray<nb::numpy, double>(out, {static_cast<std::size_t>(atlas_tick::kReadingsSize)}, owner);
   }
-
-  atlas_sim::Effects effects_;
 
  private:
   std::vector<atlas_sim::Push> checked_pushes(nb::handle pushes) const {
@@ -112,6 +175,7 @@ class PhysicsLoop {
   mjModel* m_;
   mjData* d_;
   atlas_sim::Gathers g_;
+  Hooks hooks_;
 };
 
 }  // namespace
@@ -122,6 +186,8 @@ void bind_physics_loop(nb::module_& m) {
            "qvel_gather"_a, "sensor_gather"_a,
            "The ticks between QP ticks over this MjModel and MjData (AtlasSimulation's gathers).")
       .def("run", &PhysicsLoop::run, "ticks"_a, "previous_time_s"_a.none(), "pushing"_a, "pushes"_a, "controller"_a,
-           "Run ticks ticks: (ticks run, the last readings' time, pushing, the controller's last torque).")
+           "sensor_effects"_a.none(), "actuator"_a.none(),
+           "Run ticks ticks: (ticks run, the last readings' time, pushing, the controller's last torque). "
+           "sensor_effects (SensorEffectsCore) and actuator (ActuatorCore): None when the effect is off.")
       .def("ideal_readings", &PhysicsLoop::ideal, "AtlasSimulation.ideal_readings now, as one array.");
 }
