@@ -1,5 +1,6 @@
 // Python bindings of the whole-body core (atlas_env.controller._core). Every argument is checked here,
 // before any C++ computation: a wrong shape, a wrong type or a NaN/inf is a ValueError naming it.
+#include "../common/array_shape.hpp"
 #include "controller_tick.hpp"
 #include "estimator.hpp"
 #include "sensor_processing.hpp"
@@ -14,7 +15,6 @@
 
 #include <cmath>
 #include <initializer_list>
-#include <sstream>
 #include <tuple>
 
 namespace nb = nanobind;
@@ -25,45 +25,9 @@ namespace {
 
 using Array = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
 
-std::string shape_text(std::initializer_list<long> shape) {
-  std::ostringstream s;
-  s << "(";
-  std::size_t i = 0;
-  for (long d : shape) {
-    if (d < 0) s << "k"; else s << d;
-    if (shape.size() == 1) s << ",";
-    else if (++i < shape.size()) s << ", ";
-  }
-  s << ")";
-  return s.str();
-}
-
 // A C-contiguous float64 view of ``obj`` with the given shape (-1: any length), all finite.
 Array checked(nb::handle obj, const char* name, std::initializer_list<long> shape, bool allow_inf = false) {
-  Array a;
-  if (!nb::try_cast(obj, a, false)) {
-    // Not an array of floats (a list, an int array): NumPy converts it once, or it is not an array.
-    try {
-      nb::object np = nb::module_::import_("numpy");
-      a = nb::cast<Array>(np.attr("ascontiguousarray")(obj, "dtype"_a = "float64"));
-    } catch (const std::exception&) {
-      throw nb::value_error((std::string(name) + " must be an array of floats of shape " + shape_text(shape)).c_str());
-    }
-  }
-  bool ok = a.ndim() == shape.size();
-  std::size_t axis = 0;
-  for (long d : shape) {
-    if (!ok) break;
-    ok = d < 0 || a.shape(axis) == static_cast<std::size_t>(d);
-    ++axis;
-  }
-  if (!ok) {
-    std::ostringstream got;
-    got << "(";
-    for (std::size_t i = 0; i < a.ndim(); ++i) got << a.shape(i) << (a.ndim() == 1 ? "," : (i + 1 < a.ndim() ? ", " : ""));
-    got << ")";
-    throw nb::value_error((std::string(name) + " must have shape " + shape_text(shape) + ", got " + got.str()).c_str());
-  }
+  const Array a = atlas_common::shaped<Array>(obj, name, shape);
   const double* p = a.data();
   for (std::size_t i = 0, n = a.size(); i < n; ++i) {
     if (!std::isfinite(p[i]) && !(allow_inf && std::isinf(p[i]))) {
