@@ -309,31 +309,39 @@ def write_summary(summary: dict, path: str | Path) -> Path:
 
 
 def plot_outcomes(summary: dict, path: str | Path) -> Path:
-    """Each episode's outcome against the conditions it met (from its randomization draws): friction and the
-    largest push, and the terrain's step height where there is terrain; one panel per evaluated side
-    (baseline, policy), falls in red."""
+    """Each episode's outcome against the conditions it met (from its randomization draws): the largest push
+    against friction and, when the episodes drew velocity commands, against the commanded planar speed; one
+    column per evaluated side (baseline, policy), falls in red."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = [n for n in ("baseline", "policy") if n in summary]
-    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.2), squeeze=False, sharey=True)
-    for ax, name in zip(axes[0], names):
+    draws = [r["randomization"] for r in summary[names[0]]["episodes_detail"]]
+    x_axes = [("friction", "foot friction coefficient (drawn)", lambda d: d.get("friction", np.nan))]
+    if draws and all("command" in d for d in draws):
+        x_axes.append(("speed", "commanded planar speed (m/s)",
+                       lambda d: float(np.hypot(d["command"]["forward_mps"], d["command"]["lateral_mps"]))))
+    fig, axes = plt.subplots(len(x_axes), len(names), figsize=(5.5 * len(names), 4.2 * len(x_axes)), squeeze=False,
+                             sharey=True)
+    for col, name in enumerate(names):
         rows = summary[name]["episodes_detail"]
-        friction = [r["randomization"].get("friction", np.nan) for r in rows]
-        push = [r["randomization"].get("max_push_n", 0.0) for r in rows]
+        push = np.array([r["randomization"].get("max_push_n", 0.0) for r in rows], dtype=float)
         fell = np.array([r["fell"] for r in rows])
-        for mask, colour, label in ((~fell, "tab:green", "no fall"), (fell, "tab:red", "fell")):
-            ax.scatter(np.asarray(friction, dtype=float)[mask], np.asarray(push, dtype=float)[mask], c=colour,
-                       label=f"{label} ({int(mask.sum())})", s=28, alpha=0.8)
-        low, high = summary[name]["success_ci95"]
-        ax.set_title(f"{name}: success {100 * summary[name]['success_rate']:.0f} % "
-                     f"[{100 * low:.0f}, {100 * high:.0f}], {len(rows)} episodes")
-        ax.set_xlabel("foot friction coefficient (drawn)")
-        ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
-    axes[0][0].set_ylabel("largest push in the episode (N)")
+        for row, (_, label_x, value) in enumerate(x_axes):
+            ax = axes[row][col]
+            x = np.array([value(r["randomization"]) for r in rows], dtype=float)
+            for mask, colour, label in ((~fell, "tab:green", "no fall"), (fell, "tab:red", "fell")):
+                ax.scatter(x[mask], push[mask], c=colour, label=f"{label} ({int(mask.sum())})", s=28, alpha=0.8)
+            low, high = summary[name]["success_ci95"]
+            ax.set_title(f"{name}: success {100 * summary[name]['success_rate']:.0f} % "
+                         f"[{100 * low:.0f}, {100 * high:.0f}], {len(rows)} episodes")
+            ax.set_xlabel(label_x)
+            ax.grid(alpha=0.3)
+            ax.legend(loc="upper right", fontsize=8)
+    for row in range(len(x_axes)):
+        axes[row][0].set_ylabel("largest push in the episode (N)")
     first = summary[names[0]]
     fig.suptitle(f"{first['env_id']} {first['env_kwargs']}", fontsize=9)
     fig.tight_layout()
