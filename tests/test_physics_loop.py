@@ -172,3 +172,18 @@ def test_compiled_tick_holds_the_effort_limits(robot):
     b = ctrl_b.compiled_tick().core.tick(readings.as_array())
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(np.abs(b), robot.effort_limit)  # every joint at its limit, each side
+
+
+def test_the_loops_step_and_readings_refuse_bad_input(robot):
+    sim, ctrl = _pushed_walk(robot, "all")
+    sim.run(ctrl, 5)
+    readings = sim._loop_readings()
+    assert sim._loop_readings() is readings  # one reading a tick, as AtlasSimulation.readings caches it
+    bad = np.zeros(30)
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="torque command must be 30 finite numbers"):
+        sim._loop_step(bad)
+    with pytest.raises(ValueError, match="torque command must be 30 finite numbers"):
+        sim._loop_step(np.zeros(29))
+    with pytest.raises(ValueError, match="out must be"):
+        sim._loop.sense_into(np.zeros(5), None, None)

@@ -35,9 +35,10 @@ class SensorReadings:
         return np.concatenate([[self.time_s]] + [getattr(self, f) for f in self._FIELDS], axis=None).astype(float)
 
     @classmethod
-    def from_array(cls, values: np.ndarray) -> "SensorReadings":
-        """:meth:`as_array`'s inverse (copies)."""
-        v = np.array(values, dtype=float)
+    def from_array(cls, values: np.ndarray, copy: bool = True) -> "SensorReadings":
+        """:meth:`as_array`'s inverse: copies, or with ``copy=False`` views ``values`` (a float64 array the
+        caller gives away)."""
+        v = np.array(values, dtype=float, copy=True if copy else None)
         if v.shape != (cls.ARRAY_SIZE,):
             raise ValueError(f"readings array must have shape ({cls.ARRAY_SIZE},), got {v.shape}")
         return cls(float(v[0]), v[1:31], v[31:61], v[61:91], v[91:95], v[95:98], v[98:101], v[101:107].reshape(2, 3),

@@ -202,24 +202,52 @@ class AtlasSimulation:
         """
         if not (isinstance(ticks, int) and ticks >= 0):
             raise ValueError(f"ticks must be an integer >= 0, got {ticks!r}")
-        compiled = controller.compiled_tick() if self.use_physics_loop and self.core == "compiled" else None
+        loop = self.use_physics_loop and self.core == "compiled"
+        compiled = controller.compiled_tick() if loop else None
         done = 0
         while done < ticks:
             between = min(controller.ticks_to_qp_tick, ticks - done) if compiled is not None else 0
             if between > 0:
                 done += self._run_compiled(controller, compiled, between)
                 continue
-            self.step(controller.tick(self.readings()).torque)
+            if loop:  # the readings and the step through the loop's module, the controller's tick in Python
+                self._loop_step(controller.tick(self._loop_readings()).torque)
+            else:
+                self.step(controller.tick(self.readings()).torque)
             done += 1
             if controller.qp_ticked and on_qp_tick is not None and on_qp_tick():
                 break
         return done
 
-    def _run_compiled(self, controller, compiled, ticks: int) -> int:
+    def _physics_loop(self):
         if self._loop is None:
             from ._sim import PhysicsLoop  # the compiled module: built by the package's install
 
             self._loop = PhysicsLoop(self.model, self.data, self._qpos_gather, self._qvel_gather, self._sensor_gather)
+        return self._loop
+
+    def _loop_readings(self) -> SensorReadings:
+        """:meth:`readings`, computed by the physics loop's module (the same numbers, the same cache)."""
+        t = float(self.data.time)
+        last = self._last_readings
+        if last is not None and last.time_s == t:
+            return last
+        effects = self.sensor_effects.core if self.sensor_effects.active else None
+        if effects is not None:
+            self.sensor_effects.ensure_rows(1)
+        values = np.empty(SensorReadings.ARRAY_SIZE)
+        self._physics_loop().sense_into(values, self._last_readings_time_s, effects)
+        readings = SensorReadings.from_array(values, copy=False)
+        if effects is not None:
+            self._last_readings, self._last_readings_time_s = readings, t
+        return readings
+
+    def _loop_step(self, torque: np.ndarray) -> None:
+        """:meth:`step`, by the physics loop's module."""
+        self._pushing = self._physics_loop().step(torque, self._pushing, self._push_table(), self.actuator.core)
+
+    def _run_compiled(self, controller, compiled, ticks: int) -> int:
+        self._physics_loop()
         effects = self.sensor_effects.core if self.sensor_effects.active else None
         if effects is not None:
             self.sensor_effects.ensure_rows(ticks)

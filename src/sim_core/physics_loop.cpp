@@ -50,6 +50,23 @@ bool apply_pushes(const mjModel* m, mjData* d, const std::vector<Push>& pushes) 
 
 }  // namespace
 
+void sense(const mjData* d, const Gathers& g, double previous_time_s, const Effects& effects, double* readings) {
+  ideal_readings(d, g, readings);
+  if (effects.sense != nullptr) {
+    const double since = std::isnan(previous_time_s) ? 0.0 : readings[kTime] - previous_time_s;
+    effects.sense(effects.sense_self, readings, since);
+  }
+}
+
+bool step(const mjModel* m, mjData* d, double* torque, bool pushing, const std::vector<Push>& pushes,
+          const Effects& effects) {
+  if (effects.actuate != nullptr) effects.actuate(effects.actuate_self, torque, m->opt.timestep);
+  for (int i = 0; i < kJoints; ++i) d->ctrl[i] = torque[i];
+  if (!pushes.empty() || pushing) pushing = apply_pushes(m, d, pushes);
+  mj_step(m, d);
+  return pushing;
+}
+
 LoopResult run_ticks(const mjModel* m, mjData* d, const Gathers& g, int ticks, double previous_time_s, bool pushing,
                      const std::vector<Push>& pushes, const ControllerTickApi& controller, const Effects& effects) {
   if (ticks < 0) throw std::invalid_argument("ticks must be >= 0");
@@ -60,22 +77,14 @@ LoopResult run_ticks(const mjModel* m, mjData* d, const Gathers& g, int ticks, d
   double readings[kReadingsSize];
   double torque[kJoints];
   char message[256];
-  const double dt = m->opt.timestep;
   for (int k = 0; k < ticks; ++k) {
-    ideal_readings(d, g, readings);
-    if (effects.sense != nullptr) {
-      const double since = std::isnan(out.last_readings_time_s) ? 0.0 : readings[kTime] - out.last_readings_time_s;
-      effects.sense(effects.sense_self, readings, since);
-    }
+    sense(d, g, out.last_readings_time_s, effects, readings);
     out.last_readings_time_s = readings[kTime];
     const int code = controller.tick(controller.self, readings, torque, message, sizeof(message));
     if (code == kBadReadings) throw std::invalid_argument(message);
     if (code != kTicked) throw std::runtime_error(message);
     for (int i = 0; i < kJoints; ++i) out.last_torque[i] = torque[i];
-    if (effects.actuate != nullptr) effects.actuate(effects.actuate_self, torque, dt);
-    for (int i = 0; i < kJoints; ++i) d->ctrl[i] = torque[i];
-    if (!pushes.empty() || out.pushing) out.pushing = apply_pushes(m, d, pushes);
-    mj_step(m, d);
+    out.pushing = step(m, d, torque, out.pushing, pushes, effects);
     out.ticks = k + 1;
   }
   return out;

@@ -47,6 +47,15 @@ struct Effects {
 
 void ideal_readings(const mjData* d, const Gathers& g, double* readings);
 
+// AtlasSimulation.readings: the ideal readings, then the sensor effects (dt since previous_time_s, 0 when it
+// is NaN: the first readings).
+void sense(const mjData* d, const Gathers& g, double previous_time_s, const Effects& effects, double* readings);
+
+// AtlasSimulation.step: the torque command (kJoints, changed in place) through the actuator model into
+// ctrl, the pushes (pushing: some force is in xfrc_applied; returned for after the step), mj_step.
+bool step(const mjModel* m, mjData* d, double* torque, bool pushing, const std::vector<Push>& pushes,
+          const Effects& effects);
+
 // Runs ticks (>= 0) ticks. previous_time_s: the time of the readings before these (NaN: none yet).
 // The controller's failed tick throws its message: std::invalid_argument for bad readings, else
 // std::runtime_error (as the Python controller would raise in that tick; the episode cannot go on).

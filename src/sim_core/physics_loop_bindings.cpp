@@ -72,14 +72,14 @@ void copy_out(const atlas_sim::Readings& r, double* flat) {
   std::memcpy(flat + kFootTorque, r.foot_torque.data(), sizeof(double) * 6);
 }
 
-void sense(void* self, double* flat, double dt_s) {
+void sense_hook(void* self, double* flat, double dt_s) {
   auto* h = static_cast<Hooks*>(self);
   copy_in(flat, h->readings);
   h->effects->apply(h->readings, dt_s, h->readings);
   copy_out(h->readings, flat);
 }
 
-void actuate(void* self, double* torque, double dt_s) {
+void actuate_hook(void* self, double* torque, double dt_s) {
   static_cast<Hooks*>(self)->actuator->apply(torque, dt_s, torque);
 }
 
@@ -110,31 +110,34 @@ class PhysicsLoop {
     }
     const auto* api = static_cast<const atlas_tick::ControllerTickApi*>(controller.data());
     if (api->version != atlas_tick::kApiVersion) throw nb::value_error("the controller tick's API version differs");
-    double previous = std::nan("");
-    if (!previous_time_s.is_none()) previous = nb::cast<double>(previous_time_s);
+    const double previous = time_or_nan(previous_time_s);
     const std::vector<atlas_sim::Push> p = checked_pushes(pushes);
-    atlas_sim::Effects effects;
-    hooks_.effects = sensor_effects != nullptr && sensor_effects->active() ? sensor_effects : nullptr;
-    hooks_.actuator = actuator;
-    if (hooks_.effects != nullptr) {
-      // the noise for every tick up front (the facade's ensure_rows), so that no tick fails half-way
-      if (!hooks_.effects->is_reset()) throw std::runtime_error("the sensor effects are not reset");
-      if (hooks_.effects->ticks_available() < static_cast<std::size_t>(ticks)) {
-        throw nb::value_error("the sensor effects hold noise for fewer ticks than asked (ensure_rows first)");
-      }
-      effects.sense = &sense;
-      effects.sense_self = &hooks_;
-    }
-    if (actuator != nullptr) {
-      effects.actuate = &actuate;
-      effects.actuate_self = &hooks_;
-    }
+    const atlas_sim::Effects effects = hooked(sensor_effects, actuator, ticks);
     atlas_sim::LoopResult r;
     {
       nb::gil_scoped_release release;  // (MjData is this env's own; nothing in the loop touches Python)
       r = atlas_sim::run_ticks(m_, d_, g_, ticks, previous, pushing, p, *api, effects);
     }
     return nb::make_tuple(r.ticks, r.last_readings_time_s, r.pushing, last_torque_array(r));
+  }
+
+  // AtlasSimulation.readings now, written into out (kReadingsSize float64: an array NumPy allocated is cheaper
+  // than one exported from here).
+  void sense_into(nb::handle out, nb::handle previous_time_s, atlas_sim::SensorEffectsCore* sensor_effects) {
+    double* dst = writable(out, "out", atlas_tick::kReadingsSize);
+    const atlas_sim::Effects effects = hooked(sensor_effects, nullptr, 1);
+    atlas_sim::sense(d_, g_, time_or_nan(previous_time_s), effects, dst);
+  }
+
+  // AtlasSimulation.step with this torque command (30 finite numbers): returns pushing.
+  bool step(nb::handle torque, bool pushing, nb::handle pushes, atlas_sim::ActuatorCore* actuator) {
+    const Array t = checked_torque(torque);
+    double command[atlas_tick::kJoints];
+    std::memcpy(command, t.data(), sizeof(command));
+    const std::vector<atlas_sim::Push> p = checked_pushes(pushes);
+    const atlas_sim::Effects effects = hooked(nullptr, actuator, 0);
+    nb::gil_scoped_release release;
+    return atlas_sim::step(m_, d_, command, pushing, p, effects);
   }
 
   // The readings ideal_readings gives now (for the tests: AtlasSimulation.ideal_readings' layout).
@@ -146,6 +149,49 @@ class PhysicsLoop {
   }
 
  private:
+  // The per-tick hooks over these effects for ticks ticks (null: the effect off).
+  atlas_sim::Effects hooked(atlas_sim::SensorEffectsCore* sensor_effects, atlas_sim::ActuatorCore* actuator, int ticks) {
+    atlas_sim::Effects effects;
+    hooks_.effects = sensor_effects != nullptr && sensor_effects->active() ? sensor_effects : nullptr;
+    hooks_.actuator = actuator;
+    if (hooks_.effects != nullptr) {
+      // the noise for every tick up front (the facade's ensure_rows), so that no tick fails half-way
+      if (!hooks_.effects->is_reset()) throw std::runtime_error("the sensor effects are not reset");
+      if (hooks_.effects->ticks_available() < static_cast<std::size_t>(ticks)) {
+        throw nb::value_error("the sensor effects hold noise for fewer ticks than asked (ensure_rows first)");
+      }
+      effects.sense = &sense_hook;
+      effects.sense_self = &hooks_;
+    }
+    if (actuator != nullptr) {
+      effects.actuate = &actuate_hook;
+      effects.actuate_self = &hooks_;
+    }
+    return effects;
+  }
+
+  static double time_or_nan(nb::handle t) { return t.is_none() ? std::nan("") : nb::cast<double>(t); }
+
+  static double* writable(nb::handle obj, const char* name, std::size_t size) {
+    nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> a;
+    if (!nb::try_cast(obj, a, false) || a.shape(0) != size) {
+      throw nb::value_error((std::string(name) + " must be a writable C-contiguous float64 array of shape (" +
+                             std::to_string(size) + ",)").c_str());
+    }
+    return a.data();
+  }
+
+  static Array checked_torque(nb::handle torque) {
+    Array t;
+    if (!nb::try_cast(torque, t, false) || t.ndim() != 1 || t.shape(0) != atlas_tick::kJoints) {
+      throw nb::value_error("torque command must be 30 finite numbers");
+    }
+    for (int i = 0; i < atlas_tick::kJoints; ++i) {
+      if (!std::isfinite(t.data()[i])) throw nb::value_error("torque command must be 30 finite numbers");
+    }
+    return t;
+  }
+
   std::vector<atlas_sim::Push> checked_pushes(nb::handle pushes) const {
     Array a;
     if (!nb::try_cast(pushes, a, false) || a.ndim() != 2 || a.shape(1) != 6) {
@@ -189,5 +235,9 @@ void bind_physics_loop(nb::module_& m) {
            "sensor_effects"_a.none(), "actuator"_a.none(),
            "Run ticks ticks: (ticks run, the last readings' time, pushing, the controller's last torque). "
            "sensor_effects (SensorEffectsCore) and actuator (ActuatorCore): None when the effect is off.")
+      .def("sense_into", &PhysicsLoop::sense_into, "out"_a, "previous_time_s"_a.none(), "sensor_effects"_a.none(),
+           "AtlasSimulation.readings now, as one array, into out (the effects' noise for one tick ensured first).")
+      .def("step", &PhysicsLoop::step, "torque"_a, "pushing"_a, "pushes"_a, "actuator"_a.none(),
+           "AtlasSimulation.step with this torque command: pushing after it.")
       .def("ideal_readings", &PhysicsLoop::ideal, "AtlasSimulation.ideal_readings now, as one array.");
 }
