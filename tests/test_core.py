@@ -231,6 +231,7 @@ _DETERMINISM_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # (fresh processes, about 4 s; the whole suite runs it)
 def test_compiled_core_is_bit_identical_across_processes():
     script = _DETERMINISM_SCRIPT.format(tests=str(Path(__file__).resolve().parent), mu=MU)
     digests = [subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout

@@ -388,6 +388,7 @@ def test_walks_sideways_and_turns_on_command():
 
 # ---- vector envs, pickling ------------------------------------------------------------------------------
 
+@pytest.mark.slow  # (worker processes: about 4 s each)
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_async_vector_env_and_subproc_vec_env(env_id):
     from stable_baselines3.common.vec_env import SubprocVecEnv

@@ -130,6 +130,7 @@ def test_evaluations_on_disjoint_seeds_merge_into_the_evaluation_of_all(tmp_path
         capsys.readouterr().err
 
 
+@pytest.mark.slow  # (a training run, an evaluation and a plot)
 def test_evaluate_pairs_the_policy_with_the_baseline_and_plots_its_knobs(tmp_path, capsys):
     from atlas_env.controller.walking import WalkingKnobs
 

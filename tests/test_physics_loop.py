@@ -99,9 +99,9 @@ def _rollout(env_id, kwargs, seed, steps, compiled_loop):
 
 
 @pytest.mark.parametrize("env_id, kwargs", [
-    ("AtlasWalk-v1", {"randomization": "none"}),
+    pytest.param("AtlasWalk-v1", {"randomization": "none"}, marks=pytest.mark.slow),
     ("AtlasWalk-v1", {"randomization": "hard"}),
-    ("AtlasStand-v0", {"randomization": "nominal"}),
+    pytest.param("AtlasStand-v0", {"randomization": "nominal"}, marks=pytest.mark.slow),
 ])
 def test_env_with_the_compiled_loop_equals_the_python_ticks(env_id, kwargs):
     fast, sim = _rollout(env_id, kwargs, 7, 60, True)
