@@ -153,8 +153,7 @@ CheckedReadings checked_readings(const atlas_core::StateEstimatorCore& e, nb::ha
   c.keep[4] = checked(joint_velocity, "joint_velocity", {e.nv() - 6});
   c.keep[5] = checked(foot_force, "foot_force", {2, 3});
   const double* q = c.keep[0].data();
-  const double norm2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
-  if (!(norm2 > 0.25 && norm2 < 4.0)) throw nb::value_error("imu_orientation_wxyz must be a unit quaternion");
+  if (!atlas_core::is_unit_quaternion(q)) throw nb::value_error("imu_orientation_wxyz must be a unit quaternion");
   c.readings.imu_orientation_wxyz = q;
   c.readings.imu_angular_velocity = c.keep[1].data();
   c.readings.imu_linear_acceleration = c.keep[2].data();

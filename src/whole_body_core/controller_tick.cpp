@@ -81,9 +81,9 @@ void ControllerTick::check(const double* r) const {
       if (!std::isfinite(r[f.offset + i])) throw std::invalid_argument(std::string("sensor reading ") + f.name + " is not finite");
     }
   }
-  const double* q = r + kImuOrientationWxyz;
-  const double norm2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
-  if (!(norm2 > 0.25 && norm2 < 4.0)) throw std::invalid_argument("imu_orientation_wxyz must be a unit quaternion");
+  if (!is_unit_quaternion(r + kImuOrientationWxyz)) {
+    throw std::invalid_argument("imu_orientation_wxyz must be a unit quaternion");
+  }
 }
 
 void ControllerTick::tick(const double* r, double* torque) {

@@ -29,6 +29,13 @@ struct EstimatorSettings {
   double slip_velocity_mps = 0.15;
 };
 
+// The estimator's input check on the IMU orientation (w, x, y, z): near unit length (the filter
+// normalises it; far from 1 it is not an orientation).
+inline bool is_unit_quaternion(const double* q) {
+  const double norm2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+  return norm2 > 0.25 && norm2 < 4.0;
+}
+
 // One tick's readings, checked for shape and finiteness by the bindings.
 struct EstimatorReadings {
   double time_s = 0.0;
