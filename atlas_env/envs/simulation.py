@@ -232,9 +232,7 @@ class AtlasSimulation:
         last = self._last_readings
         if last is not None and last.time_s == t:
             return last
-        effects = self.sensor_effects.core if self.sensor_effects.active else None
-        if effects is not None:
-            self.sensor_effects.ensure_rows(1)
+        effects = self._loop_effects(1)
         values = np.empty(SensorReadings.ARRAY_SIZE)
         self._physics_loop().sense_into(values, self._last_readings_time_s, effects)
         readings = SensorReadings.from_array(values, copy=False)
@@ -246,16 +244,20 @@ class AtlasSimulation:
         """:meth:`step`, by the physics loop's module."""
         self._pushing = self._physics_loop().step(torque, self._pushing, self._push_table(), self.actuator.core)
 
+    def _loop_effects(self, ticks: int):
+        """The compiled sensor effects with noise for ``ticks`` ticks, or None with them off."""
+        if not self.sensor_effects.active:
+            return None
+        self.sensor_effects.ensure_rows(ticks)
+        return self.sensor_effects.core
+
     def _run_compiled(self, controller, compiled, ticks: int) -> int:
-        self._physics_loop()
-        effects = self.sensor_effects.core if self.sensor_effects.active else None
-        if effects is not None:
-            self.sensor_effects.ensure_rows(ticks)
+        effects = self._loop_effects(ticks)
         compiled.core.set_last_torque(controller.last_torque)
-        done, time_s, self._pushing, torque = self._loop.run(ticks, self._last_readings_time_s, self._pushing,
-                                                             self._push_table(), compiled.capsule, effects,
-                                                             self.actuator.core)
-        if self.sensor_effects.active:
+        done, time_s, self._pushing, torque = self._physics_loop().run(
+            ticks, self._last_readings_time_s, self._pushing, self._push_table(), compiled.capsule, effects,
+            self.actuator.core)
+        if effects is not None:
             self._last_readings_time_s = time_s
         self._last_readings = None
         controller.ticked(done, time_s, torque)
