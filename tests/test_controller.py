@@ -272,3 +272,67 @@ def test_a_solved_qp_resets_the_consecutive_count(robot):
     assert d.qp_solved and d.qp_failures == 1 and d.qp_consecutive_failures == 0
     with pytest.raises(ValueError, match="max_consecutive_qp_failures"):
         AtlasController(robot, ControllerConfig(max_consecutive_qp_failures=0))
+
+
+@pytest.mark.parametrize("core", ["compiled", pytest.param("python", marks=pytest.mark.slow)])
+def test_diagnostics_figures_are_those_of_each_qp_ticks_solution(robot, core):
+    """rho_min, base_residual, torque_ratio_max and cop (derived when read) belong to the QP tick just run,
+    including after the next one replaced it, and obey the QP's physics."""
+    from atlas_env.envs.standing import make_run
+    from atlas_env.envs.walk import plan_from_command
+    from scipy.spatial import Delaunay
+
+    _, sim, ctrl = make_run(None, 0, 250.0, None, ControllerConfig(core=core))
+    feet = ctrl.walking.feet_from_terms(ctrl.terms)
+    ctrl.walk(plan_from_command(0.4, 0.0, 0.0, 2, feet["l"].position, feet["r"].position))
+    seen = set()
+    while len(seen) < 3 and sim.time < 3.0:
+        sim.step(ctrl.tick(sim.readings()).torque)
+        if not ctrl.qp_ticked:
+            continue
+        d, sol, terms = ctrl.diagnostics, ctrl.last_qp_tick.solution, ctrl.terms
+        in_contact = ctrl.walking.feet_in_contact
+        seen.add(in_contact)
+        assert d.torque_ratio_max == pytest.approx(np.max(np.abs(sol.joint_torque) / robot.effort_limit), rel=1e-12)
+        assert d.base_residual == pytest.approx(np.linalg.norm(sol.base_residual), rel=1e-12, abs=1e-15)
+        active = [s for s, c in zip(SIDES, in_contact) if c]
+        # every basis magnitude of a foot in contact sits at or above the QP's lower bound
+        assert d.rho_min >= ctrl.config.qp.rho_min_n - 1e-6
+        assert d.rho_min == pytest.approx(np.min(sol.rho[ctrl.whole_body.active_mask(in_contact)]), rel=1e-12)
+        # the CoP of the contact forces lies in the support polygon (the hull of the loaded soles' corners)
+        corners = np.concatenate([terms.contact_points[s][:, :2] for s in active])
+        hull = Delaunay(corners)
+        assert hull.find_simplex(d.cop, tol=1e-9) >= 0, (d.cop, corners)
+        forces = sol.contact_forces[:, 2]
+        points = np.concatenate([terms.contact_points[s] for s in SIDES])
+        np.testing.assert_allclose(d.cop, forces @ points[:, :2] / forces.sum(), rtol=0, atol=1e-12)
+    assert seen == {(True, True), (True, False), (False, True)}  # double and both single supports
+
+
+def test_compiled_terms_views_equal_the_reference_terms(robot):
+    """The compiled core's WholeBodyTerms (frames and sole corners made when read) against compute_terms."""
+    from atlas_env.controller.balance import BALANCE_FRAMES
+
+    data = robot.model.createData()
+    wb = make_whole_body_qp("compiled", robot, QPSettings(), 0.8)
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        q = robot.q_nominal.copy()
+        q[7:] += rng.normal(0.0, 0.1, robot.nv - 6)
+        v = rng.normal(0.0, 0.5, robot.nv)
+        expected, got = compute_terms(robot, data, q, v, BALANCE_FRAMES), wb.terms(q, v, BALANCE_FRAMES)
+        assert list(got.frames) == list(BALANCE_FRAMES) and len(got.frames) == len(BALANCE_FRAMES)
+        assert list(got.contact_points) == list(SIDES) and len(got.contact_points) == 2
+        for side in SIDES:
+            foot = expected.frames[f"{side}_foot"]
+            corners = [foot.position + foot.rotation @ c for c in robot.contact_points_foot[side]]  # p + R c
+            np.testing.assert_allclose(expected.contact_points[side], corners, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(got.contact_points[side], corners, rtol=0, atol=1e-12)
+            assert got.contact_points[side] is got.contact_points[side]  # computed once
+        for name in BALANCE_FRAMES:
+            for a, b in zip(got.frames[name], expected.frames[name]):
+                np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
+        with pytest.raises(KeyError):
+            got.frames["l_palm"]
+        with pytest.raises(KeyError):
+            got.contact_points["x"]

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -75,7 +76,10 @@ class ControllerConfig(ConfigIO):
 
 @dataclass
 class TickDiagnostics:
-    """What the last QP tick did, for invariants, logs and plots."""
+    """What the last QP tick did, for invariants, logs and plots.
+
+    ``rho_min``, ``base_residual``, ``torque_ratio_max`` and ``cop`` are derived from the QP tick's solution when
+    first read (most QP ticks nobody reads them), by the same arithmetic as when they were computed eagerly."""
 
     time_s: float = 0.0
     qp_solved: bool = True
@@ -83,17 +87,75 @@ class TickDiagnostics:
     qp_iterations: int = 0
     qp_failures: int = 0  # QP ticks whose QP failed, since reset
     qp_consecutive_failures: int = 0
-    rho_min: float = 0.0
     newton_euler_residual: float = 0.0
-    base_residual: float = 0.0  # |floating-base rows of the inverse dynamics|, N and N m
-    torque_ratio_max: float = 0.0  # max |tau| / limit before clipping
     com: np.ndarray = field(default_factory=lambda: np.zeros(3))
     icp: np.ndarray = field(default_factory=lambda: np.zeros(2))
     icp_des: np.ndarray = field(default_factory=lambda: np.zeros(2))
     cmp_des: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    cop: np.ndarray = field(default_factory=lambda: np.zeros(2))
     capture_steps: int = 0  # capture steps started since reset
     timings_s: dict[str, float] = field(default_factory=dict)
+    _solution: _DerivedSource | None = field(default=None, repr=False, compare=False)
+    _derived: _Derived | None = field(default=None, repr=False, compare=False)
+
+    def set_solution(self, source: _DerivedSource) -> None:
+        """The QP tick's solution the derived figures come from (computed when first read)."""
+        self._solution, self._derived = source, None
+
+    @property
+    def rho_min(self) -> float:
+        """The smallest basis magnitude of the feet in contact (0 with none)."""
+        return self._derived_figures().rho_min
+
+    @property
+    def base_residual(self) -> float:
+        """|floating-base rows of the inverse dynamics|, N and N m."""
+        return self._derived_figures().base_residual
+
+    @property
+    def torque_ratio_max(self) -> float:
+        """max |tau| / limit before clipping."""
+        return self._derived_figures().torque_ratio_max
+
+    @property
+    def cop(self) -> np.ndarray:
+        """(2,) the centre of pressure of the QP's contact forces (the CoM's xy when nothing pushes)."""
+        return self._derived_figures().cop
+
+    def _derived_figures(self) -> _Derived:
+        if self._derived is None:
+            self._derived = _NO_SOLUTION if self._solution is None else _derive(self._solution)
+        return self._derived
+
+
+class _DerivedSource(NamedTuple):
+    solution: WholeBodySolution
+    active: np.ndarray  # (32,) bool: the basis vectors of the feet in contact
+    any_contact: bool
+    contact_points: dict[str, np.ndarray]  # side -> (4, 3) world sole corners
+    com: np.ndarray  # (3,)
+    effort_limit: np.ndarray  # (30,)
+
+
+class _Derived(NamedTuple):
+    rho_min: float
+    base_residual: float
+    torque_ratio_max: float
+    cop: np.ndarray
+
+
+_NO_SOLUTION = _Derived(0.0, 0.0, 0.0, np.zeros(2))
+
+
+def _derive(source: _DerivedSource) -> _Derived:
+    """:class:`TickDiagnostics`' derived figures (ufunc reductions: the array methods .min/.max/.sum add a Python
+    layer around the same ones)."""
+    sol = source.solution
+    rho_min = float(np.minimum.reduce(sol.rho[source.active])) if source.any_contact else 0.0
+    base = sol.base_residual
+    ratio = np.abs(sol.joint_torque) / source.effort_limit
+    return _Derived(rho_min, math.sqrt(base @ base), float(np.maximum.reduce(ratio)),
+                    center_of_pressure(np.concatenate([source.contact_points[s] for s in SIDES]), sol.contact_forces,
+                                       source.com[:2]))
 
 
 @dataclass(frozen=True)
@@ -153,7 +215,6 @@ class AtlasController:
         self.qp_ticked = False
         self._last_torque = np.zeros(robot.model.nv - 6)
         self._lower_effort = -robot.effort_limit
-        self._torque_ratio = np.empty(robot.model.nv - 6)  # scratch of the diagnostics
         self._compiled_tick = None  # (stages, _core.ControllerTickCore) built by compiled_tick()
 
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> None:
@@ -417,19 +478,11 @@ class AtlasController:
         else:
             d.qp_failures += 1
             d.qp_consecutive_failures += 1
-        # (ufunc reductions here: the array methods .min/.max/.sum add a Python layer around the same ones)
-        active = self.whole_body.active_mask(in_contact)
-        d.rho_min = float(np.minimum.reduce(sol.rho[active])) if any(in_contact) else 0.0
         d.newton_euler_residual = sol.newton_euler_residual
-        base = sol.base_residual
-        d.base_residual = math.sqrt(base @ base)
-        ratio = np.divide(np.abs(sol.joint_torque, out=self._torque_ratio), self.robot.effort_limit,
-                          out=self._torque_ratio)
-        d.torque_ratio_max = float(np.maximum.reduce(ratio))
         d.com = terms.com  # terms' arrays are new every QP tick and never written to
         d.icp, d.icp_des, d.cmp_des = balance.icp_xy, balance.icp_des_xy, balance.cmp_des_xy
-        d.cop = center_of_pressure(np.concatenate([terms.contact_points[s] for s in SIDES]), sol.contact_forces,
-                                   terms.com[:2])
+        d.set_solution(_DerivedSource(sol, self.whole_body.active_mask(in_contact), any(in_contact),
+                                      terms.contact_points, terms.com, self.robot.effort_limit))
         assembly_s, solve_s = self.whole_body.last_timings_s
         d.timings_s = {"estimator": t_est - t0, "kinematics": t_kin - t_est, "tasks": t_tasks - t_kin,
                        "qp_assembly": assembly_s, "qp_solve": solve_s,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import NamedTuple
 
 import numpy as np
@@ -39,8 +40,8 @@ class WholeBodyTerms:
     centroidal_map: np.ndarray  # (6, nv) A: h = A v, [linear; angular] about the CoM
     centroidal_drift: np.ndarray  # (6,) Adot v
     momentum: np.ndarray  # (6,) h
-    frames: dict[str, FrameState]
-    contact_points: dict[str, np.ndarray]  # side -> (4, 3) world positions of the sole corners
+    frames: Mapping[str, FrameState]
+    contact_points: Mapping[str, np.ndarray]  # side -> (4, 3) world positions of the sole corners
     points: dict[str, np.ndarray]  # world positions of frames asked for by position only
     mass: float
 
@@ -103,20 +104,69 @@ def compute_terms(robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarra
 
 
 def assemble_terms(robot: RobotModel, q: np.ndarray, v: np.ndarray, com: np.ndarray, momentum: np.ndarray,
-                   centroidal_map: np.ndarray, centroidal_drift: np.ndarray, frames: dict[str, FrameState],
+                   centroidal_map: np.ndarray, centroidal_drift: np.ndarray, frames: Mapping[str, FrameState],
                    points: dict[str, np.ndarray]) -> WholeBodyTerms:
     """:class:`WholeBodyTerms` from the Pinocchio quantities (computed here or by the compiled core): the
-    feet's sole corners in the world and the CoM velocity ``h_lin / m`` are derived here, for both."""
-    contact_points = {}
-    for side in SIDES:
-        foot = frames[FOOT_FRAMES[side]]
-        contact_points[side] = robot.contact_points_foot[side] @ foot.rotation.T + foot.position
+    feet's sole corners in the world and the CoM velocity ``h_lin / m`` are derived here, for both (the sole
+    corners when first read: most QP ticks nobody reads them)."""
     mass = robot.total_mass
     return WholeBodyTerms(
         q=q, v=v, com=com, com_velocity=momentum[:3] / mass, centroidal_map=centroidal_map,
-        centroidal_drift=centroidal_drift, momentum=momentum, frames=frames, contact_points=contact_points,
-        points=points, mass=mass,
+        centroidal_drift=centroidal_drift, momentum=momentum, frames=frames,
+        contact_points=SoleCorners(robot.contact_points_foot, frames), points=points, mass=mass,
     )
+
+
+class SoleCorners(Mapping):
+    """side -> (4, 3) world positions of the foot's sole corners, each computed when first read from the
+    foot frame's pose (``corners_foot @ R.T + p``)."""
+
+    __slots__ = ("_corners_foot", "_frames", "_world")
+
+    def __init__(self, corners_foot: dict[str, np.ndarray], frames: Mapping[str, FrameState]):
+        self._corners_foot, self._frames, self._world = corners_foot, frames, {}
+
+    def __getitem__(self, side: str) -> np.ndarray:
+        world = self._world.get(side)
+        if world is None:
+            if side not in FOOT_FRAMES:
+                raise KeyError(side)
+            foot = self._frames[FOOT_FRAMES[side]]
+            world = self._world[side] = self._corners_foot[side] @ foot.rotation.T + foot.position
+        return world
+
+    def __iter__(self):
+        return iter(SIDES)
+
+    def __len__(self) -> int:
+        return len(SIDES)
+
+
+class FrameViews(Mapping):
+    """frame name -> :class:`FrameState` over stacked arrays (positions (F, 3), rotations (F, 3, 3), velocities
+    (F, 6), Jacobians (F, 6, nv), drifts (F, 6): the compiled core's), each FrameState made when first read."""
+
+    __slots__ = ("_index", "_arrays", "_made")
+
+    def __init__(self, names: tuple[str, ...], positions: np.ndarray, rotations: np.ndarray, velocities: np.ndarray,
+                 jacobians: np.ndarray, drifts: np.ndarray):
+        self._index = {name: i for i, name in enumerate(names)}
+        self._arrays = (positions, rotations, velocities, jacobians, drifts)
+        self._made: dict[str, FrameState] = {}
+
+    def __getitem__(self, name: str) -> FrameState:
+        frame = self._made.get(name)
+        if frame is None:
+            i = self._index[name]
+            p, r, w, j, d = self._arrays
+            frame = self._made[name] = FrameState(p[i], r[i], w[i], j[i], d[i])
+        return frame
+
+    def __iter__(self):
+        return iter(self._index)
+
+    def __len__(self) -> int:
+        return len(self._index)
 
 
 @functools.cache
