@@ -268,3 +268,41 @@ def test_plan_can_be_replaced_while_walking():
     for side, step in last.items():
         true_sole = sim.data.site(SOLE_FRAMES[side]).xpos
         assert np.linalg.norm(true_sole[:2] - step.position[:2]) < 0.02, side
+
+
+def test_kept_icp_plan_and_heading_equal_fresh_ones_through_changes():
+    """desired_icp keeps its plan's preview and heading_rotation its rotation while their inputs stay: at every
+    QP tick of a walk whose plan is replaced in place, whose timing knobs change and whose swings are re-timed,
+    both equal what they compute afresh (the same bits)."""
+    from dataclasses import replace
+
+    from atlas_env.controller.controller import ControllerConfig
+    from atlas_env.envs.standing import make_run
+    from atlas_env.envs.walk import plan_from_command
+
+    _, sim, ctrl = make_run(None, 0, 250.0, None, ControllerConfig())
+    w = ctrl.walking
+    feet = w.feet_from_terms(ctrl.terms)
+    ctrl.walk(plan_from_command(0.4, 0.0, 0.0, 8, feet["l"].position, feet["r"].position))
+    omega0 = ctrl.balance.omega0
+    checked = replaced = retimed = 0
+    while sim.time < 4.0 and w.walking:
+        sim.step(ctrl.tick(sim.readings()).torque)
+        if not ctrl.qp_ticked:
+            continue
+        t = ctrl.time_s
+        kept_icp, kept_heading = w.desired_icp(t, omega0), w.heading_rotation()
+        w._icp_preview = w._heading = None  # forget: compute afresh
+        for a, b in zip(kept_icp, w.desired_icp(t, omega0)):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(kept_heading, w.heading_rotation())
+        checked += 1
+        if not replaced and t > 1.3:  # in place: the same plan object, other steps (turning, sideways)
+            remaining = w.plan.remaining()
+            w.plan.replace(plan_from_command(0.2, 0.1, 0.4, len(remaining), feet["l"].position,
+                                             feet["r"].position)[-len(remaining):])
+            replaced = 1
+        if not retimed and t > 2.2:
+            w.set_knobs(replace(w.knobs, swing_duration_s=0.5, transfer_duration_s=0.2, swing_remaining_s=0.25))
+            retimed = 1
+    assert checked > 300 and replaced and retimed and w.steps_taken >= 4

@@ -432,6 +432,12 @@ class FootstepPlan:
 
     def __init__(self, steps: Iterable[Footstep] = ()) -> None:
         self._steps: deque[Footstep] = deque(self._checked(steps))
+        self._revision = 0
+
+    @property
+    def revision(self) -> int:
+        """Counts the changes (pop, replace): what was derived from the plan at one revision still holds."""
+        return self._revision
 
     @staticmethod
     def _checked(steps: Iterable[Footstep]) -> list[Footstep]:
@@ -455,6 +461,7 @@ class FootstepPlan:
         """Remove and return the next step; ``IndexError`` if the plan is empty."""
         if not self._steps:
             raise IndexError("pop from an empty FootstepPlan")
+        self._revision += 1
         return self._steps.popleft()
 
     def remaining(self) -> tuple[Footstep, ...]:
@@ -464,3 +471,4 @@ class FootstepPlan:
     def replace(self, new_steps: Iterable[Footstep]) -> None:
         """Replace all upcoming steps (e.g. a new velocity command or a push)."""
         self._steps = deque(self._checked(new_steps))
+        self._revision += 1

@@ -46,6 +46,9 @@ __all__ = [
     "SwingPhase",
     "TransferPhase",
     "plan_icp",
+    "IcpPreview",
+    "preview_icp",
+    "icp_from_preview",
     "cubic_hermite",
 ]
 
@@ -83,6 +86,27 @@ class TransferPhase(NamedTuple):
     start_rate_xy: np.ndarray
 
 
+class IcpPreview(NamedTuple):
+    """The part of :func:`plan_icp` that does not change with time within a step (what walking keeps until its
+    steps, timing or phase change): the first segment's CMP and the recursion's state at that segment's end."""
+
+    first_cmp_xy: tuple[float, float] | None  # None: the final transfer (no CMP points)
+    first_segment_end_xy: tuple[float, float]  # the ICP at the end of the first segment (the final ICP if alone)
+
+
+def preview_icp(cmp_points_xy: Sequence[tuple[float, float]], final_icp_xy: tuple[float, float], omega0: float,
+                swing_duration_s: float, transfer_duration_s: float) -> IcpPreview:
+    """:func:`plan_icp`'s backward recursion over every segment but the first (each swing plus transfer long)."""
+    if not cmp_points_xy:
+        return IcpPreview(None, tuple(final_icp_xy))
+    step_s = swing_duration_s + transfer_duration_s
+    decay = math.exp(-omega0 * step_s)
+    x, y = final_icp_xy
+    for cx, cy in reversed(cmp_points_xy[1:]):
+        x, y = cx + decay * (x - cx), cy + decay * (y - cy)
+    return IcpPreview(tuple(cmp_points_xy[0]), (x, y))
+
+
 def plan_icp(cmp_points_xy: Sequence[tuple[float, float]], final_icp_xy: tuple[float, float], omega0: float,
              swing_duration_s: float, transfer_duration_s: float,
              phase: SwingPhase | TransferPhase) -> tuple[np.ndarray, np.ndarray]:
@@ -95,29 +119,31 @@ def plan_icp(cmp_points_xy: Sequence[tuple[float, float]], final_icp_xy: tuple[f
     recursion's state for a whole swing plus half a transfer. Preconditions (not checked: every QP tick):
     finite floats, ``omega0`` > 0, durations >= 0.
     """
+    preview = preview_icp(cmp_points_xy, final_icp_xy, omega0, swing_duration_s, transfer_duration_s)
+    return icp_from_preview(preview, omega0, swing_duration_s, transfer_duration_s, phase)
+
+
+def icp_from_preview(preview: IcpPreview, omega0: float, swing_duration_s: float, transfer_duration_s: float,
+                     phase: SwingPhase | TransferPhase) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`plan_icp` from its :func:`preview_icp` (the same durations and ``omega0``): the first segment's
+    share of the recursion, and in a transfer the Hermite."""
     half_transfer = 0.5 * transfer_duration_s
     if isinstance(phase, SwingPhase):
-        return _recursion(cmp_points_xy, phase.remaining_s + half_transfer, swing_duration_s + transfer_duration_s,
-                          final_icp_xy, omega0)
-    if cmp_points_xy:
-        end_icp, end_rate = _recursion(cmp_points_xy, swing_duration_s + half_transfer,
-                                       swing_duration_s + transfer_duration_s, final_icp_xy, omega0)
+        return _first_segment(preview, phase.remaining_s + half_transfer, omega0)
+    if preview.first_cmp_xy is not None:
+        end_icp, end_rate = _first_segment(preview, swing_duration_s + half_transfer, omega0)
     else:  # the final transfer: come to rest at the final ICP
-        end_icp, end_rate = np.array(final_icp_xy), np.zeros(2)
+        end_icp, end_rate = np.array(preview.first_segment_end_xy), np.zeros(2)
     return cubic_hermite(phase.start_icp_xy, phase.start_rate_xy, end_icp, end_rate, transfer_duration_s,
                          phase.elapsed_s)
 
 
-def _recursion(cmps: Sequence[tuple[float, float]], first_segment_s: float, step_s: float,
-               final_icp: tuple[float, float], omega0: float) -> tuple[np.ndarray, np.ndarray]:
-    """Desired ICP and rate at the start of the first segment: the backward recursion over segments of
-    ``first_segment_s`` then ``step_s`` each (in floats: 2-vectors over a few steps, every QP tick)."""
-    durations = [first_segment_s] + [step_s] * (len(cmps) - 1)
-    x, y = final_icp
-    for (cx, cy), duration in zip(reversed(cmps), reversed(durations)):
-        decay = math.exp(-omega0 * duration)
-        x, y = cx + decay * (x - cx), cy + decay * (y - cy)
-    cx, cy = cmps[0]
+def _first_segment(preview: IcpPreview, duration_s: float, omega0: float) -> tuple[np.ndarray, np.ndarray]:
+    """Desired ICP and rate at the start of the first segment, ``duration_s`` before its end (in floats)."""
+    cx, cy = preview.first_cmp_xy
+    x, y = preview.first_segment_end_xy
+    decay = math.exp(-omega0 * duration_s)
+    x, y = cx + decay * (x - cx), cy + decay * (y - cy)
     return np.array([x, y]), np.array([omega0 * (x - cx), omega0 * (y - cy)])
 
 

@@ -36,7 +36,7 @@ from ..constants import GRAVITY_MPS2
 from ..robot import FOOT_FRAMES, SIDES, RobotModel
 from .dynamics import WholeBodyTerms
 from .footsteps import STEP_DURATION_RANGE_S, Footstep, FootstepLimits, FootstepPlan, other_side
-from .icp import IcpFeedbackGains, SwingPhase, TransferPhase, plan_icp
+from .icp import IcpFeedbackGains, SwingPhase, TransferPhase, icp_from_preview, preview_icp
 from .step_adjustment import StepAdjustmentConfig, StepAdjustmentTrigger
 from .tasks import AccelerationLimiter, MotionTask, PDGains, constant_weights, pd_acceleration, spatial_task
 from .trajectories import SwingTrajectory, plan_swing, replan_swing, rot_z, rotation_error, yaw_of
@@ -180,6 +180,8 @@ class WalkingController:
         self.swing_retimings: list[tuple[float, float, float]] = []
         self._step_trigger = StepAdjustmentTrigger(self.config.step_adjustment)
         self._capture_timing: tuple[float, float] | None = None  # (swing, transfer) s of a capture step
+        self._icp_preview = None  # (what it came from, IcpPreview): desired_icp's
+        self._heading = None  # (the footsteps it came from, rotation): heading_rotation's
 
     # ---- commands ----------------------------------------------------------------------------------
     def feet_from_terms(self, terms: WholeBodyTerms) -> dict[str, Footstep]:
@@ -343,19 +345,30 @@ class WalkingController:
         return stances, feet, len(upcoming) == len(self.plan)
 
     def desired_icp(self, time_s: float, omega0: float) -> tuple[np.ndarray, np.ndarray]:
-        """The desired ICP and its rate while walking (:func:`~atlas_env.controller.icp.plan_icp`)."""
+        """The desired ICP and its rate while walking (:func:`~atlas_env.controller.icp.plan_icp`, its preview
+        kept while the steps, timing and phase it came from stay the same)."""
         if self.state is WalkingState.STANDING:
             raise RuntimeError("desired_icp while standing: standing balance holds its own set point")
-        stances, feet, plan_ends = self._upcoming_stances()
-        (lx, ly), (rx, ry) = _xy_of(feet["l"]), _xy_of(feet["r"])
-        final_mid = (0.5 * (lx + rx), 0.5 * (ly + ry))
-        cmps = [_xy_of(s) for s in stances]
-        final = final_mid if plan_ends or not cmps else cmps[-1]
+        timing = self.step_timing
+        swing_step = self.swing.step if self.swing is not None else None
+        key = (self.state, swing_step, self.stance_feet.get("l"), self.stance_feet.get("r"), self.plan,
+               self.plan.revision, timing, omega0)
+        kept = self._icp_preview
+        if kept is None or not all(a is b or a == b for a, b in zip(kept[0], key)):
+            kept = self._icp_preview = (key, preview_icp(*self.icp_plan_points(), omega0, *timing))
         if self.state is WalkingState.SWING:
             phase = SwingPhase(max(self.swing.planned_end_time - time_s, 0.0))
         else:
             phase = TransferPhase(time_s - self.state_start_time, *self._transfer_start)
-        return plan_icp(cmps, final, omega0, *self.step_timing, phase)
+        return icp_from_preview(kept[1], omega0, *timing, phase)
+
+    def icp_plan_points(self) -> tuple[list[tuple[float, float]], tuple[float, float]]:
+        """:func:`~atlas_env.controller.icp.plan_icp`'s CMP points and final ICP for the walk as it stands."""
+        stances, feet, plan_ends = self._upcoming_stances()
+        (lx, ly), (rx, ry) = _xy_of(feet["l"]), _xy_of(feet["r"])
+        final_mid = (0.5 * (lx + rx), 0.5 * (ly + ry))
+        cmps = [_xy_of(s) for s in stances]
+        return cmps, (final_mid if plan_ends or not cmps else cmps[-1])
 
     # ---- push recovery --------------------------------------------------------------------------------
     def _maybe_adjust_step(self, terms: WholeBodyTerms, time_s: float, omega0: float) -> None:
@@ -449,7 +462,12 @@ class WalkingController:
         elif self.state is WalkingState.TRANSFER and self.plan.peek() is not None:
             nxt = self.plan.peek()
             feet[nxt.side] = nxt
-        # the mean direction of the feet's headings (plain floats: two angles)
-        x = sum(math.cos(f.yaw_rad) for f in feet.values())
-        y = sum(math.sin(f.yaw_rad) for f in feet.values())
-        return rot_z(math.atan2(y, x))
+        steps = tuple(feet.values())
+        kept = self._heading
+        if kept is None or len(kept[0]) != len(steps) or not all(a is b for a, b in zip(kept[0], steps)):
+            # the mean direction of the feet's headings (plain floats: two angles)
+            x = sum(math.cos(f.yaw_rad) for f in steps)
+            y = sum(math.sin(f.yaw_rad) for f in steps)
+            kept = self._heading = (steps, rot_z(math.atan2(y, x)))
+            kept[1].setflags(write=False)  # shared by the QP ticks until the feet change
+        return kept[1]
