@@ -376,17 +376,20 @@ class WalkingController:
         c, swing = self.config, self.swing
         if swing.adjusted or self.icp_des is None or self._capture_timing is not None:
             return
-        icp = terms.com[:2] + terms.com_velocity[:2] / omega0
+        # (2-vectors in plain floats until the trigger fires: the same operations as numpy's, element by element)
+        (cx, cy, _), (vx, vy, _) = terms.com.tolist(), terms.com_velocity.tolist()
+        icp_x, icp_y = cx + vx / omega0, cy + vy / omega0
+        des_x, des_y = self.icp_des.tolist()
         remaining = max(swing.planned_end_time - time_s, 0.0)
+        if not self._step_trigger.update(self.steps_taken, time_s, (icp_x - des_x, icp_y - des_y), remaining, omega0):
+            return
         stance = self.stance_feet[other_side(swing.side)]
         cmp = np.asarray(stance.position[:2])
         growth = math.exp(omega0 * remaining)
+        icp = np.array([icp_x, icp_y])
         predicted = cmp + growth * (icp - cmp)
         planned = cmp + growth * (self.icp_des - cmp)
         offset = predicted - planned
-        error_x, error_y = (icp - self.icp_des).tolist()
-        if not self._step_trigger.update(self.steps_taken, time_s, (error_x, error_y), remaining, omega0):
-            return
         # Land sooner, and put the foot where the ICP will be (bounded by reach and a safe width).
         new_remaining = max(c.min_swing_remaining_s, 0.6 * remaining)
         shift = offset * np.exp(omega0 * (new_remaining - remaining))

@@ -188,9 +188,9 @@ class CompiledWholeBodyQP:
 
     def _solution(self, r) -> WholeBodySolution:
         self._timings = (r.assembly_s, r.solve_s)
-        sol = WholeBodySolution(np.array(r.vdot), np.array(r.rho), np.array(r.contact_forces),
-                                np.array(r.joint_torque), np.array(r.base_residual), bool(r.solved), str(r.status),
-                                int(r.iterations), float(r.newton_euler_residual))
+        # (the arrays view the core's result, a new object every call that nothing else holds: no copies)
+        sol = WholeBodySolution(r.vdot, r.rho, r.contact_forces, r.joint_torque, r.base_residual, r.solved, r.status,
+                                r.iterations, r.newton_euler_residual)
         if sol.solved:
             self._previous = sol
         return sol
