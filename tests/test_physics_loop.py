@@ -80,6 +80,37 @@ def test_compiled_tick_refuses_bad_readings_and_the_python_core_has_none(robot):
     assert AtlasController(robot, ControllerConfig(core="python")).compiled_tick() is None
 
 
+def test_tick_array_equals_tick_bit_for_bit_and_refuses_bad_readings(robot):
+    """A QP tick through the compiled stages around the Python QP (``tick_array``) against ``tick``; between QP
+    ticks tick_array is tick. Bad readings are the same ValueErrors, and nothing of the tick has run then."""
+    (sim_a, ctrl_a), (sim_b, ctrl_b) = _walking_run(robot), _walking_run(robot)
+    for k in range(600):
+        torque_a = ctrl_a.tick(sim_a.readings()).torque
+        torque_b = ctrl_b.tick_array(sim_b.readings().as_array())
+        np.testing.assert_array_equal(torque_a, torque_b, err_msg=f"torque at tick {k}")
+        assert ctrl_a.qp_ticked == ctrl_b.qp_ticked and ctrl_a.time_s == ctrl_b.time_s
+        sim_a.step(torque_a)
+        sim_b.step(torque_b)
+    np.testing.assert_array_equal(ctrl_a.state.q, ctrl_b.state.q)
+    np.testing.assert_array_equal(ctrl_a.last_torque, ctrl_b.last_torque)
+    assert ctrl_a.diagnostics.icp.tolist() == ctrl_b.diagnostics.icp.tolist()
+    while ctrl_b.ticks_to_qp_tick != 0:  # the next tick is a QP tick
+        sim_b.step(ctrl_b.tick_array(sim_b.readings().as_array()))
+    good, ticks, time_s = sim_b.readings().as_array(), ctrl_b._tick, ctrl_b.time_s
+    for index, name in ((5, "joint_position"), (100, "imu_linear_acceleration")):
+        bad = good.copy()
+        bad[index] = np.nan
+        with pytest.raises(ValueError, match=f"sensor reading {name} is not finite"):
+            ctrl_b.tick_array(bad)
+    with pytest.raises(ValueError, match="shape"):
+        ctrl_b.tick_array(good[:-1])
+    assert (ctrl_b._tick, ctrl_b.time_s) == (ticks, time_s)
+    with pytest.raises(RuntimeError, match="actuate without sense"):
+        ctrl_b.compiled_tick().core.actuate()
+    ctrl_b.tick_array(good)
+    assert ctrl_b.qp_ticked and ctrl_b._tick == ticks + 1
+
+
 def _rollout(env_id, kwargs, seed, steps, compiled_loop):
     import gymnasium as gym
 

@@ -301,7 +301,7 @@ class AtlasController:
         t_est = time.perf_counter()
         self.qp_ticked = self._tick % self.qp_period_ticks == 0
         if self.qp_ticked:
-            self._qp_tick(readings, t0, t_est)
+            self._qp_tick(readings.time_s, readings.joint_position, readings.joint_velocity, t0, t_est)
         self._tick += 1
         torque = self.servo(readings.joint_position, readings.joint_velocity, readings.joint_torque,
                             self.config.physics_dt_s)
@@ -312,6 +312,29 @@ class AtlasController:
         np.minimum(torque, self.robot.effort_limit, out=torque)
         self._last_torque = torque
         return ActuatorCommand(torque=torque)
+
+    def tick_array(self, readings: np.ndarray) -> np.ndarray:
+        """:meth:`tick` on readings as one float64 array (:meth:`SensorReadings.as_array`'s layout, a C-contiguous
+        array of that size): the torque command. With the compiled stages (:meth:`compiled_tick`) a QP tick's
+        readings' check, processing, estimator and servo run in that core, around the QP in Python, with no
+        :class:`SensorReadings` made: the same torques bit for bit; otherwise it is :meth:`tick`."""
+        compiled = self.compiled_tick() if self.ticks_to_qp_tick == 0 else None
+        if compiled is None:
+            return self.tick(SensorReadings.from_array(readings)).torque
+        if self.terms is None:
+            raise RuntimeError("AtlasController.tick before reset")
+        core = compiled.core
+        t0 = time.perf_counter()
+        core.sense(np.ascontiguousarray(readings, dtype=float))  # a ValueError naming a bad reading, as SensorReadings.validate's
+        self._time = float(readings[0])
+        self._state = None
+        t_est = time.perf_counter()
+        self.qp_ticked = True
+        self._qp_tick(self._time, core.joint_position, core.joint_velocity, t0, t_est)
+        self._tick += 1
+        core.set_last_torque(self._last_torque)  # what a non-finite command is replaced with
+        self._last_torque = torque = core.actuate()
+        return torque
 
     @property
     def ticks_to_qp_tick(self) -> int:
@@ -358,14 +381,16 @@ class AtlasController:
         self.qp_ticked = False
         self._last_torque = last_torque
 
-    def _qp_tick(self, readings: SensorReadings, t0: float, t_est: float) -> None:
+    def _qp_tick(self, time_s: float, joint_position: np.ndarray, joint_velocity: np.ndarray, t0: float,
+                 t_est: float) -> None:
+        """The QP tick after the estimator's advance: the QP, the servo re-referenced from the processed joints."""
         terms = self._compute_terms(self.state)
         self.terms = terms
         t_kin = time.perf_counter()
         if self.whole_body.evaluates_tasks:
-            in_contact, sol, walking, balance = self._core_tick(terms, readings.time_s)
+            in_contact, sol, walking, balance = self._core_tick(terms, time_s)
         else:
-            inp, walking, balance = self._formulate(terms, readings.time_s)
+            inp, walking, balance = self._formulate(terms, time_s)
             in_contact = inp.in_contact
             t_tasks = time.perf_counter()
             sol = self.whole_body.solve(
@@ -376,10 +401,10 @@ class AtlasController:
         t_id = time.perf_counter()
         if self.whole_body.evaluates_tasks:  # the core's task evaluation counts as the tasks stage
             t_tasks = self._t_formulated + self.whole_body.last_tasks_s
-        self._actuate(readings, in_contact, sol)
+        self._actuate(joint_position, joint_velocity, in_contact, sol)
         out = QPTickOutput(sol, walking, balance)
         self.last_qp_tick = out
-        self._diagnose(terms, readings.time_s, in_contact, out, (t0, t_est, t_kin, t_tasks, t_id))
+        self._diagnose(terms, time_s, in_contact, out, (t0, t_est, t_kin, t_tasks, t_id))
         d = self.diagnostics
         if d.qp_consecutive_failures >= self.config.max_consecutive_qp_failures:
             raise QPFailure(d.time_s, sol.status, d.qp_consecutive_failures)
@@ -460,10 +485,11 @@ class AtlasController:
         if step is not None:
             walking.move_swing_step(terms, t, step)
 
-    def _actuate(self, readings: SensorReadings, in_contact: tuple[bool, bool], sol: WholeBodySolution) -> None:
+    def _actuate(self, joint_position: np.ndarray, joint_velocity: np.ndarray, in_contact: tuple[bool, bool],
+                 sol: WholeBodySolution) -> None:
         """Re-reference the joint servo: the QP's joint accelerations and the inverse dynamics' torques."""
         self.servo.set_support_ankles(in_contact)
-        self.servo.set_reference(readings.joint_position, readings.joint_velocity, sol.vdot[6:], sol.joint_torque)
+        self.servo.set_reference(joint_position, joint_velocity, sol.vdot[6:], sol.joint_torque)
 
     def _diagnose(self, terms: WholeBodyTerms, time_s: float, in_contact: tuple[bool, bool], out: QPTickOutput,
                   stamps: tuple[float, ...]) -> None:

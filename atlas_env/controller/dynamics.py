@@ -150,7 +150,7 @@ class FrameViews(Mapping):
 
     def __init__(self, names: tuple[str, ...], positions: np.ndarray, rotations: np.ndarray, velocities: np.ndarray,
                  jacobians: np.ndarray, drifts: np.ndarray):
-        self._index = {name: i for i, name in enumerate(names)}
+        self._index = _frame_index(names)
         self._arrays = (positions, rotations, velocities, jacobians, drifts)
         self._made: dict[str, FrameState] = {}
 
@@ -167,6 +167,12 @@ class FrameViews(Mapping):
 
     def __len__(self) -> int:
         return len(self._index)
+
+
+@functools.lru_cache(maxsize=64)
+def _frame_index(names: tuple[str, ...]) -> dict[str, int]:
+    """name -> row of the stacked arrays (shared: the same few frame tuples every QP tick; never written to)."""
+    return {name: i for i, name in enumerate(names)}
 
 
 @functools.cache

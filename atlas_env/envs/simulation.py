@@ -210,8 +210,8 @@ class AtlasSimulation:
             if between > 0:
                 done += self._run_compiled(controller, compiled, between)
                 continue
-            if loop:  # the readings and the step through the loop's module, the controller's tick in Python
-                self._loop_step(controller.tick(self._loop_readings()).torque)
+            if loop:  # the readings and the step through the loop's module, the controller's QP tick in Python
+                self._loop_step(controller.tick_array(self._loop_readings_array()))
             else:
                 self.step(controller.tick(self.readings()).torque)
             done += 1
@@ -232,13 +232,27 @@ class AtlasSimulation:
         last = self._last_readings
         if last is not None and last.time_s == t:
             return last
+        readings = SensorReadings.from_array(self._loop_sense(t), copy=False)
+        if self.sensor_effects.active:
+            self._last_readings = readings
+        return readings
+
+    def _loop_readings_array(self) -> np.ndarray:
+        """:meth:`_loop_readings` as one array, for a tick that is followed by a step (nothing reads it again)."""
+        t = float(self.data.time)
+        last = self._last_readings
+        if last is not None and last.time_s == t:
+            return last.as_array()
+        return self._loop_sense(t)
+
+    def _loop_sense(self, t: float) -> np.ndarray:
+        """The readings at ``t`` (now) by the physics loop's module; the sensor effects' clock moves to ``t``."""
         effects = self._loop_effects(1)
         values = np.empty(SensorReadings.ARRAY_SIZE)
         self._physics_loop().sense_into(values, self._last_readings_time_s, effects)
-        readings = SensorReadings.from_array(values, copy=False)
         if effects is not None:
-            self._last_readings, self._last_readings_time_s = readings, t
-        return readings
+            self._last_readings_time_s = t
+        return values
 
     def _loop_step(self, torque: np.ndarray) -> None:
         """:meth:`step`, by the physics loop's module."""

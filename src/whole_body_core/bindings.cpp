@@ -575,6 +575,40 @@ NB_MODULE(_core, m) {
           },
           "readings"_a, "One tick on readings laid out as controller_tick_api.hpp's: the torque command.")
       .def(
+          "sense",
+          [](ControllerTick& t, nb::handle readings) {
+            Array r;
+            if (!nb::try_cast(readings, r, false) || r.ndim() != 1 || r.shape(0) != atlas_tick::kReadingsSize) {
+              throw nb::value_error("readings must be a C-contiguous float64 array of shape (113,)");
+            }
+            try {
+              t.sense(r.data());
+            } catch (const std::invalid_argument& e) {
+              throw nb::value_error(e.what());
+            } catch (const std::logic_error& e) {
+              throw std::runtime_error(e.what());
+            }
+          },
+          "readings"_a,
+          "A QP tick's first half: the readings' check, the processing and the estimator's advance (then the QP "
+          "re-references the servo from joint_position and joint_velocity, then actuate).")
+      .def(
+          "actuate",
+          [](ControllerTick& t) {
+            Eigen::VectorXd torque(atlas_tick::kJoints);
+            try {
+              t.actuate(torque.data());
+            } catch (const std::logic_error& e) {
+              throw std::runtime_error(e.what());
+            }
+            return torque;
+          },
+          "A QP tick's second half: the servo on the sensed joints, the hold and the effort limits: the torque.")
+      .def_prop_ro("joint_position", [](const ControllerTick& t) { return Eigen::VectorXd(t.joint_position()); },
+                   "(30,) the last sensed joint positions after the processing")
+      .def_prop_ro("joint_velocity", [](const ControllerTick& t) { return Eigen::VectorXd(t.joint_velocity()); },
+                   "(30,) the last sensed joint velocities after the processing")
+      .def(
           "capsule",
           [](ControllerTick& t) {
             auto* api = new atlas_tick::ControllerTickApi(t.api());

@@ -64,6 +64,7 @@ ControllerTick::ControllerTick(SensorProcessorCore* processor, StateEstimatorCor
   if (!(std::isfinite(s_.dt_s) && s_.dt_s > 0.0)) throw std::invalid_argument("dt_s must be finite and > 0");
   q_.resize(kJoints);
   qd_.resize(kJoints);
+  tau_.resize(kJoints);
   gyro_.resize(3);
   acc_.resize(3);
   last_torque_ = Eigen::VectorXd::Zero(kJoints);
@@ -90,12 +91,23 @@ void ControllerTick::tick(const double* r, double* torque) {
   check(r);
   if (!estimator_.is_reset()) throw std::logic_error("StateEstimator.update before reset");
   if (!servo_.has_reference()) throw std::logic_error("JointServo called before set_reference");
+  process_and_estimate(r);
+  actuate(torque);
+}
+
+void ControllerTick::sense(const double* r) {
+  check(r);
+  if (!estimator_.is_reset()) throw std::logic_error("StateEstimator.update before reset");
+  process_and_estimate(r);
+}
+
+void ControllerTick::process_and_estimate(const double* r) {
   q_ = segment(r, kJointPosition, kJoints);
   qd_ = segment(r, kJointVelocity, kJoints);
+  tau_ = segment(r, kJointTorque, kJoints);
   gyro_ = segment(r, kImuAngularVelocity, 3);
   acc_ = segment(r, kImuLinearAcceleration, 3);
-  const auto tau = segment(r, kJointTorque, kJoints);
-  if (processor_ != nullptr) processor_->process(r[kTime], s_.dt_s, q_, qd_, tau, gyro_, acc_);
+  if (processor_ != nullptr) processor_->process(r[kTime], s_.dt_s, q_, qd_, tau_, gyro_, acc_);
   EstimatorReadings e;
   e.time_s = r[kTime];
   e.imu_orientation_wxyz = r + kImuOrientationWxyz;
@@ -106,7 +118,14 @@ void ControllerTick::tick(const double* r, double* torque) {
   e.foot_force_z[0] = r[kFootForce + 2];
   e.foot_force_z[1] = r[kFootForce + 5];
   estimator_.advance(e);
-  Eigen::VectorXd command = servo_.step(q_, qd_, tau, s_.dt_s, s_.velocity_leak, s_.position_leak);
+  sensed_ = true;
+}
+
+void ControllerTick::actuate(double* torque) {
+  if (!sensed_) throw std::logic_error("ControllerTickCore.actuate without sense");
+  if (!servo_.has_reference()) throw std::logic_error("JointServo called before set_reference");
+  sensed_ = false;
+  Eigen::VectorXd command = servo_.step(q_, qd_, tau_, s_.dt_s, s_.velocity_leak, s_.position_leak);
   // Never send NaN: hold the last good command (the Python controller tests the sum; a finite sum of these
   // finite-or-not elements is the same test short of an overflow no servo torque reaches).
   if (!command.allFinite()) command = last_torque_;

@@ -30,16 +30,26 @@ class ControllerTick {
   // One tick on readings laid out as atlas_tick's (kReadingsSize); throws std::invalid_argument naming a
   // non-finite reading or a bad quaternion, std::logic_error before the servo's first reference.
   void tick(const double* readings, double* torque);
+  // A QP tick's two halves around the QP, which re-references the servo in between: sense (the check, the
+  // processing, the estimator's advance; the processed joints kept) and actuate (the servo on them, the hold,
+  // the effort limits). tick is sense then actuate.
+  void sense(const double* readings);
+  void actuate(double* torque);
+  // The last sensed joint positions and velocities after the processing (what the servo is referenced from).
+  const Eigen::VectorXd& joint_position() const { return q_; }
+  const Eigen::VectorXd& joint_velocity() const { return qd_; }
   atlas_tick::ControllerTickApi api();
 
  private:
   void check(const double* readings) const;
+  void process_and_estimate(const double* readings);  // sense after its checks
 
   SensorProcessorCore* processor_;
   StateEstimatorCore& estimator_;
   JointServoCore& servo_;
   ControllerTickSettings s_;
-  Eigen::VectorXd q_, qd_, gyro_, acc_, last_torque_;
+  Eigen::VectorXd q_, qd_, tau_, gyro_, acc_, last_torque_;
+  bool sensed_ = false;  // sense ran since the last actuate
 };
 
 }  // namespace atlas_core
