@@ -127,16 +127,30 @@ def _realtime_walk(qp_rate_hz: float, steps: int, speed_mps: float, core: str):
     return sim, controller, int(round((steps + 1) * (knobs.swing_duration_s + knobs.transfer_duration_s) / sim.dt))
 
 
-def loop_realtime_factor(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4) -> tuple[float, bool]:
+@dataclass(frozen=True)
+class LoopReport:
+    """:func:`loop_realtime_factor`'s walk: its real-time factor and the bare MuJoCo of the same run (the wall
+    time of its own ``mj_step`` calls, timed in the compiled loop)."""
+
+    realtime_factor: float
+    bare_mujoco_realtime_factor: float
+    fell: bool
+
+    @property
+    def ratio(self) -> float:
+        return self.realtime_factor / self.bare_mujoco_realtime_factor
+
+
+def loop_realtime_factor(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4) -> LoopReport:
     """:func:`realtime_benchmark`'s walk, compiled core, run by ``AtlasSimulation.run`` (the ticks between QP
-    ticks in the compiled physics loop, as the envs run them): (real-time factor, fell)."""
+    ticks in the compiled physics loop, as the envs run them)."""
     import time
 
     sim, controller, n = _realtime_walk(qp_rate_hz, steps, speed_mps, "compiled")
-    wall0 = time.perf_counter()
+    mujoco0, wall0 = sim.loop_mujoco_seconds, time.perf_counter()
     sim.run(controller, n)
-    wall = time.perf_counter() - wall0
-    return n * sim.dt / wall, sim.has_fallen(sim.truth().com[2])
+    wall, mujoco = time.perf_counter() - wall0, sim.loop_mujoco_seconds - mujoco0
+    return LoopReport(n * sim.dt / wall, n * sim.dt / mujoco, sim.has_fallen(sim.truth().com[2]))
 
 
 def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4,

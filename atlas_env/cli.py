@@ -9,6 +9,9 @@ from dataclasses import replace
 from pathlib import Path
 
 
+LOOP_REPEATS = 3  # bench realtime: runs of the physics-loop walk per QP rate (their medians are reported)
+
+
 def _progress(label: str):
     def report(done_s: float, total_s: float) -> None:
         print(f"\r{label}: {done_s:5.1f} / {total_s:.1f} s simulated", end="", file=sys.stderr, flush=True)
@@ -149,12 +152,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
                     payload.setdefault("bare_mujoco_realtime_factor", report.bare_mujoco_realtime_factor)
                 else:
                     payload[f"python_realtime_factor_{_rate_name(rate)}"] = report.realtime_factor
-            # as the envs run it: the ticks between QP ticks in the compiled physics loop (no stage timings)
-            factor, fell = b.loop_realtime_factor(rate)
-            bare = payload[f"compiled_{rate:g}"]["bare_mujoco_realtime_factor"]
-            print(f"compiled core and physics loop, QP {rate:6g} Hz: {factor:6.2f}x real time (ratio to the "
-                  f"compiled run's bare MuJoCo {factor / bare:.3f}){'  FELL' if fell else ''}")
+            # as the envs run it: the ticks between QP ticks in the compiled physics loop (no stage timings);
+            # the ratio to the same run's own mj_step time, the median of LOOP_REPEATS runs (a shared host's
+            # speed drifts between runs, not within one)
+            loops = [b.loop_realtime_factor(rate) for _ in range(LOOP_REPEATS)]
+            factor = float(np.median([r.realtime_factor for r in loops]))
+            ratio = float(np.median([r.ratio for r in loops]))
+            fell = any(r.fell for r in loops)
+            print(f"compiled core and physics loop, QP {rate:6g} Hz: {factor:6.2f}x real time, ratio to the same "
+                  f"run's bare MuJoCo {ratio:.3f} (medians of {LOOP_REPEATS} runs: ratios "
+                  f"{', '.join(f'{r.ratio:.3f}' for r in loops)}){'  FELL' if fell else ''}")
             payload[f"loop_realtime_factor_{_rate_name(rate)}"] = factor
+            payload[f"loop_ratio_to_bare_mujoco_{_rate_name(rate)}"] = ratio
+            payload[f"loop_runs_{_rate_name(rate)}"] = [vars(r) for r in loops]
     elif args.which == "env":
         payload = {"reports": []}
         for env_id in ("AtlasWalk-v1", "AtlasStand-v0"):

@@ -29,8 +29,8 @@ def test_realtime_benchmark_runs():
     parts = (report.mujoco_us, report.readings_us, report.controller_every_tick_us, report.qp_tick_python_us,
              report.qp_solver_us)
     assert all(p > 0 for p in parts)
-    factor, fell = b.loop_realtime_factor(250.0, steps=1)
-    assert factor > 0 and not fell
+    loop = b.loop_realtime_factor(250.0, steps=1)
+    assert not loop.fell and 0 < loop.realtime_factor < loop.bare_mujoco_realtime_factor and 0 < loop.ratio < 1
 
 
 def test_env_throughput_benchmark_runs():

@@ -219,6 +219,12 @@ class AtlasSimulation:
                 break
         return done
 
+    @property
+    def loop_mujoco_seconds(self) -> float:
+        """Wall seconds the compiled physics loop has spent in ``mj_step`` (0 before it ran): the benchmarks'
+        bare MuJoCo, timed in the same run as the loop."""
+        return 0.0 if self._loop is None else self._loop.mujoco_seconds
+
     def _physics_loop(self):
         if self._loop is None:
             from ._sim import PhysicsLoop  # the compiled module: built by the package's install

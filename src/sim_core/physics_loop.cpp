@@ -2,6 +2,7 @@
 // Python loop bit for bit).
 #include "physics_loop.hpp"
 
+#include <chrono>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -59,11 +60,13 @@ void sense(const mjData* d, const Gathers& g, double previous_time_s, const Effe
 }
 
 bool step(const mjModel* m, mjData* d, double* torque, bool pushing, const std::vector<Push>& pushes,
-          const Effects& effects) {
+          const Effects& effects, double& mujoco_s) {
   if (effects.actuate != nullptr) effects.actuate(effects.actuate_self, torque, m->opt.timestep);
   for (int i = 0; i < kJoints; ++i) d->ctrl[i] = torque[i];
   if (!pushes.empty() || pushing) pushing = apply_pushes(m, d, pushes);
+  const auto t0 = std::chrono::steady_clock::now();
   mj_step(m, d);
+  mujoco_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return pushing;
 }
 
@@ -84,7 +87,7 @@ LoopResult run_ticks(const mjModel* m, mjData* d, const Gathers& g, int ticks, d
     if (code == kBadReadings) throw std::invalid_argument(message);
     if (code != kTicked) throw std::runtime_error(message);
     for (int i = 0; i < kJoints; ++i) out.last_torque[i] = torque[i];
-    out.pushing = step(m, d, torque, out.pushing, pushes, effects);
+    out.pushing = step(m, d, torque, out.pushing, pushes, effects, out.mujoco_s);
     out.ticks = k + 1;
   }
   return out;

@@ -33,6 +33,7 @@ struct LoopResult {
   double last_readings_time_s = 0.0;    // the time of the last readings the controller got
   bool pushing = false;                 // some force is in xfrc_applied
   std::array<double, atlas_tick::kJoints> last_torque{};  // the controller's last command
+  double mujoco_s = 0.0;                // wall seconds spent in mj_step (the benchmarks' bare MuJoCo, same run)
 };
 
 // The per-tick hooks of the env's effects; null: the effect is off (readings and commands pass through).
@@ -52,9 +53,10 @@ void ideal_readings(const mjData* d, const Gathers& g, double* readings);
 void sense(const mjData* d, const Gathers& g, double previous_time_s, const Effects& effects, double* readings);
 
 // AtlasSimulation.step: the torque command (kJoints, changed in place) through the actuator model into
-// ctrl, the pushes (pushing: some force is in xfrc_applied; returned for after the step), mj_step.
+// ctrl, the pushes (pushing: some force is in xfrc_applied; returned for after the step), mj_step (its wall
+// seconds added to mujoco_s).
 bool step(const mjModel* m, mjData* d, double* torque, bool pushing, const std::vector<Push>& pushes,
-          const Effects& effects);
+          const Effects& effects, double& mujoco_s);
 
 // Runs ticks (>= 0) ticks. previous_time_s: the time of the readings before these (NaN: none yet).
 // The controller's failed tick throws its message: std::invalid_argument for bad readings, else

@@ -118,6 +118,7 @@ class PhysicsLoop {
       nb::gil_scoped_release release;  // (MjData is this env's own; nothing in the loop touches Python)
       r = atlas_sim::run_ticks(m_, d_, g_, ticks, previous, pushing, p, *api, effects);
     }
+    mujoco_s_ += r.mujoco_s;
     return nb::make_tuple(r.ticks, r.last_readings_time_s, r.pushing, last_torque_array(r));
   }
 
@@ -137,8 +138,11 @@ class PhysicsLoop {
     const std::vector<atlas_sim::Push> p = checked_pushes(pushes);
     const atlas_sim::Effects effects = hooked(nullptr, actuator, 0);
     nb::gil_scoped_release release;
-    return atlas_sim::step(m_, d_, command, pushing, p, effects);
+    return atlas_sim::step(m_, d_, command, pushing, p, effects, mujoco_s_);
   }
+
+  // Wall seconds this loop has spent in mj_step (run and step), for the benchmarks' ratio to bare MuJoCo.
+  double mujoco_seconds() const { return mujoco_s_; }
 
   // The readings ideal_readings gives now (for the tests: AtlasSimulation.ideal_readings' layout).
   nb::ndarray<nb::numpy, double> ideal() const {
@@ -222,6 +226,7 @@ class PhysicsLoop {
   mjData* d_;
   atlas_sim::Gathers g_;
   Hooks hooks_;
+  double mujoco_s_ = 0.0;
 };
 
 }  // namespace
@@ -239,5 +244,7 @@ void bind_physics_loop(nb::module_& m) {
            "AtlasSimulation.readings now, as one array, into out (the effects' noise for one tick ensured first).")
       .def("step", &PhysicsLoop::step, "torque"_a, "pushing"_a, "pushes"_a, "actuator"_a.none(),
            "AtlasSimulation.step with this torque command: pushing after it.")
-      .def("ideal_readings", &PhysicsLoop::ideal, "AtlasSimulation.ideal_readings now, as one array.");
+      .def("ideal_readings", &PhysicsLoop::ideal, "AtlasSimulation.ideal_readings now, as one array.")
+      .def_prop_ro("mujoco_seconds", &PhysicsLoop::mujoco_seconds,
+                   "Wall seconds spent in mj_step by run and step since this loop was made (benchmarks).");
 }
