@@ -527,6 +527,15 @@ NB_MODULE(_core, m) {
       .def_prop_ro("slip_detections", [](const StateEstimatorCore& e) { return e.slip_detections; });
 
   using atlas_core::ControllerTick;
+  // A readings array's data (the shape only: the tick's own check names a non-finite reading); it stays valid
+  // while the caller's handle lives.
+  const auto readings_data = [](nb::handle readings) {
+    Array r;
+    if (!nb::try_cast(readings, r, false) || r.ndim() != 1 || r.shape(0) != atlas_tick::kReadingsSize) {
+      throw nb::value_error("readings must be a C-contiguous float64 array of shape (113,)");
+    }
+    return static_cast<const double*>(r.data());
+  };
   nb::class_<ControllerTick>(m, "ControllerTickCore")
       .def(
           "__init__",
@@ -557,15 +566,11 @@ NB_MODULE(_core, m) {
       .def_prop_ro("last_torque", [](const ControllerTick& t) { return Eigen::VectorXd(t.last_torque()); })
       .def(
           "tick",
-          [](ControllerTick& t, nb::handle readings) {
-            // (the shape only: the tick's own check names a non-finite reading)
-            Array r;
-            if (!nb::try_cast(readings, r, false) || r.ndim() != 1 || r.shape(0) != atlas_tick::kReadingsSize) {
-              throw nb::value_error("readings must be a C-contiguous float64 array of shape (113,)");
-            }
+          [readings_data](ControllerTick& t, nb::handle readings) {
+            const double* r = readings_data(readings);
             Eigen::VectorXd torque(atlas_tick::kJoints);
             try {
-              t.tick(r.data(), torque.data());
+              t.tick(r, torque.data());
             } catch (const std::invalid_argument& e) {
               throw nb::value_error(e.what());
             } catch (const std::logic_error& e) {
@@ -576,13 +581,10 @@ NB_MODULE(_core, m) {
           "readings"_a, "One tick on readings laid out as controller_tick_api.hpp's: the torque command.")
       .def(
           "sense",
-          [](ControllerTick& t, nb::handle readings) {
-            Array r;
-            if (!nb::try_cast(readings, r, false) || r.ndim() != 1 || r.shape(0) != atlas_tick::kReadingsSize) {
-              throw nb::value_error("readings must be a C-contiguous float64 array of shape (113,)");
-            }
+          [readings_data](ControllerTick& t, nb::handle readings) {
+            const double* r = readings_data(readings);
             try {
-              t.sense(r.data());
+              t.sense(r);
             } catch (const std::invalid_argument& e) {
               throw nb::value_error(e.what());
             } catch (const std::logic_error& e) {
