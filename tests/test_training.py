@@ -122,26 +122,21 @@ def _write_config(path, **changes):
     return path
 
 
-@pytest.fixture(scope="module")
-def stopped_run(tmp_path_factory):
+def _train_then_stop(tmp, sig) -> dict:
     """`atlas-env train` with two SubprocVecEnv workers, stdout a pipe, wall-time checkpoints every second
-    (none by steps): SIGTERM once a wall-time checkpoint and a progress line have appeared."""
+    (none by steps): the signal ``sig`` once a wall-time checkpoint and a progress line have appeared."""
     import os
-    import signal
     import subprocess
     import sys
     import time
-    from pathlib import Path
 
-    tmp = tmp_path_factory.mktemp("stopped")
     config = _write_config(tmp / "long.yaml", total_timesteps=10**6, n_envs=2, checkpoint_every_steps=10**6,
                            checkpoint_every_s=1.0, ppo={"n_steps": 8, "batch_size": 16, "n_epochs": 1})
     run = tmp / "run"
-    root = Path(__file__).resolve().parents[1]
-    env = {**os.environ, "PYTHONPATH": str(root)}
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     command = [sys.executable, "-m", "atlas_env.cli", "train", "--config", str(config), "--out", str(run)]
     with open(tmp / "stdout", "w") as out, open(tmp / "stderr", "w") as err:
-        proc = subprocess.Popen(command, stdout=out, stderr=err, cwd=root, env=env)
+        proc = subprocess.Popen(command, stdout=out, stderr=err, cwd=ROOT, env=env)
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
             lines = (tmp / "stdout").read_text().splitlines()
@@ -150,13 +145,37 @@ def stopped_run(tmp_path_factory):
                 break
             time.sleep(0.2)
         assert proc.poll() is None, f"training ended before the signal: {(tmp / 'stderr').read_text()}"
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         try:
             code = proc.wait(timeout=60)
         finally:
             if proc.poll() is None:
                 proc.kill()
     return {"code": code, "stdout": (tmp / "stdout").read_text(), "stderr": (tmp / "stderr").read_text(), "run": run}
+
+
+@pytest.fixture(scope="module")
+def stopped_run(tmp_path_factory):
+    import signal
+
+    return _train_then_stop(tmp_path_factory.mktemp("stopped"), signal.SIGTERM)
+
+
+@pytest.mark.slow
+def test_sigint_stops_training_cleanly_and_evaluate_loads_what_it_saved(tmp_path):
+    """Ctrl-C (SIGINT) in a few hundred steps of training: a clean exit with the model and its statistics
+    saved, which ``atlas-env evaluate --policy`` then runs against the baseline."""
+    import signal
+
+    stopped = _train_then_stop(tmp_path, signal.SIGINT)
+    assert stopped["code"] == 0 and "Traceback" not in stopped["stderr"], stopped["stderr"]
+    assert "stopped by SIGINT at step" in stopped["stdout"]
+    run, out = stopped["run"], tmp_path / "eval.json"
+    assert (run / "model.zip").is_file() and (run / "vecnormalize.pkl").is_file()
+    assert main(["evaluate", "--policy", str(run), "--episodes", "2", "--episode-s", "0.4", "--workers", "1",
+                 "--quiet", "--json", str(out)]) == 0
+    summary = json.loads(out.read_text())
+    assert summary["policy"]["episodes"] == 2 and summary["paired"]["episodes"] == 2
 
 
 @pytest.mark.slow
