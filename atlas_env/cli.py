@@ -384,7 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
     train = sub.add_parser("train", help="train the residual policy (PPO) from a YAML config")
     train.add_argument("--config", metavar="YAML", help="training config (default: the resumed run's own config.yaml, "
                        "else training/configs/ppo_residual.yaml)")
-    train.add_argument("--out", metavar="DIR", help="run folder (default runs/<name>)")
+    train.add_argument("--out", metavar="DIR", help="run folder (default runs/<name>, also with --resume: name the "
+                       "resumed run's folder to continue in it, its held-out evaluations and best model included)")
     train.add_argument("--timesteps", type=int, help="override total_timesteps")
     train.add_argument("--resume", metavar="PATH",
                        help="continue a run or policies/ folder (model.zip, vecnormalize.pkl), a checkpoint zip or "

@@ -389,6 +389,33 @@ def test_held_out_evaluation_keeps_the_best_model_with_its_statistics(tmp_path):
     assert list(evaluations["timesteps"]) == [16, 32]
     # AtlasWalk-v0 reports falls, not success: an episode that ends without a fall counts as one.
     assert evaluations["successes"].shape == (2, 1)
+    # Resumed into its own folder: the evaluations continue, and the best so far is the bar a new best must beat.
+    best_so_far = float(evaluations["results"].mean(axis=1).max())
+    best_bytes = (run / "best_model.zip").read_bytes()
+    assert main(["train", "--resume", str(run), "--out", str(run), "--timesteps", "16", "--quiet"]) == 0
+    after = np.load(run / "evaluations.npz")
+    assert list(after["timesteps"]) == [16, 32, 48] and after["successes"].shape == (3, 1)
+    np.testing.assert_array_equal(after["results"][:2], evaluations["results"])
+    kept = (run / "best_model.zip").read_bytes() == best_bytes
+    assert kept == (float(after["results"][2].mean()) <= best_so_far)
+
+
+def test_a_resumed_evaluation_keeps_only_the_evaluations_up_to_its_step(tmp_path):
+    import gymnasium as gym
+    import numpy as np
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from training.callbacks import HeldOutEval
+
+    np.savez(tmp_path / "evaluations.npz", timesteps=[10, 20, 30], results=[[1.0, 3.0], [5.0, 7.0], [9.0, 9.0]],
+             ep_lengths=[[5, 5], [6, 6], [7, 7]], successes=[[True, False], [True, True], [True, True]])
+    (tmp_path / "best_model.zip").write_bytes(b"")
+    args = (DummyVecEnv([lambda: gym.make("CartPole-v1")]), 5000, 2, 10, 1, tmp_path, True, None, None)
+    e = HeldOutEval(*args, start_step=20)  # resumed from step 20: the evaluation at 30 is another branch's
+    assert e.evaluations_timesteps == [10, 20] and e.evaluations_length == [[5, 5], [6, 6]]
+    assert e.best_mean_reward == 6.0 and e.evaluations_successes == [[True, False], [True, True]]
+    (tmp_path / "best_model.zip").unlink()  # a new run's folder with stray evaluations: nothing continues
+    assert HeldOutEval(*args, start_step=20).best_mean_reward == -np.inf
 
 
 def test_info_metrics_average_reward_terms_per_step_and_randomization_per_episode():

@@ -278,15 +278,33 @@ class SaveBestStats(BaseCallback):
 class HeldOutEval(EvalCallback):
     """EvalCallback on a separate env seeded with the held-out ``seed`` before every evaluation (so every
     evaluation sees the same episodes), keeping best_model.zip and its statistics in the run folder, and
-    reporting success rate and mean return. Skipped once a stop is requested."""
+    reporting success rate and mean return. Skipped once a stop is requested.
+
+    A run resumed into a folder that already holds evaluations (``evaluations.npz`` beside ``best_model.zip``)
+    continues them: the evaluations up to ``start_step`` are kept, and a new best must beat the best of those
+    (else the first evaluation after a resume would replace a better best model)."""
 
     def __init__(self, eval_env, seed: int, episodes: int, every_steps: int, n_envs: int, out: Path,
-                 deterministic: bool, reporter: Reporter, stop: StopRequest):
+                 deterministic: bool, reporter: Reporter, stop: StopRequest, start_step: int = 0):
         best = out / "best_model.zip"
         super().__init__(eval_env, callback_on_new_best=SaveBestStats(best), n_eval_episodes=episodes,
                          eval_freq=max(every_steps // n_envs, 1), log_path=str(out), best_model_save_path=str(out),
                          deterministic=deterministic, verbose=0)
         self.seed, self.reporter, self.stop = seed, reporter, stop
+        if best.is_file() and (out / "evaluations.npz").is_file():
+            self._continue(out / "evaluations.npz", start_step)
+
+    def _continue(self, path: Path, start_step: int) -> None:
+        """The evaluations in ``path`` (SB3's evaluations.npz) at or before ``start_step``, and their best."""
+        with np.load(path) as npz:
+            keep = [k for k, t in enumerate(npz["timesteps"]) if t <= start_step]
+            self.evaluations_timesteps = [int(npz["timesteps"][k]) for k in keep]
+            self.evaluations_results = [npz["results"][k].tolist() for k in keep]
+            self.evaluations_length = [npz["ep_lengths"][k].tolist() for k in keep]
+            if "successes" in npz.files:
+                self.evaluations_successes = [npz["successes"][k].tolist() for k in keep]
+        if self.evaluations_results:
+            self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
 
     def _on_step(self) -> bool:
         if self.stop.requested or not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):

@@ -97,7 +97,7 @@ def train(config_path: str | Path | None = None, out_dir: str | Path | None = No
             if isinstance(env, VecNormalize):
                 eval_env = VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False)
             callbacks.append(HeldOutEval(eval_env, evaluation.seed, evaluation.episodes, evaluation.every_steps, n_envs,
-                                         out, evaluation.deterministic, reporter, stop))
+                                         out, evaluation.deterministic, reporter, stop, start_step))
         # Last: the other callbacks see a rollout's data before the envs change.
         callbacks.append(Curriculum(stages, stage, build, training_envs, out / "curriculum.json", reporter,
                                     _run_history(start, "curriculum.json", start_step)))
