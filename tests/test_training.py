@@ -374,6 +374,7 @@ def test_curriculum_stages_override_the_env_kwargs_and_are_checked():
         TrainConfig.from_dict({**base, "n_envs": 2, "evaluation": {"seed": 1}})
 
 
+@pytest.mark.slow
 def test_held_out_evaluation_keeps_the_best_model_with_its_statistics(tmp_path):
     import numpy as np
 
