@@ -129,16 +129,16 @@ def _realtime_walk(qp_rate_hz: float, steps: int, speed_mps: float, core: str):
 
 @dataclass(frozen=True)
 class LoopReport:
-    """:func:`loop_realtime_factor`'s walk: its real-time factor and the bare MuJoCo of the same run (the wall
-    time of its own ``mj_step`` calls, timed in the compiled loop)."""
+    """:func:`loop_realtime_factor`'s walk: its real-time factor and that of its own ``mj_step`` calls alone
+    (their wall time, timed in the compiled loop: bare MuJoCo in the same run)."""
 
     realtime_factor: float
-    bare_mujoco_realtime_factor: float
+    mujoco_only_realtime_factor: float
     fell: bool
 
     @property
     def ratio(self) -> float:
-        return self.realtime_factor / self.bare_mujoco_realtime_factor
+        return self.realtime_factor / self.mujoco_only_realtime_factor
 
 
 def loop_realtime_factor(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4) -> LoopReport:

@@ -30,7 +30,7 @@ def test_realtime_benchmark_runs():
              report.qp_solver_us)
     assert all(p > 0 for p in parts)
     loop = b.loop_realtime_factor(250.0, steps=1)
-    assert not loop.fell and 0 < loop.realtime_factor < loop.bare_mujoco_realtime_factor and 0 < loop.ratio < 1
+    assert not loop.fell and 0 < loop.realtime_factor < loop.mujoco_only_realtime_factor and 0 < loop.ratio < 1
 
 
 def test_env_throughput_benchmark_runs():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -293,12 +295,14 @@ def test_diagnostics_figures_are_those_of_each_qp_ticks_solution(robot, core):
         d, sol, terms = ctrl.diagnostics, ctrl.last_qp_tick.solution, ctrl.terms
         in_contact = ctrl.walking.feet_in_contact
         seen.add(in_contact)
-        assert d.torque_ratio_max == pytest.approx(np.max(np.abs(sol.joint_torque) / robot.effort_limit), rel=1e-12)
+        # (exactly: the eager arithmetic they replaced, operation for operation)
+        assert d.torque_ratio_max == float(np.maximum.reduce(np.abs(sol.joint_torque) / robot.effort_limit))
+        assert d.base_residual == math.sqrt(sol.base_residual @ sol.base_residual)
         assert d.base_residual == pytest.approx(np.linalg.norm(sol.base_residual), rel=1e-12, abs=1e-15)
         active = [s for s, c in zip(SIDES, in_contact) if c]
         # every basis magnitude of a foot in contact sits at or above the QP's lower bound
         assert d.rho_min >= ctrl.config.qp.rho_min_n - 1e-6
-        assert d.rho_min == pytest.approx(np.min(sol.rho[ctrl.whole_body.active_mask(in_contact)]), rel=1e-12)
+        assert d.rho_min == float(np.min(sol.rho[ctrl.whole_body.active_mask(in_contact)]))
         # the CoP of the contact forces lies in the support polygon (the hull of the loaded soles' corners)
         corners = np.concatenate([terms.contact_points[s][:, :2] for s in active])
         hull = Delaunay(corners)

@@ -97,6 +97,7 @@ def test_tick_array_equals_tick_bit_for_bit_and_refuses_bad_readings(robot):
     while ctrl_b.ticks_to_qp_tick != 0:  # the next tick is a QP tick
         sim_b.step(ctrl_b.tick_array(sim_b.readings().as_array()))
     good, ticks, time_s = sim_b.readings().as_array(), ctrl_b._tick, ctrl_b.time_s
+    q = ctrl_b.state.q.copy()
     for index, name in ((5, "joint_position"), (100, "imu_linear_acceleration")):
         bad = good.copy()
         bad[index] = np.nan
@@ -105,10 +106,28 @@ def test_tick_array_equals_tick_bit_for_bit_and_refuses_bad_readings(robot):
     with pytest.raises(ValueError, match="shape"):
         ctrl_b.tick_array(good[:-1])
     assert (ctrl_b._tick, ctrl_b.time_s) == (ticks, time_s)
+    ctrl_b._state = None  # (packaged afresh from the estimator: it did not advance)
+    np.testing.assert_array_equal(ctrl_b.state.q, q)
     with pytest.raises(RuntimeError, match="actuate without sense"):
         ctrl_b.compiled_tick().core.actuate()
     ctrl_b.tick_array(good)
     assert ctrl_b.qp_ticked and ctrl_b._tick == ticks + 1
+
+
+def test_the_loops_qp_tick_readings_are_kept_for_that_tick(robot):
+    """With sensor effects on, readings asked for again at a QP tick's time (after the controller's tick
+    failed, say) are those the loop sensed for it, not a second draw of the noise; the loop's mj_step time
+    counts the QP ticks' steps and the loop's."""
+    sim, ctrl = _walking_run(robot)
+    sim.run(ctrl, 3)  # (the first tick a QP tick: its step goes through the loop's module)
+    after_qp_tick = sim.loop_mujoco_seconds
+    assert after_qp_tick > 0.0
+    sim.run(ctrl, ctrl.ticks_to_qp_tick)
+    assert sim.loop_mujoco_seconds > after_qp_tick
+    values = sim._loop_readings_array()
+    again = sim.readings()
+    np.testing.assert_array_equal(again.as_array(), values)
+    assert sim.readings() is again
 
 
 def _rollout(env_id, kwargs, seed, steps, compiled_loop):

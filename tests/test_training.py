@@ -136,7 +136,8 @@ def _train_then_stop(tmp, sig) -> dict:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     command = [sys.executable, "-m", "atlas_env.cli", "train", "--config", str(config), "--out", str(run)]
     with open(tmp / "stdout", "w") as out, open(tmp / "stderr", "w") as err:
-        proc = subprocess.Popen(command, stdout=out, stderr=err, cwd=ROOT, env=env)
+        # its own process group: the signal goes to the group, the workers included, as a terminal's Ctrl-C
+        proc = subprocess.Popen(command, stdout=out, stderr=err, cwd=ROOT, env=env, start_new_session=True)
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:
             lines = (tmp / "stdout").read_text().splitlines()
@@ -145,7 +146,7 @@ def _train_then_stop(tmp, sig) -> dict:
                 break
             time.sleep(0.2)
         assert proc.poll() is None, f"training ended before the signal: {(tmp / 'stderr').read_text()}"
-        proc.send_signal(sig)
+        os.killpg(proc.pid, sig)
         try:
             code = proc.wait(timeout=60)
         finally:

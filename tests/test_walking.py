@@ -285,24 +285,31 @@ def test_kept_icp_plan_and_heading_equal_fresh_ones_through_changes():
     feet = w.feet_from_terms(ctrl.terms)
     ctrl.walk(plan_from_command(0.4, 0.0, 0.0, 8, feet["l"].position, feet["r"].position))
     omega0 = ctrl.balance.omega0
-    checked = replaced = retimed = 0
+    checked = replaced = moved = retimed = 0
     while sim.time < 4.0 and w.walking:
         sim.step(ctrl.tick(sim.readings()).torque)
         if not ctrl.qp_ticked:
             continue
         t = ctrl.time_s
         kept_icp, kept_heading = w.desired_icp(t, omega0), w.heading_rotation()
-        w._icp_preview = w._heading = None  # forget: compute afresh
+        kept = w._icp_preview, w._heading
+        w._icp_preview = w._heading = None  # forget: compute afresh, then keep what was kept
         for a, b in zip(kept_icp, w.desired_icp(t, omega0)):
             np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(kept_heading, w.heading_rotation())
+        w._icp_preview, w._heading = kept
         checked += 1
-        if not replaced and t > 1.3:  # in place: the same plan object, other steps (turning, sideways)
+        if not replaced and t > 1.3 and w.state is WalkingState.TRANSFER:
+            # in place, in a transfer: the same plan object, other steps (turning: the next step's yaw too)
             remaining = w.plan.remaining()
-            w.plan.replace(plan_from_command(0.2, 0.1, 0.4, len(remaining), feet["l"].position,
+            w.plan.replace(plan_from_command(0.2, 0.1, 0.6, len(remaining), feet["l"].position,
                                              feet["r"].position)[-len(remaining):])
             replaced = 1
+        if not moved and t > 1.8 and w.state is WalkingState.SWING:  # the swing's footstep turned
+            step = w.swing.step
+            w.move_swing_step(ctrl.terms, t, Footstep(step.side, step.position + [0.02, 0.0, 0.0], step.yaw_rad + 0.2))
+            moved = 1
         if not retimed and t > 2.2:
             w.set_knobs(replace(w.knobs, swing_duration_s=0.5, transfer_duration_s=0.2, swing_remaining_s=0.25))
             retimed = 1
-    assert checked > 300 and replaced and retimed and w.steps_taken >= 4
+    assert checked > 300 and replaced and moved and retimed and w.steps_taken >= 4

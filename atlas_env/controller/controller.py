@@ -78,8 +78,9 @@ class ControllerConfig(ConfigIO):
 class TickDiagnostics:
     """What the last QP tick did, for invariants, logs and plots.
 
-    ``rho_min``, ``base_residual``, ``torque_ratio_max`` and ``cop`` are derived from the QP tick's solution when
-    first read (most QP ticks nobody reads them), by the same arithmetic as when they were computed eagerly."""
+    ``rho_min``, ``base_residual``, ``torque_ratio_max`` and ``cop`` are properties, derived from the QP tick's
+    solution when first read (most QP ticks nobody reads them): not dataclass fields, so not in ``fields()``,
+    ``repr`` or ``==``."""
 
     time_s: float = 0.0
     qp_solved: bool = True
@@ -94,8 +95,8 @@ class TickDiagnostics:
     cmp_des: np.ndarray = field(default_factory=lambda: np.zeros(2))
     capture_steps: int = 0  # capture steps started since reset
     timings_s: dict[str, float] = field(default_factory=dict)
-    _solution: _DerivedSource | None = field(default=None, repr=False, compare=False)
-    _derived: _Derived | None = field(default=None, repr=False, compare=False)
+    _solution: _DerivedSource | None = field(default=None, init=False, repr=False, compare=False)
+    _derived: _Derived | None = field(default=None, init=False, repr=False, compare=False)
 
     def set_solution(self, source: _DerivedSource) -> None:
         """The QP tick's solution the derived figures come from (computed when first read)."""
@@ -144,6 +145,7 @@ class _Derived(NamedTuple):
 
 
 _NO_SOLUTION = _Derived(0.0, 0.0, 0.0, np.zeros(2))
+_NO_SOLUTION.cop.setflags(write=False)  # (shared by every TickDiagnostics before its first QP tick)
 
 
 def _derive(source: _DerivedSource) -> _Derived:
@@ -324,15 +326,17 @@ class AtlasController:
         if self.terms is None:
             raise RuntimeError("AtlasController.tick before reset")
         core = compiled.core
+        core.set_last_torque(self._last_torque)  # what a non-finite command is replaced with
         t0 = time.perf_counter()
-        core.sense(np.ascontiguousarray(readings, dtype=float))  # a ValueError naming a bad reading, as SensorReadings.validate's
+        # A ValueError naming a bad reading (SensorReadings.validate's message; also a non-finite time or a
+        # quaternion that is not a unit one, which tick's estimator refuses later), nothing of the tick run.
+        core.sense(np.ascontiguousarray(readings, dtype=float))
         self._time = float(readings[0])
         self._state = None
         t_est = time.perf_counter()
         self.qp_ticked = True
         self._qp_tick(self._time, core.joint_position, core.joint_velocity, t0, t_est)
         self._tick += 1
-        core.set_last_torque(self._last_torque)  # what a non-finite command is replaced with
         self._last_torque = torque = core.actuate()
         return torque
 
@@ -343,8 +347,9 @@ class AtlasController:
 
     def compiled_tick(self):
         """:meth:`tick` between QP ticks as one compiled call over this controller's compiled stages
-        (:class:`CompiledTick`: the same torques bit for bit), for a physics loop in compiled code; None with
-        the Python core (or a Python stage put in). After such a loop ran ticks, :meth:`ticked` tells the
+        (:class:`CompiledTick`: the same torques bit for bit), for a physics loop in compiled code, and a QP
+        tick's stages around the Python QP (:meth:`tick_array`); None with the Python core (or a Python stage
+        put in). After such a loop ran ticks, :meth:`ticked` tells the
         controller; before one, ``core.set_last_torque(controller.last_torque)`` gives it the command to hold."""
         stages = (self.sensor_processor, self.estimator, self.servo)
         if self._compiled_tick is not None and all(a is b for a, b in zip(self._compiled_tick[0], stages)):

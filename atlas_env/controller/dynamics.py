@@ -150,7 +150,7 @@ class FrameViews(Mapping):
 
     def __init__(self, names: tuple[str, ...], positions: np.ndarray, rotations: np.ndarray, velocities: np.ndarray,
                  jacobians: np.ndarray, drifts: np.ndarray):
-        self._index = _frame_index(names)
+        self._index = _frame_index(tuple(names))
         self._arrays = (positions, rotations, velocities, jacobians, drifts)
         self._made: dict[str, FrameState] = {}
 

@@ -4,8 +4,9 @@ States: STANDING -> TRANSFER k (double support, the weight moves onto the stance
 -> SWING k (single support; the swing foot follows its trajectory) -> touchdown -> TRANSFER k+1 ...
 -> after the last step a final TRANSFER to the middle of the feet -> STANDING.
 
-ICP plan: :func:`~atlas_env.controller.icp.plan_icp`, re-planned every QP tick from the current state
-over the stance feet of the current and the next ``icp_plan_horizon_steps`` steps.
+ICP plan: :func:`~atlas_env.controller.icp.plan_icp`, evaluated every QP tick from the current state
+over the stance feet of the current and the next ``icp_plan_horizon_steps`` steps (its time-independent
+preview kept while the steps, timing and phase it comes from stay).
 
 Data flow: :meth:`WalkingController.tick` takes a :class:`WalkingInput` and returns a
 :class:`WalkingOutput` (the ICP target, the heading, the swing-foot task, and what standing balance

@@ -188,7 +188,8 @@ class CompiledWholeBodyQP:
 
     def _solution(self, r) -> WholeBodySolution:
         self._timings = (r.assembly_s, r.solve_s)
-        # (the arrays view the core's result, a new object every call that nothing else holds: no copies)
+        # (the arrays view the core's result, a new object every call: no copies; like the copies before, they
+        # are writable and nothing writes into them)
         sol = WholeBodySolution(r.vdot, r.rho, r.contact_forces, r.joint_torque, r.base_residual, r.solved, r.status,
                                 r.iterations, r.newton_euler_residual)
         if sol.solved:

@@ -69,6 +69,7 @@ class AtlasSimulation:
         self.sensor_effects = make_sensor_effects(effects, core)
         self.actuator = make_actuator_model(effects.actuator, core)
         self._last_readings: SensorReadings | None = None
+        self._last_readings_array: np.ndarray | None = None  # the loop's readings at a QP tick, as it sensed them
         self._last_readings_time_s: float | None = None  # of the readings the effects saw last
         self.use_physics_loop = True  # run() between QP ticks in the compiled loop (with the compiled core)
         self._loop = None  # the compiled physics loop (_sim.PhysicsLoop), built when first run
@@ -132,7 +133,7 @@ class AtlasSimulation:
         mujoco.mj_forward(self.model, self.data)
         self.sensor_effects.reset(sensor_rng)
         self.actuator.reset()
-        self._last_readings = None
+        self._last_readings = self._last_readings_array = None
         self._last_readings_time_s = None
         self.pushes = ([] if self.effects.pushes is None or episode_length_s is None else
                        PushSchedule(self.effects.pushes, float(self.model.body_subtreemass[self._root_id]))
@@ -142,8 +143,8 @@ class AtlasSimulation:
         """What the robot's sensors report now; the effects advance once per physics tick, so repeated
         calls within a tick agree."""
         t = float(self.data.time)
-        last = self._last_readings
-        if last is not None and last.time_s == t:
+        last = self._kept_readings(t)
+        if last is not None:
             return last
         ideal = self.ideal_readings()
         if not self.sensor_effects.active:
@@ -195,10 +196,11 @@ class AtlasSimulation:
         """``ticks`` physics ticks of ``controller`` (an AtlasController): ``step(controller.tick(readings()))``
         each; ``on_qp_tick()`` after each QP tick's step, True to stop there. Returns the ticks run.
 
-        Between QP ticks the ticks run in the compiled physics loop (``_sim.PhysicsLoop``: the same readings,
-        commands and physics bit for bit, without Python between ticks) when the controller's stages and
-        this simulation's effects are compiled (``core``) and ``use_physics_loop`` is on (the default; off for
-        comparisons); otherwise, and at every QP tick, in Python.
+        When the controller's stages and this simulation's effects are compiled (``core``) and
+        ``use_physics_loop`` is on (the default; off for comparisons), the same readings, commands and physics
+        bit for bit come from compiled code: the ticks between QP ticks from the physics loop
+        (``_sim.PhysicsLoop``, no Python between ticks), and at a QP tick the readings and the step from the
+        loop's module around ``controller.tick_array`` (the QP in Python). Otherwise every tick is Python's.
         """
         if not (isinstance(ticks, int) and ticks >= 0):
             raise ValueError(f"ticks must be an integer >= 0, got {ticks!r}")
@@ -235,8 +237,8 @@ class AtlasSimulation:
     def _loop_readings(self) -> SensorReadings:
         """:meth:`readings`, computed by the physics loop's module (the same numbers, the same cache)."""
         t = float(self.data.time)
-        last = self._last_readings
-        if last is not None and last.time_s == t:
+        last = self._kept_readings(t)
+        if last is not None:
             return last
         readings = SensorReadings.from_array(self._loop_sense(t), copy=False)
         if self.sensor_effects.active:
@@ -244,12 +246,27 @@ class AtlasSimulation:
         return readings
 
     def _loop_readings_array(self) -> np.ndarray:
-        """:meth:`_loop_readings` as one array, for a tick that is followed by a step (nothing reads it again)."""
+        """:meth:`_loop_readings` as one array (kept as such: made readings only if :meth:`readings` asks again
+        at this time, e.g. after the controller's tick failed)."""
         t = float(self.data.time)
+        last = self._kept_readings(t)
+        if last is not None:
+            return last.as_array()
+        values = self._loop_sense(t)
+        if self.sensor_effects.active:
+            self._last_readings_array = values
+        return values
+
+    def _kept_readings(self, t: float) -> SensorReadings | None:
+        """The readings already given at time ``t`` (the effects' noise is drawn once per tick), or None."""
         last = self._last_readings
         if last is not None and last.time_s == t:
-            return last.as_array()
-        return self._loop_sense(t)
+            return last
+        values = self._last_readings_array
+        if values is not None and values[0] == t:
+            self._last_readings = SensorReadings.from_array(values)
+            return self._last_readings
+        return None
 
     def _loop_sense(self, t: float) -> np.ndarray:
         """The readings at ``t`` (now) by the physics loop's module; the sensor effects' clock moves to ``t``."""
@@ -258,6 +275,7 @@ class AtlasSimulation:
         self._physics_loop().sense_into(values, self._last_readings_time_s, effects)
         if effects is not None:
             self._last_readings_time_s = t
+            self._last_readings = self._last_readings_array = None
         return values
 
     def _loop_step(self, torque: np.ndarray) -> None:
@@ -279,7 +297,7 @@ class AtlasSimulation:
             self.actuator.core)
         if effects is not None:
             self._last_readings_time_s = time_s
-        self._last_readings = None
+        self._last_readings = self._last_readings_array = None
         controller.ticked(done, time_s, torque)
         return done
 
