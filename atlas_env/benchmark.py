@@ -55,13 +55,15 @@ def controller_tick_benchmark(seconds: float = 3.0, qp_rate_hz: float = 1000.0, 
     samples = {s: [] for s in STAGES}
     step_times = []
     n = int(round(seconds / sim.dt))
+    # As the envs tick: readings as one array (tick_array), whose QP ticks run the compiled core's 1 kHz
+    # stages around the Python QP; the Python core's tick_array is its tick.
     for k in range(n):
-        command = controller.tick(sim.readings())
+        torque = controller.tick_array(sim.readings().as_array())
         if k % controller.qp_period_ticks == 0 and k > 100:  # skip the warm-up
             for s in STAGES:
                 samples[s].append(controller.diagnostics.timings_s[s])
         t0 = time.perf_counter()
-        sim.step(command.torque)
+        sim.step(torque)
         step_times.append(time.perf_counter() - t0)
     # The bare step baseline: the same model and state, no controller in between.
     bare = []
