@@ -14,6 +14,8 @@ def test_tick_benchmark_json(tmp_path):
     data = json.loads(out.read_text())
     assert data["tick_total_median_ms"] == data["compiled_1000"]["tick_total_median_ms"] > 0
     assert data["python_tick_total_median_ms"] == data["python_1000"]["tick_total_median_ms"] > 0
+    rounds = data["compiled_over_python_rounds"]
+    assert len(rounds) == 5 and all(r > 0 for r in rounds) and data["compiled_over_python"] == sorted(rounds)[2]
     for core in ("compiled", "python"):
         total = data[f"{core}_1000"]["tick_total_median_ms"]
         for stage in b.STAGES:
