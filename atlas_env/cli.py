@@ -10,7 +10,7 @@ from pathlib import Path
 
 
 LOOP_REPEATS = 3  # bench realtime: runs of the physics-loop walk per QP rate (their medians are reported)
-TICK_RATIO_ROUNDS, TICK_RATIO_ROUND_S = 5, 0.5  # bench (tick): the paired rounds of the compiled / Python ratio
+TICK_RATIO_ROUNDS, TICK_RATIO_ROUND_S = 5, 0.5  # bench (tick): the paired rounds of the compiled / Python ratio (s: at most)
 
 
 def _progress(label: str):
@@ -139,17 +139,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
         payload["python_tick_total_median_ms"] = python["tick_total_median_ms"]
         # The ratio from short rounds, compiled then Python then the other way round: the host's speed moves
         # between two long runs, hardly within a round
-        rounds = []
+        rounds, round_s = [], max(0.15, min(TICK_RATIO_ROUND_S, args.seconds / 4))  # (the first 0.1 s: warm-up)
         for k in range(TICK_RATIO_ROUNDS):
             order = ("compiled", "python") if k % 2 == 0 else ("python", "compiled")
-            totals = {core: b.controller_tick_benchmark(seconds=TICK_RATIO_ROUND_S, qp_rate_hz=rates[0],
+            totals = {core: b.controller_tick_benchmark(seconds=round_s, qp_rate_hz=rates[0],
                                                         core=core).median_ms["total"] for core in order}
             rounds.append(totals["compiled"] / totals["python"])
         payload["compiled_over_python"] = float(np.median(rounds))
         payload["compiled_over_python_rounds"] = rounds
         print(f"QP at {rates[0]:g} Hz: compiled tick {compiled['tick_total_median_ms']:.4f} ms, Python tick "
               f"{python['tick_total_median_ms']:.4f} ms; compiled / Python {payload['compiled_over_python']:.2f} "
-              f"(median of {TICK_RATIO_ROUNDS} paired rounds of {TICK_RATIO_ROUND_S:g} s: "
+              f"(median of {TICK_RATIO_ROUNDS} paired rounds of {round_s:g} s: "
               f"{', '.join(f'{r:.2f}' for r in rounds)})")
     elif args.which == "realtime":
         for rate in args.qp_rate_hz or [250.0, 1000.0]:
