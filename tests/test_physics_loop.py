@@ -227,8 +227,9 @@ def test_compiled_tick_holds_the_effort_limits(robot):
 def test_the_loops_step_and_readings_refuse_bad_input(robot):
     sim, ctrl = _pushed_walk(robot, "all")
     sim.run(ctrl, 5)
-    readings = sim._loop_readings()
-    assert sim._loop_readings() is readings  # one reading a tick, as AtlasSimulation.readings caches it
+    sim._loop_readings_array()
+    readings = sim.readings()
+    assert sim.readings() is readings  # one reading a tick, as AtlasSimulation.readings caches it
     bad = np.zeros(30)
     bad[3] = np.nan
     with pytest.raises(ValueError, match="torque command must be 30 finite numbers"):

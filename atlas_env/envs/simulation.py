@@ -234,27 +234,19 @@ class AtlasSimulation:
             self._loop = PhysicsLoop(self.model, self.data, self._qpos_gather, self._qvel_gather, self._sensor_gather)
         return self._loop
 
-    def _loop_readings(self) -> SensorReadings:
-        """:meth:`readings`, computed by the physics loop's module (the same numbers, the same cache)."""
-        t = float(self.data.time)
-        last = self._kept_readings(t)
-        if last is not None:
-            return last
-        readings = SensorReadings.from_array(self._loop_sense(t), copy=False)
-        if self.sensor_effects.active:
-            self._last_readings = readings
-        return readings
-
     def _loop_readings_array(self) -> np.ndarray:
-        """:meth:`_loop_readings` as one array (kept as such: made readings only if :meth:`readings` asks again
-        at this time, e.g. after the controller's tick failed)."""
+        """:meth:`readings` by the physics loop's module, as one array (the same numbers; kept as such, made
+        readings only if :meth:`readings` asks again at this time, e.g. after the controller's tick failed)."""
         t = float(self.data.time)
         last = self._kept_readings(t)
         if last is not None:
             return last.as_array()
-        values = self._loop_sense(t)
-        if self.sensor_effects.active:
-            self._last_readings_array = values
+        effects = self._loop_effects(1)
+        values = np.empty(SensorReadings.ARRAY_SIZE)
+        self._physics_loop().sense_into(values, self._last_readings_time_s, effects)
+        if effects is not None:  # the effects' clock moves to t; these are the readings of t
+            self._last_readings_time_s = t
+            self._last_readings, self._last_readings_array = None, values
         return values
 
     def _kept_readings(self, t: float) -> SensorReadings | None:
@@ -267,16 +259,6 @@ class AtlasSimulation:
             self._last_readings = SensorReadings.from_array(values)
             return self._last_readings
         return None
-
-    def _loop_sense(self, t: float) -> np.ndarray:
-        """The readings at ``t`` (now) by the physics loop's module; the sensor effects' clock moves to ``t``."""
-        effects = self._loop_effects(1)
-        values = np.empty(SensorReadings.ARRAY_SIZE)
-        self._physics_loop().sense_into(values, self._last_readings_time_s, effects)
-        if effects is not None:
-            self._last_readings_time_s = t
-            self._last_readings = self._last_readings_array = None
-        return values
 
     def _loop_step(self, torque: np.ndarray) -> None:
         """:meth:`step`, by the physics loop's module."""
