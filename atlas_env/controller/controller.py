@@ -132,8 +132,7 @@ class _DerivedSource(NamedTuple):
     solution: WholeBodySolution
     active: np.ndarray  # (32,) bool: the basis vectors of the feet in contact
     any_contact: bool
-    contact_points: dict[str, np.ndarray]  # side -> (4, 3) world sole corners
-    com: np.ndarray  # (3,)
+    terms: WholeBodyTerms  # the QP tick's (its sole corners and CoM read only when derived)
     effort_limit: np.ndarray  # (30,)
 
 
@@ -155,9 +154,10 @@ def _derive(source: _DerivedSource) -> _Derived:
     rho_min = float(np.minimum.reduce(sol.rho[source.active])) if source.any_contact else 0.0
     base = sol.base_residual
     ratio = np.abs(sol.joint_torque) / source.effort_limit
+    terms = source.terms
     return _Derived(rho_min, math.sqrt(base @ base), float(np.maximum.reduce(ratio)),
-                    center_of_pressure(np.concatenate([source.contact_points[s] for s in SIDES]), sol.contact_forces,
-                                       source.com[:2]))
+                    center_of_pressure(np.concatenate([terms.contact_points[s] for s in SIDES]), sol.contact_forces,
+                                       terms.com[:2]))
 
 
 @dataclass(frozen=True)
@@ -512,8 +512,8 @@ class AtlasController:
         d.newton_euler_residual = sol.newton_euler_residual
         d.com = terms.com  # terms' arrays are new every QP tick and never written to
         d.icp, d.icp_des, d.cmp_des = balance.icp_xy, balance.icp_des_xy, balance.cmp_des_xy
-        d.set_solution(_DerivedSource(sol, self.whole_body.active_mask(in_contact), any(in_contact),
-                                      terms.contact_points, terms.com, self.robot.effort_limit))
+        d.set_solution(_DerivedSource(sol, self.whole_body.active_mask(in_contact), any(in_contact), terms,
+                                      self.robot.effort_limit))
         assembly_s, solve_s = self.whole_body.last_timings_s
         d.timings_s = {"estimator": t_est - t0, "kinematics": t_kin - t_est, "tasks": t_tasks - t_kin,
                        "qp_assembly": assembly_s, "qp_solve": solve_s,

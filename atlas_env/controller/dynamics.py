@@ -117,6 +117,39 @@ def assemble_terms(robot: RobotModel, q: np.ndarray, v: np.ndarray, com: np.ndar
     )
 
 
+class CoreTerms(WholeBodyTerms):
+    """:class:`WholeBodyTerms` over the compiled core's terms result (``_core.Terms``), each field made when first
+    read (most QP ticks read only the CoM, if anything: the core evaluates the tasks from its own copy). Equal,
+    field by field, to :func:`assemble_terms` on the same result; frozen like it."""
+
+    def __init__(self, robot: RobotModel, q: np.ndarray, v: np.ndarray, frame_names: tuple[str, ...], result):
+        d = self.__dict__  # (the frozen dataclass's __setattr__ refuses; the fields come in __getattr__)
+        d["q"], d["v"], d["mass"], d["points"] = q, v, robot.total_mass, {}
+        d["_source"] = (robot, frame_names, result)
+
+    def __getattr__(self, name: str):
+        make = _CORE_TERMS_FIELDS.get(name)
+        if make is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        value = self.__dict__[name] = make(self, *self.__dict__["_source"])
+        return value
+
+
+def _core_frames(terms: CoreTerms, robot: RobotModel, names: tuple[str, ...], r) -> FrameViews:
+    return FrameViews(names, r.frame_positions, r.frame_rotations, r.frame_velocities, r.frame_jacobians, r.frame_drifts)
+
+
+_CORE_TERMS_FIELDS = {
+    "com": lambda t, robot, names, r: r.com,
+    "momentum": lambda t, robot, names, r: r.momentum,
+    "com_velocity": lambda t, robot, names, r: t.momentum[:3] / t.mass,  # as assemble_terms derives it
+    "centroidal_map": lambda t, robot, names, r: r.centroidal_map,
+    "centroidal_drift": lambda t, robot, names, r: r.centroidal_drift,
+    "frames": _core_frames,
+    "contact_points": lambda t, robot, names, r: SoleCorners(robot.contact_points_foot, t.frames),
+}
+
+
 class SoleCorners(Mapping):
     """side -> (4, 3) world positions of the foot's sole corners, each computed when first read from the
     foot frame's pose (``corners_foot @ R.T + p``)."""

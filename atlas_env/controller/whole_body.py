@@ -25,7 +25,7 @@ import numpy as np
 
 from ..robot import SIDES, RobotModel
 from .contacts import BASIS_PER_POINT, contact_wrench_matrix, friction_pyramid_basis, point_forces
-from .dynamics import (FrameViews, WholeBodyTerms, assemble_terms, compute_terms, gravity_wrench,
+from .dynamics import (CoreTerms, WholeBodyTerms, compute_terms, gravity_wrench,
                        inverse_dynamics, wrench_about)
 from .qp import MomentumQP, QPSettings, joint_limit_acceleration_bounds
 from .tasks import stack_tasks
@@ -153,10 +153,7 @@ class CompiledWholeBodyQP:
 
     def terms(self, q: np.ndarray, v: np.ndarray, frame_names: tuple[str, ...]) -> WholeBodyTerms:
         """As :meth:`WholeBodyQP.terms`, from the compiled core (the same libpinocchio: equal bit for bit)."""
-        t = self._core.terms(q, v, frame_names)
-        frames = FrameViews(frame_names, t.frame_positions, t.frame_rotations, t.frame_velocities, t.frame_jacobians,
-                            t.frame_drifts)
-        return assemble_terms(self.robot, q, v, t.com, t.momentum, t.centroidal_map, t.centroidal_drift, frames, {})
+        return CoreTerms(self.robot, q, v, frame_names, self._core.terms(q, v, frame_names))
 
     def reset(self) -> None:
         """Forget the previous solution and the tasks' state (limiters, ICP integral, swing foot)."""

@@ -245,6 +245,15 @@ nb::ndarray<nb::numpy, const double> view(const Owner& owner, const double* data
   return nb::ndarray<nb::numpy, const double>(data, shape.size(), shape.begin(), nb::find(&owner));
 }
 
+// A NumPy array that owns ``data`` (moved in; no copy, no Python-side conversion: an Eigen return by value
+// costs a copy through NumPy, about 2 us more per array).
+nb::ndarray<nb::numpy, double> numpy_owned(Eigen::VectorXd&& data) {
+  auto* owned = new Eigen::VectorXd(std::move(data));
+  nb::capsule owner(owned, [](void* p) noexcept { delete static_cast<Eigen::VectorXd*>(p); });
+  const std::size_t shape[1] = {static_cast<std::size_t>(owned->size())};
+  return nb::ndarray<nb::numpy, double>(owned->data(), 1, shape, owner);
+}
+
 }  // namespace
 
 NB_MODULE(_core, m) {
@@ -456,7 +465,8 @@ NB_MODULE(_core, m) {
             } catch (const std::invalid_argument& e) {
               throw nb::value_error(e.what());
             }
-            return nb::make_tuple(std::move(q), std::move(qd), std::move(gyro), std::move(acc));
+            return nb::make_tuple(numpy_owned(std::move(q)), numpy_owned(std::move(qd)), numpy_owned(std::move(gyro)),
+                                  numpy_owned(std::move(acc)));
           },
           "time_s"_a, "dt_s"_a, "joint_position"_a, "joint_velocity"_a, "joint_torque"_a, "imu_angular_velocity"_a,
           "imu_linear_acceleration"_a, "One tick: the processed (joint_position, joint_velocity, imu_angular_velocity, imu_linear_acceleration).");
@@ -510,7 +520,8 @@ NB_MODULE(_core, m) {
           "state",
           [](const StateEstimatorCore& e) {
             if (!e.is_reset()) throw std::runtime_error("StateEstimator.state before reset");
-            return nb::make_tuple(e.q(), e.v(), nb::make_tuple(e.trusted[0], e.trusted[1]),
+            return nb::make_tuple(numpy_owned(Eigen::VectorXd(e.q())), numpy_owned(Eigen::VectorXd(e.v())),
+                                  nb::make_tuple(e.trusted[0], e.trusted[1]),
                                   nb::make_tuple(e.load[0], e.load[1]));
           },
           "(q, v, foot_trusted, foot_load): the estimate after the last reset or advance.")
@@ -563,7 +574,8 @@ NB_MODULE(_core, m) {
             t.set_last_torque(vec(checked(torque, "torque", {atlas_tick::kJoints})));
           },
           "torque"_a, "The command a non-finite one falls back to.")
-      .def_prop_ro("last_torque", [](const ControllerTick& t) { return Eigen::VectorXd(t.last_torque()); })
+      .def_prop_ro("last_torque", [](const ControllerTick& t) { return numpy_owned(Eigen::VectorXd(t.last_torque())); },
+                   nb::rv_policy::reference)
       .def(
           "tick",
           [readings_data](ControllerTick& t, nb::handle readings) {
@@ -576,7 +588,7 @@ NB_MODULE(_core, m) {
             } catch (const std::logic_error& e) {
               throw std::runtime_error(e.what());
             }
-            return torque;
+            return numpy_owned(std::move(torque));
           },
           "readings"_a, "One tick on readings laid out as controller_tick_api.hpp's: the torque command.")
       .def(
@@ -603,13 +615,13 @@ NB_MODULE(_core, m) {
             } catch (const std::logic_error& e) {
               throw std::runtime_error(e.what());
             }
-            return torque;
+            return numpy_owned(std::move(torque));
           },
           "A QP tick's second half: the servo on the sensed joints, the hold and the effort limits: the torque.")
-      .def_prop_ro("joint_position", [](const ControllerTick& t) { return Eigen::VectorXd(t.joint_position()); },
-                   "(30,) the last sensed joint positions after the processing")
-      .def_prop_ro("joint_velocity", [](const ControllerTick& t) { return Eigen::VectorXd(t.joint_velocity()); },
-                   "(30,) the last sensed joint velocities after the processing")
+      .def_prop_ro("joint_position", [](const ControllerTick& t) { return numpy_owned(Eigen::VectorXd(t.joint_position())); },
+                   nb::rv_policy::reference, "(30,) the last sensed joint positions after the processing")
+      .def_prop_ro("joint_velocity", [](const ControllerTick& t) { return numpy_owned(Eigen::VectorXd(t.joint_velocity())); },
+                   nb::rv_policy::reference, "(30,) the last sensed joint velocities after the processing")
       .def(
           "capsule",
           [](ControllerTick& t) {
