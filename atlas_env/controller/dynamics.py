@@ -142,7 +142,8 @@ def _core_frames(terms: CoreTerms, robot: RobotModel, names: tuple[str, ...], r)
 _CORE_TERMS_FIELDS = {
     "com": lambda t, robot, names, r: r.com,
     "momentum": lambda t, robot, names, r: r.momentum,
-    "com_velocity": lambda t, robot, names, r: t.momentum[:3] / t.mass,  # as assemble_terms derives it
+    # h_lin / m in the core, the mass the same sum of the same inertias (CompiledWholeBodyQP checks): assemble_terms's
+    "com_velocity": lambda t, robot, names, r: r.com_velocity,
     "centroidal_map": lambda t, robot, names, r: r.centroidal_map,
     "centroidal_drift": lambda t, robot, names, r: r.centroidal_drift,
     "frames": _core_frames,

@@ -155,9 +155,15 @@ def cubic_hermite(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray
     x = min(max(tau / duration, 0.0), 1.0)
     h00, h10, h01, h11 = 2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x, -2 * x**3 + 3 * x**2, x**3 - x**2
     d00, d10, d01, d11 = 6 * x**2 - 6 * x, 3 * x**2 - 4 * x + 1, -6 * x**2 + 6 * x, 3 * x**2 - 2 * x
-    pos = h00 * p0 + h10 * duration * v0 + h01 * p1 + h11 * duration * v1
-    rate = (d00 * p0 + d01 * p1) / duration + d10 * v0 + d11 * v1
-    return pos, rate
+    # Element by element in floats: the operations numpy would do on each element, in the same order (the
+    # vectors are 2-long, where each numpy call costs more than its arithmetic).
+    h10d, h11d = h10 * duration, h11 * duration
+    pos, rate = [], []
+    for a, b, c, d in zip(np.asarray(p0, dtype=float).tolist(), np.asarray(v0, dtype=float).tolist(),
+                          np.asarray(p1, dtype=float).tolist(), np.asarray(v1, dtype=float).tolist()):
+        pos.append(h00 * a + h10d * b + h01 * c + h11d * d)
+        rate.append((d00 * a + d01 * c) / duration + d10 * b + d11 * d)
+    return np.array(pos), np.array(rate)
 
 
 

@@ -135,8 +135,9 @@ class CompiledWholeBodyQP:
         self.robot, self.settings = robot, settings
         self.nv = robot.nv
         self._core = WholeBodyCore(str(robot.mjcf_path), settings, friction_coefficient)
-        if self._core.nv != robot.nv or tuple(self._core.joint_names) != tuple(robot.joint_names):
-            raise ValueError("the compiled core's model does not match the robot model (nv or joint order)")
+        if (self._core.nv != robot.nv or tuple(self._core.joint_names) != tuple(robot.joint_names)
+                or self._core.total_mass != robot.total_mass):
+            raise ValueError("the compiled core's model does not match the robot model (nv, joint order or mass)")
         self._basis = np.array(self._core.friction_basis)
         self._basis.setflags(write=False)
         self._active_masks = _active_masks()

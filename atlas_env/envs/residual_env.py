@@ -237,8 +237,7 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         def after_qp_tick() -> bool:
             d = ctrl.diagnostics
             icp_errors.append(math.dist(d.icp, d.icp_des))  # the controller's own tracking, its frame
-            com, _ = sim.com_state()
-            if sim.has_fallen(com[2]):
+            if sim.has_fallen(sim.com_height_m()):
                 self._fell = True
             return self._fell
 

@@ -318,6 +318,11 @@ class AtlasSimulation:
         mujoco.mj_subtreeVel(self.model, d)
         return d.subtree_com[self._root_id].copy(), d.subtree_linvel[self._root_id].copy()
 
+    def com_height_m(self) -> float:
+        """The true centre of mass's height (world), m: the fall rule's part of :meth:`com_state` (the step's
+        kinematics computed it; no velocity needed)."""
+        return float(self.data.subtree_com[self._root_id, 2])
+
     def has_fallen(self, com_z_m: float) -> bool:
         """The fall rule of every run: the true CoM (``com_z_m``, m) below :data:`FALL_COM_HEIGHT_M`, or a body
         other than the feet on the ground (the floor or a terrain tile)."""
