@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -340,3 +341,17 @@ def test_compiled_terms_views_equal_the_reference_terms(robot):
             got.frames["l_palm"]
         with pytest.raises(KeyError):
             got.contact_points["x"]
+        # the fields made when read (CoreTerms) equal the reference's bit for bit where Pinocchio computes them
+        # alike, each made once, and the object is frozen like a WholeBodyTerms
+        assert isinstance(got, type(expected)) and [f.name for f in dataclasses.fields(got)] == [
+            f.name for f in dataclasses.fields(expected)]
+        for name in ("com", "com_velocity", "momentum", "centroidal_map", "centroidal_drift"):
+            np.testing.assert_allclose(getattr(got, name), getattr(expected, name), rtol=0,
+                                       atol=1e-12 * max(1.0, np.abs(getattr(expected, name)).max()))
+            assert getattr(got, name) is getattr(got, name)
+        np.testing.assert_array_equal(got.com_velocity, got.momentum[:3] / robot.total_mass)  # assemble_terms's rule
+        assert got.q is q and got.v is v and got.mass == expected.mass and got.points == {}
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            got.com = np.zeros(3)
+        with pytest.raises(AttributeError):
+            got.com_acceleration

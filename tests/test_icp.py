@@ -12,6 +12,7 @@ from atlas_env.controller.icp import (
     IcpFeedbackGains,
     SwingPhase,
     TransferPhase,
+    cubic_hermite,
     linear_momentum_rate,
     plan_icp,
 )
@@ -440,3 +441,31 @@ def test_shrink_fast_path_matches_half_plane_clipping():
                 for v in slow:
                     assert np.min(np.linalg.norm(fast - v, axis=1)) < 1e-9
             np.testing.assert_allclose(shrink_polygon(hull, margin), fast if fast is not None else slow)
+
+
+def test_cubic_hermite_meets_its_end_states_and_is_numpys_arithmetic():
+    """The transfer's Hermite: p0, v0 at its start, p1, v1 at its end, clamped outside [0, T]; computed in floats
+    element by element, it is bit for bit the vector formula numpy evaluates."""
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        p0, v0, p1, v1 = (rng.normal(0.0, 0.5, 2) for _ in range(4))
+        duration = float(rng.uniform(0.05, 1.0))
+        np.testing.assert_allclose(cubic_hermite(p0, v0, p1, v1, duration, 0.0), [p0, v0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(cubic_hermite(p0, v0, p1, v1, duration, duration), [p1, v1], rtol=0, atol=1e-12)
+        assert np.array_equal(cubic_hermite(p0, v0, p1, v1, duration, 2 * duration)[0], cubic_hermite(
+            p0, v0, p1, v1, duration, duration)[0])
+        tau = float(rng.uniform(0.0, duration))
+        x = tau / duration
+        h00, h10, h01, h11 = 2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x, -2 * x**3 + 3 * x**2, x**3 - x**2
+        d00, d10, d01, d11 = 6 * x**2 - 6 * x, 3 * x**2 - 4 * x + 1, -6 * x**2 + 6 * x, 3 * x**2 - 2 * x
+        pos, rate = cubic_hermite(p0, v0, p1, v1, duration, tau)
+        assert np.array_equal(pos, h00 * p0 + h10 * duration * v0 + h01 * p1 + h11 * duration * v1)
+        assert np.array_equal(rate, (d00 * p0 + d01 * p1) / duration + d10 * v0 + d11 * v1)
+        # the rate is the position's derivative
+        eps = 1e-6 * duration
+        ahead = cubic_hermite(p0, v0, p1, v1, duration, min(tau + eps, duration))[0]
+        behind = cubic_hermite(p0, v0, p1, v1, duration, max(tau - eps, 0.0))[0]
+        span = min(tau + eps, duration) - max(tau - eps, 0.0)
+        np.testing.assert_allclose((ahead - behind) / span, rate, rtol=1e-5, atol=1e-6)
+    pos, rate = cubic_hermite(p0, v0, p1, v1, 0.0, 0.0)  # a zero duration: the end state
+    assert np.array_equal(pos, p1) and np.array_equal(rate, v1)
