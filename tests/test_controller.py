@@ -350,6 +350,12 @@ def test_compiled_terms_views_equal_the_reference_terms(robot):
                                        atol=1e-12 * max(1.0, np.abs(getattr(expected, name)).max()))
             assert getattr(got, name) is getattr(got, name)
         np.testing.assert_array_equal(got.com_velocity, got.momentum[:3] / robot.total_mass)  # assemble_terms's rule
+        # the sole corners from the foot poses alone (no FrameState made) equal those through the frames, bit for bit
+        first_corners, first_frames = wb.terms(q, v, BALANCE_FRAMES), wb.terms(q, v, BALANCE_FRAMES)
+        first_frames.frames["l_foot"], first_frames.frames["r_foot"]
+        for side in SIDES:
+            np.testing.assert_array_equal(first_corners.contact_points[side], first_frames.contact_points[side])
+        assert first_corners.frames._made == {}  # (no FrameState made for them)
         assert got.q is q and got.v is v and got.mass == expected.mass and got.points == {}
         with pytest.raises(dataclasses.FrozenInstanceError):
             got.com = np.zeros(3)

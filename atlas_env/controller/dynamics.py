@@ -135,10 +135,6 @@ class CoreTerms(WholeBodyTerms):
         return value
 
 
-def _core_frames(terms: CoreTerms, robot: RobotModel, names: tuple[str, ...], r) -> FrameViews:
-    return FrameViews(names, r.frame_positions, r.frame_rotations, r.frame_velocities, r.frame_jacobians, r.frame_drifts)
-
-
 _CORE_TERMS_FIELDS = {
     "com": lambda t, robot, names, r: r.com,
     "momentum": lambda t, robot, names, r: r.momentum,
@@ -146,7 +142,7 @@ _CORE_TERMS_FIELDS = {
     "com_velocity": lambda t, robot, names, r: r.com_velocity,
     "centroidal_map": lambda t, robot, names, r: r.centroidal_map,
     "centroidal_drift": lambda t, robot, names, r: r.centroidal_drift,
-    "frames": _core_frames,
+    "frames": lambda t, robot, names, r: FrameViews(names, r),
     "contact_points": lambda t, robot, names, r: SoleCorners(robot.contact_points_foot, t.frames),
 }
 
@@ -165,8 +161,13 @@ class SoleCorners(Mapping):
         if world is None:
             if side not in FOOT_FRAMES:
                 raise KeyError(side)
-            foot = self._frames[FOOT_FRAMES[side]]
-            world = self._world[side] = self._corners_foot[side] @ foot.rotation.T + foot.position
+            frames, name = self._frames, FOOT_FRAMES[side]
+            if isinstance(frames, FrameViews):  # (without making the foot's whole FrameState)
+                position, rotation = frames.pose(name)
+            else:
+                foot = frames[name]
+                position, rotation = foot.position, foot.rotation
+            world = self._world[side] = self._corners_foot[side] @ rotation.T + position
         return world
 
     def __iter__(self):
@@ -177,24 +178,37 @@ class SoleCorners(Mapping):
 
 
 class FrameViews(Mapping):
-    """frame name -> :class:`FrameState` over stacked arrays (positions (F, 3), rotations (F, 3, 3), velocities
-    (F, 6), Jacobians (F, 6, nv), drifts (F, 6): the compiled core's), each FrameState made when first read."""
+    """frame name -> :class:`FrameState` over the compiled core's stacked arrays (its terms result's
+    ``frame_positions`` (F, 3), ``frame_rotations`` (F, 3, 3), ``frame_velocities`` (F, 6), ``frame_jacobians``
+    (F, 6, nv), ``frame_drifts`` (F, 6)), each FrameState made when first read; :meth:`pose` reads only the
+    position and rotation (what the sole corners need)."""
 
-    __slots__ = ("_index", "_arrays", "_made")
+    __slots__ = ("_index", "_result", "_arrays", "_made")
 
-    def __init__(self, names: tuple[str, ...], positions: np.ndarray, rotations: np.ndarray, velocities: np.ndarray,
-                 jacobians: np.ndarray, drifts: np.ndarray):
+    def __init__(self, names: tuple[str, ...], result):
         self._index = _frame_index(tuple(names))
-        self._arrays = (positions, rotations, velocities, jacobians, drifts)
+        self._result, self._arrays = result, None
         self._made: dict[str, FrameState] = {}
 
     def __getitem__(self, name: str) -> FrameState:
         frame = self._made.get(name)
         if frame is None:
             i = self._index[name]
+            if self._arrays is None:
+                r = self._result
+                self._arrays = (r.frame_positions, r.frame_rotations, r.frame_velocities, r.frame_jacobians,
+                                r.frame_drifts)
             p, r, w, j, d = self._arrays
             frame = self._made[name] = FrameState(p[i], r[i], w[i], j[i], d[i])
         return frame
+
+    def pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(position (3,), rotation (3, 3)) of a frame, the same arrays its FrameState holds."""
+        frame = self._made.get(name)
+        if frame is not None:
+            return frame.position, frame.rotation
+        i = self._index[name]
+        return self._result.frame_positions[i], self._result.frame_rotations[i]
 
     def __iter__(self):
         return iter(self._index)
