@@ -138,7 +138,7 @@ class CoreTerms(WholeBodyTerms):
 _CORE_TERMS_FIELDS = {
     "com": lambda t, robot, names, r: r.com,
     "momentum": lambda t, robot, names, r: r.momentum,
-    # h_lin / m in the core, the mass the same sum of the same inertias (CompiledWholeBodyQP checks): assemble_terms's
+    # h_lin / m computed in the core: assemble_terms's rule, with the same mass (CompiledWholeBodyQP checks it)
     "com_velocity": lambda t, robot, names, r: r.com_velocity,
     "centroidal_map": lambda t, robot, names, r: r.centroidal_map,
     "centroidal_drift": lambda t, robot, names, r: r.centroidal_drift,

@@ -155,8 +155,7 @@ def cubic_hermite(p0: np.ndarray, v0: np.ndarray, p1: np.ndarray, v1: np.ndarray
     x = min(max(tau / duration, 0.0), 1.0)
     h00, h10, h01, h11 = 2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x, -2 * x**3 + 3 * x**2, x**3 - x**2
     d00, d10, d01, d11 = 6 * x**2 - 6 * x, 3 * x**2 - 4 * x + 1, -6 * x**2 + 6 * x, 3 * x**2 - 2 * x
-    # Element by element in floats: the operations numpy would do on each element, in the same order (the
-    # vectors are 2-long, where each numpy call costs more than its arithmetic).
+    # Element by element in floats (the vectors are 2-long): numpy's operations on each element, in its order.
     h10d, h11d = h10 * duration, h11 * duration
     pos, rate = [], []
     for a, b, c, d in zip(np.asarray(p0, dtype=float).tolist(), np.asarray(v0, dtype=float).tolist(),

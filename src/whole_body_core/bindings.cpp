@@ -245,8 +245,7 @@ nb::ndarray<nb::numpy, const double> view(const Owner& owner, const double* data
   return nb::ndarray<nb::numpy, const double>(data, shape.size(), shape.begin(), nb::find(&owner));
 }
 
-// A NumPy array that owns ``data`` (moved in; no copy, no Python-side conversion: an Eigen return by value
-// costs a copy through NumPy, about 2 us more per array).
+// A NumPy array that owns ``data`` (moved in): nanobind's Eigen return by value copies through NumPy.
 nb::ndarray<nb::numpy, double> numpy_owned(Eigen::VectorXd&& data) {
   auto* owned = new Eigen::VectorXd(std::move(data));
   nb::capsule owner(owned, [](void* p) noexcept { delete static_cast<Eigen::VectorXd*>(p); });
