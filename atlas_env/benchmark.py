@@ -199,11 +199,15 @@ class EnvThroughputReport:
     policy_dt_s: float
     env_id: str = "AtlasWalk-v1"
     workers: int = 1  # 1: one env in this process; N: gymnasium's async vector env of N processes
+    # 1 process: the share of the wall time the physics loop spent in mj_step, timed in the same run (the
+    # figure that holds while the host's speed drifts); None with workers.
+    mujoco_share: float | None = None
 
     def line(self) -> str:
         where = "1 process" if self.workers == 1 else f"{self.workers} async workers"
+        share = "" if self.mujoco_share is None else f", mj_step {self.mujoco_share:.3f} of the wall time"
         return (f"{self.env_id}, nominal randomization, zero residual, {where}: {self.env_steps_per_s:6.1f} env steps/s "
-                f"({self.realtime_factor:.2f}x real time, {self.policy_dt_s * 1e3:g} ms per env step)")
+                f"({self.realtime_factor:.2f}x real time, {self.policy_dt_s * 1e3:g} ms per env step{share})")
 
 
 def env_throughput_benchmark(env_steps: int = 250, seed: int = 0, env_id: str = "AtlasWalk-v1",
@@ -221,12 +225,17 @@ def env_throughput_benchmark(env_steps: int = 250, seed: int = 0, env_id: str = 
         env = gym.make(env_id)
         env.reset(seed=seed)
         action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+        mujoco_s = 0.0
         t0 = time.perf_counter()
         for _ in range(env_steps):
+            sim = env.unwrapped.sim  # (per step: a reset makes a new simulation, its loop's clock at 0)
+            before = sim.loop_mujoco_seconds
             _, _, terminated, truncated, _ = env.step(action)
+            mujoco_s += sim.loop_mujoco_seconds - before
             if terminated or truncated:
                 env.reset()
         wall = time.perf_counter() - t0
+        share = mujoco_s / wall
     else:
         env = gym.make_vec(env_id, num_envs=workers, vectorization_mode="async")
         env.reset(seed=seed)
@@ -235,10 +244,11 @@ def env_throughput_benchmark(env_steps: int = 250, seed: int = 0, env_id: str = 
         for _ in range(env_steps):
             env.step(action)  # (autoreset)
         wall = time.perf_counter() - t0
+        share = None
     policy_dt_s = float(env.get_attr("dt")[0] if workers > 1 else env.unwrapped.dt)
     env.close()
     total = env_steps * workers
-    return EnvThroughputReport(env_steps, total / wall, total * policy_dt_s / wall, policy_dt_s, env_id, workers)
+    return EnvThroughputReport(env_steps, total / wall, total * policy_dt_s / wall, policy_dt_s, env_id, workers, share)
 
 
 def bare_mujoco_step_rate(seconds: float = 2.0) -> float:

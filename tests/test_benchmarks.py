@@ -39,7 +39,8 @@ def test_env_throughput_benchmark_runs():
     report = b.env_throughput_benchmark(env_steps=3)
     assert report.env_steps == 3 and report.policy_dt_s == 0.04
     assert report.env_steps_per_s > 0
-    assert "env steps/s" in report.line()
+    assert 0 < report.mujoco_share < 1  # the physics loop's own mj_step time, within the env's wall time
+    assert "env steps/s" in report.line() and "mj_step" in report.line()
 
 
 def test_largest_push_bisection():
