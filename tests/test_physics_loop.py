@@ -133,6 +133,8 @@ def test_the_loops_qp_tick_readings_are_kept_for_that_tick(robot):
 def _rollout(env_id, kwargs, seed, steps, compiled_loop):
     import gymnasium as gym
 
+    import atlas_env.envs  # noqa: F401  (registers the envs: not left to another test having imported them)
+
     env = gym.make(env_id, **kwargs)
     sim = env.unwrapped
     obs, info = env.reset(seed=seed)
