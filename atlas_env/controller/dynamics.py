@@ -106,9 +106,9 @@ def compute_terms(robot: RobotModel, data: pin.Data, q: np.ndarray, v: np.ndarra
 def assemble_terms(robot: RobotModel, q: np.ndarray, v: np.ndarray, com: np.ndarray, momentum: np.ndarray,
                    centroidal_map: np.ndarray, centroidal_drift: np.ndarray, frames: Mapping[str, FrameState],
                    points: dict[str, np.ndarray]) -> WholeBodyTerms:
-    """:class:`WholeBodyTerms` from the Pinocchio quantities (computed here or by the compiled core): the
-    feet's sole corners in the world and the CoM velocity ``h_lin / m`` are derived here, for both (the sole
-    corners when first read: most QP ticks nobody reads them)."""
+    """:class:`WholeBodyTerms` from the Pinocchio quantities :func:`compute_terms` computed: the feet's sole
+    corners in the world and the CoM velocity ``h_lin / m`` are derived here (the sole corners when first read:
+    most QP ticks nobody reads them). The compiled core's terms are :class:`CoreTerms`, by the same rules."""
     mass = robot.total_mass
     return WholeBodyTerms(
         q=q, v=v, com=com, com_velocity=momentum[:3] / mass, centroidal_map=centroidal_map,
