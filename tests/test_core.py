@@ -79,9 +79,7 @@ def assert_equivalent(reference: PythonReference, core: WholeBodyCore, ticks: li
         scale = np.abs(expected["joint_torque"]).max()
         np.testing.assert_allclose(got.base_residual, expected["base_residual"], rtol=0, atol=rtol * scale)
         assert got.newton_euler_residual == pytest.approx(expected["newton_euler_residual"], rel=1e-3, abs=1e-8)
-        h, g = reference.qp._h, reference.qp._g
-        costs = [0.5 * x @ h @ x + g @ x for x in (np.concatenate([s.vdot, s.rho]) if not isinstance(s, dict)
-                                                   else np.concatenate([s["vdot"], s["rho"]]) for s in (expected, got))]
+        costs = [reference.qp.cost(expected["vdot"], expected["rho"]), reference.qp.cost(got.vdot, got.rho)]
         worst["cost"] = max(worst.get("cost", 0.0), abs(costs[1] - costs[0]) / max(abs(costs[0]), 1e-12))
     return worst
 
@@ -164,8 +162,8 @@ def test_compiled_solution_satisfies_newton_euler_and_the_friction_pyramid(robot
                 # the pyramid spanned by (+-mu, 0, 1) and (0, +-mu, 1): |fx| + |fy| <= mu fz
                 assert np.all(np.abs(forces[:, 0]) + np.abs(forces[:, 1]) <= MU * forces[:, 2] + 1e-9)
             else:
-                # 0 <= rho <= 0 holds to the solver's tolerance (as in the Python reference)
-                assert np.abs(rho).max() <= 10 * settings.eps_abs and np.abs(forces).max() <= 10 * settings.eps_abs
+                # a foot not in contact has no variables in the QP: exactly no force
+                assert not rho.any() and not forces.any()
         # the QP's accelerations and forces agree with the full dynamics: floating-base rows ~0
         assert np.linalg.norm(r.base_residual[:3]) < 1.0 and np.linalg.norm(r.base_residual[3:]) < 1.0
         lower, upper = joint_limit_acceleration_bounds(t["q"][7:], t["v"][6:], robot.position_lower,
@@ -205,8 +203,67 @@ def test_reset_forgets_the_previous_solution_like_the_python_reference(robot, re
     assert_equivalent(reference, core, ticks)
     core.reset()
     reference.qp.reset()
-    # the rho rate term now pulls towards zero again (the warm start stays, in both)
+    # the rho rate term now pulls towards zero again, and both solvers start cold
     assert_equivalent(reference, core, ticks[:2])
+
+
+def test_a_reset_core_solves_as_a_new_one_bit_for_bit(recorded):
+    """An episode after reset does not depend on the one before: the warm start is gone with the rho."""
+    ticks = recorded["walk"][:8]
+    used, fresh = make_core(), make_core()
+    for t in ticks:
+        used.solve(**t)
+    used.reset()
+    for t in ticks[:3]:
+        a, b = used.solve(**t), fresh.solve(**t)
+        assert a.iterations == b.iterations
+        for key in ("vdot", "rho", "joint_torque"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+
+
+def full_problem_solution(robot, t: dict, settings: QPSettings) -> tuple[np.ndarray, np.ndarray]:
+    """The QP with all 32 rho as variables, a foot not in contact bounded to 0 <= rho <= 0, solved cold
+    and tightly (a fresh solver, the previous rho zero): the problem the reduced QP must have the solution of."""
+    import proxsuite
+
+    nv = robot.nv
+    n = nv + N_RHO
+    weighted = t["task_jacobian"] * t["task_weight"][:, None]
+    h = np.zeros((n, n))
+    h[:nv, :nv] = weighted.T @ t["task_jacobian"] + settings.vdot_weight * np.eye(nv)
+    h[nv:, nv:] = (settings.rho_weight + settings.rho_rate_weight) * np.eye(N_RHO)
+    g = np.concatenate([-(weighted.T @ t["task_target"]), np.zeros(N_RHO)])
+    wrench = contact_wrench_matrix(t["contact_points"], t["com"], friction_pyramid_basis(MU))
+    a_eq = np.hstack([t["centroidal_map"], -wrench])
+    b_eq = gravity_wrench(robot.total_mass) - t["centroidal_drift"]
+    active = np.repeat(np.asarray(t["in_contact"]), N_RHO // 2)
+    joints = joint_limit_acceleration_bounds(t["q"][7:], t["v"][6:], robot.position_lower, robot.position_upper,
+                                             settings)
+    lower = np.concatenate([np.full(6, -1e8), joints[0], np.where(active, settings.rho_min_n, 0.0)])
+    upper = np.concatenate([np.full(6, 1e8), joints[1], np.where(active, settings.rho_max_n, 0.0)])
+    qp = proxsuite.proxqp.dense.QP(n, 6, 0, True)
+    qp.settings.eps_abs, qp.settings.eps_rel, qp.settings.max_iter = 1e-10, 0.0, 1000
+    qp.init(h, g, a_eq, b_eq, None, None, None, lower, upper)
+    qp.solve()
+    assert qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+    return qp.results.x[:nv], qp.results.x[nv:]
+
+
+def test_the_reduced_qp_has_the_full_problems_solution(robot, recorded):
+    """Leaving a lifted foot's rho out of the QP changes the problem's size, not its solution: each recorded
+    tick, single and double support, solved from a cold start in both forms."""
+    ticks = recorded["walk"]
+    assert {t["in_contact"] for t in ticks} >= {(True, True), (True, False)} or \
+        {t["in_contact"] for t in ticks} >= {(True, True), (False, True)}
+    settings = QPSettings()
+    for i, t in enumerate(ticks[::4]):
+        r = make_core(settings).solve(**t)
+        assert r.solved
+        vdot, rho = full_problem_solution(robot, t, settings)
+        np.testing.assert_allclose(r.rho, np.maximum(rho, 0.0), rtol=0, atol=2e-4 * np.abs(rho).max(),
+                                   err_msg=f"tick {4 * i}, in contact {t['in_contact']}")
+        np.testing.assert_allclose(r.vdot, vdot, rtol=0, atol=1e-6 * np.abs(vdot).max(),
+                                   err_msg=f"tick {4 * i}, in contact {t['in_contact']}")
 
 
 _DETERMINISM_SCRIPT = textwrap.dedent("""

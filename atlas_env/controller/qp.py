@@ -1,12 +1,14 @@
 """The momentum-based whole-body QP, solved with proxsuite (dense, warm-started).
 
-Decision variables ``x = [vdot (nv); rho (n_rho)]`` with a fixed number of contact points (4 per foot,
-4 basis vectors each) so that the problem keeps its size and the solver keeps its warm start; points not
-in contact get the bounds ``0 <= rho <= 0`` and so no force.
+Decision variables ``x = [vdot (nv); rho of the feet in contact]``: 4 contact points per foot, 4 friction
+pyramid basis vectors each. A foot not in contact has no force, so its 16 coefficients are left out of the
+problem rather than bounded to 0 (in single support the QP has 52 variables instead of 68). The solver is
+warm-started from its previous result while the set of feet in contact stays the same, and starts cold at
+each touchdown and lift-off (a problem of another size).
 
     min  sum_i w_i |J_i vdot - p_i|^2 + w_vdot |vdot|^2 + w_rho |rho|^2 + w_drho |rho - rho_prev|^2
     s.t. A vdot - Q rho = W_g - Adot v          (Newton-Euler, 6 rows, a hard equality)
-         rho_min <= rho <= rho_max  (in contact),  rho = 0  (not in contact)
+         rho_min <= rho <= rho_max  (the feet in contact; the others' rho are 0, not variables)
          |vdot_joint| <= max_joint_acceleration, and no joint reaches its range's end within
          ``joint_limit_horizon_s`` (the bound 2 (q_max - q - v T) / T^2, and its twin at q_min)
 
@@ -67,29 +69,39 @@ class QPFailure(RuntimeError):
         self.time_s, self.status, self.consecutive = time_s, status, consecutive
 
 
+class _ContactSetProblem:
+    """The QP's arrays for one set of active basis vectors: x = [vdot; rho of the active vectors]."""
+
+    def __init__(self, nv: int, columns: np.ndarray, settings: QPSettings):
+        self.columns = columns  # the active basis vectors' indices in the full rho
+        m = len(columns)
+        n = nv + m
+        self.h = np.zeros((n, n))
+        self.g = np.zeros(n)
+        self.a_eq = np.zeros((6, n))
+        self.lower = np.empty(n)
+        self.upper = np.empty(n)
+        self.lower[:6], self.upper[:6] = -1e8, 1e8  # floating base: free
+        self.lower[6:nv] = -settings.max_joint_acceleration
+        self.upper[6:nv] = settings.max_joint_acceleration
+        self.lower[nv:], self.upper[nv:] = settings.rho_min_n, settings.rho_max_n
+        # The rho block of the cost is constant: written once.
+        self.h[nv:, nv:] = np.diag(np.full(m, settings.rho_weight + settings.rho_rate_weight))
+        self.h_vdot_diagonal = self.h.reshape(-1)[:nv * (n + 1):n + 1]  # a view of the vdot block's diagonal
+
+
 class MomentumQP:
     def __init__(self, nv: int, n_rho: int, settings: QPSettings = QPSettings()):
         self.nv, self.n_rho, self.settings = nv, n_rho, settings
-        n = nv + n_rho
-        self._qp = _make_solver(n, settings)
-        self._initialized = False
-        self._h = np.zeros((n, n))
-        self._g = np.zeros(n)
-        self._a_eq = np.zeros((6, n))
-        self._lower = np.empty(n)
-        self._upper = np.empty(n)
-        self._lower[:6], self._upper[:6] = -1e8, 1e8  # floating base: free
-        self._lower[6:nv] = -settings.max_joint_acceleration
-        self._upper[6:nv] = settings.max_joint_acceleration
-        # The rho block of the cost is constant: written once.
-        self._h[nv:, nv:] = np.diag(np.full(n_rho, settings.rho_weight + settings.rho_rate_weight))
-        self._h_vdot_diagonal = self._h.reshape(-1)[:nv * (n + 1):n + 1]  # a view of the vdot block's diagonal
-        self._rho_bounds_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._problems: dict[bytes, _ContactSetProblem] = {}
+        self._problem: _ContactSetProblem | None = None
+        self._key = b""
         self.reset()
 
     def reset(self) -> None:
         self.last_assembly_s = self.last_solve_s = 0.0
         self._previous = QPSolution(np.zeros(self.nv), np.zeros(self.n_rho), False, 0, 0.0)
+        self._cold_start()
 
     @property
     def previous(self) -> QPSolution:
@@ -102,35 +114,36 @@ class MomentumQP:
         """Assemble and solve. The stacked task rows ``task_jacobian`` (k, nv) ``vdot = task_target`` (k,)
         with weights (k,) (:func:`~atlas_env.controller.tasks.stack_tasks`); ``wrench_matrix`` Q
         (6, n_rho); ``rho_active`` (n_rho,) bool; ``joint_acc_bounds`` (lower, upper) for the joints,
-        e.g. from :func:`joint_limit_acceleration_bounds`."""
+        e.g. from :func:`joint_limit_acceleration_bounds`. The returned rho has all n_rho entries (0 for
+        the inactive ones)."""
         t0 = time.perf_counter()
         s, nv = self.settings, self.nv
+        p = self._select(rho_active)
         jac, target, weight = task_jacobian, task_target, task_weight
         weighted = jac * weight[:, None]
-        h, g = self._h, self._g
+        h, g = p.h, p.g
         h_v = h[:nv, :nv]  # written in place (a view): no temporary (nv, nv) to copy in
         np.matmul(weighted.T, jac, out=h_v)
-        self._h_vdot_diagonal += s.vdot_weight
+        p.h_vdot_diagonal += s.vdot_weight
         np.negative(weighted.T @ target, out=g[:nv])
-        np.multiply(self._previous.rho, -s.rho_rate_weight, out=g[nv:])
-        self._a_eq[:, :nv] = centroidal_map
-        np.negative(wrench_matrix, out=self._a_eq[:, nv:])
+        np.multiply(self._previous.rho[p.columns], -s.rho_rate_weight, out=g[nv:])
+        p.a_eq[:, :nv] = centroidal_map
+        np.negative(wrench_matrix[:, p.columns], out=p.a_eq[:, nv:])
         b_eq = gravity_wrench - centroidal_drift
         if joint_acc_bounds is not None:
-            self._lower[6:nv], self._upper[6:nv] = joint_acc_bounds
-        self._lower[nv:], self._upper[nv:] = self._rho_bounds(rho_active)
+            p.lower[6:nv], p.upper[6:nv] = joint_acc_bounds
 
         t1 = time.perf_counter()
         self.last_assembly_s = t1 - t0
         # One sum of the arrays' sums: a NaN or inf anywhere makes it non-finite.
-        if not math.isfinite(np.add.reduce(h_v, None) + np.add.reduce(g) + np.add.reduce(self._a_eq, None)
+        if not math.isfinite(np.add.reduce(h_v, None) + np.add.reduce(g) + np.add.reduce(p.a_eq, None)
                              + np.add.reduce(b_eq)):
             return self._fallback("non-finite input")
         if not self._initialized:
-            self._qp.init(h, g, self._a_eq, b_eq, None, None, None, self._lower, self._upper)
+            self._qp.init(h, g, p.a_eq, b_eq, None, None, None, p.lower, p.upper)
             self._initialized = True
         else:
-            self._qp.update(H=h, g=g, A=self._a_eq, b=b_eq, l_box=self._lower, u_box=self._upper,
+            self._qp.update(H=h, g=g, A=p.a_eq, b=b_eq, l_box=p.lower, u_box=p.upper,
                             update_preconditioner=False)
         self._qp.solve()
         self.last_solve_s = time.perf_counter() - t1
@@ -140,28 +153,46 @@ class MomentumQP:
             return self._fallback(info.status.name)
         if not math.isfinite(np.add.reduce(x)):
             return self._fallback("non-finite solution")
-        vdot, rho = x[:nv].copy(), np.maximum(x[nv:], 0.0)
+        vdot = x[:nv].copy()
+        rho = np.zeros(self.n_rho)
+        rho[p.columns] = np.maximum(x[nv:], 0.0)
         r = centroidal_map @ vdot - wrench_matrix @ rho - b_eq
         residual = math.sqrt(float(r @ r))
         self._previous = QPSolution(vdot, rho, True, int(info.iter), residual, _SOLVED_NAME)
         return self._previous
 
-    def _rho_bounds(self, rho_active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(lower, upper) of rho for a mask of the active basis vectors; there are only a few masks (one
-        per combination of feet in contact), so each is computed once."""
+    def cost(self, vdot: np.ndarray, rho: np.ndarray) -> float:
+        """The last assembled problem's cost ``x^T H x / 2 + g^T x`` at (vdot, rho (n_rho,))."""
+        p = self._problem
+        if p is None:
+            raise RuntimeError("cost before the first solve")
+        x = np.concatenate([vdot, rho[p.columns]])
+        return float(0.5 * x @ p.h @ x + p.g @ x)
+
+    def _select(self, rho_active: np.ndarray) -> _ContactSetProblem:
+        """The problem of the active basis vectors; a new set (a touchdown or a lift-off) starts the solver
+        cold, since the previous solution belongs to a problem of another size."""
         key = np.asarray(rho_active, dtype=bool).tobytes()
-        bounds = self._rho_bounds_cache.get(key)
-        if bounds is None:
-            s = self.settings
-            bounds = (np.where(rho_active, s.rho_min_n, 0.0), np.where(rho_active, s.rho_max_n, 0.0))
-            self._rho_bounds_cache[key] = bounds
-        return bounds
+        if key != self._key:
+            problem = self._problems.get(key)
+            if problem is None:
+                if len(key) != self.n_rho:
+                    raise ValueError(f"rho_active must have {self.n_rho} entries, got {len(key)}")
+                columns = np.flatnonzero(np.frombuffer(key, dtype=bool))
+                problem = self._problems[key] = _ContactSetProblem(self.nv, columns, self.settings)
+            self._problem, self._key = problem, key
+            self._cold_start()
+        return self._problem
+
+    def _cold_start(self) -> None:
+        n = self.nv + (len(self._problem.columns) if self._problem is not None else self.n_rho)
+        self._qp = _make_solver(n, self.settings)
+        self._initialized = False
 
     def _fallback(self, status: str) -> QPSolution:
         prev = self._previous
         # A solver failure invalidates the warm start; start cold next time.
-        self._initialized = False
-        self._qp = _make_solver(self.nv + self.n_rho, self.settings)
+        self._cold_start()
         return QPSolution(prev.vdot, prev.rho, False, 0, prev.newton_euler_residual, status)
 
 

@@ -5,7 +5,7 @@ accelerations, contact forces and joint torques that realize them:
 
 1. joint-limit acceleration bounds from (q, v) (:func:`~atlas_env.controller.qp.joint_limit_acceleration_bounds`);
 2. the friction-pyramid contact wrench matrix Q about the CoM for the 8 sole corners (4 per foot, l then r);
-   corners of a foot not in contact get ``rho = 0``;
+   a foot not in contact has no rho in the QP (and ``rho = 0`` in the solution);
 3. the momentum QP (:class:`~atlas_env.controller.qp.MomentumQP`, proxsuite dense, warm-started, with the
    previous rho as its rate regularisation: both kept inside);
 4. inverse dynamics ``tau = RNEA(q, v, vdot) - sum_feet J_foot^T w_foot + damping v`` with each foot's
@@ -51,8 +51,8 @@ class WholeBodySolution:
 class WholeBodyQP:
     """Formulated tasks and kinematics in, vdot, contact forces and joint torques out (module docstring).
 
-    Keeps the QP's warm start and the previous rho (its rate regularisation) between calls; :meth:`reset`
-    forgets both.
+    Keeps the QP's warm start (while the feet in contact stay the same) and the previous rho (its rate
+    regularisation) between calls; :meth:`reset` forgets both.
     """
 
     evaluates_tasks = False  # the controller's behaviours formulate the tasks in Python (the reference)

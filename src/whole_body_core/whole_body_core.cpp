@@ -91,7 +91,10 @@ struct WholeBodyCore::Impl {
   std::unordered_map<std::string, int> frame_ids;
   double mass = 0.0;
   Eigen::Matrix<double, 6, 1> gravity_wrench;
-  int nv, n;
+  int nv;
+  // The QP of the feet in contact: x = [vdot; the rho of those feet], n = nv + 16 per foot in contact.
+  int contact_set = -1;  // bit s: side s in contact; -1: none chosen yet (the next solve starts cold)
+  int n = 0;
 
   std::unique_ptr<Solver> qp;
   bool initialized = false;
@@ -123,23 +126,39 @@ struct WholeBodyCore::Impl {
     gravity_wrench.setZero();
     gravity_wrench.head<3>() = mass * model.gravity.linear();
     nv = model.nv;
-    n = nv + kRho;
+    b_eq.setZero(6);
+    wrench_matrix.resize(6, kRho);
+    reset();
+  }
+
+  static constexpr int kRhoPerFoot = kPointsPerFoot * kBasisPerPoint;
+
+  // qp.MomentumQP._select: the problem of the feet in contact. A new set (a touchdown or a lift-off) gets
+  // arrays of its size and a solver that starts cold.
+  void select_contact_set(const bool in_contact[kSides]) {
+    const int key = (in_contact[0] ? 1 : 0) | (in_contact[1] ? 2 : 0);
+    if (key == contact_set) return;
+    contact_set = key;
+    const int m = kRhoPerFoot * ((in_contact[0] ? 1 : 0) + (in_contact[1] ? 1 : 0));
+    n = nv + m;
     h.setZero(n, n);
     g.setZero(n);
     a_eq.setZero(6, n);
-    b_eq.setZero(6);
     lower.resize(n);
     upper.resize(n);
     lower.head(6).setConstant(-kFreeBound);
     upper.head(6).setConstant(kFreeBound);
-    lower.segment(6, nv - 6).setConstant(-s.max_joint_acceleration);
-    upper.segment(6, nv - 6).setConstant(s.max_joint_acceleration);
+    lower.segment(6, nv - 6).setConstant(-settings.max_joint_acceleration);
+    upper.segment(6, nv - 6).setConstant(settings.max_joint_acceleration);
+    lower.tail(m).setConstant(settings.rho_min_n);
+    upper.tail(m).setConstant(settings.rho_max_n);
     // The rho block of the cost is constant: written once.
-    h.bottomRightCorner(kRho, kRho).diagonal().setConstant(s.rho_weight + s.rho_rate_weight);
-    wrench_matrix.resize(6, kRho);
+    h.bottomRightCorner(m, m).diagonal().setConstant(settings.rho_weight + settings.rho_rate_weight);
     qp = make_solver();
-    reset();
+    initialized = false;
   }
+
+  bool side_active(int side) const { return (contact_set >> side) & 1; }
 
   std::unique_ptr<Solver> make_solver() const {
     auto solver = std::make_unique<Solver>(n, 6, 0, true);
@@ -161,6 +180,7 @@ struct WholeBodyCore::Impl {
     tasks.icp_feedback.reset();
     tasks.last_pelvis_z_acc = 0.0;
     tasks.swing_active = false;
+    contact_set = -1;  // the next solve starts cold
     prev_vdot.setZero(nv);
     prev_rho.setZero(kRho);
     prev_solved = false;
@@ -216,6 +236,7 @@ struct WholeBodyCore::Impl {
   SolveResult solve(const SolveInput& in) {
     const auto t0 = Clock::now();
     copy_inputs(in);
+    select_contact_set(in.in_contact);
     const QPSettings& s = settings;
     // Cost: sum_i w_i |J_i vdot - p_i|^2 + w_vdot |vdot|^2 + w_rho |rho|^2 + w_drho |rho - rho_prev|^2
     weighted = jac.array().colwise() * weight.array();
@@ -223,18 +244,17 @@ struct WholeBodyCore::Impl {
     h_v.noalias() = weighted.transpose() * jac;
     h_v.diagonal().array() += s.vdot_weight;
     g.head(nv).noalias() = -(weighted.transpose() * target);
-    g.tail(kRho) = prev_rho * -s.rho_rate_weight;
     // Newton-Euler: A vdot - Q rho = W_g - Adot v
     assemble_wrench_matrix();
     a_eq.leftCols(nv) = ag;
-    a_eq.rightCols(kRho) = -wrench_matrix;
+    for (int side = 0, col = nv; side < kSides; ++side) {
+      if (!side_active(side)) continue;
+      g.segment(col, kRhoPerFoot) = prev_rho.segment(side * kRhoPerFoot, kRhoPerFoot) * -s.rho_rate_weight;
+      a_eq.middleCols(col, kRhoPerFoot) = -wrench_matrix.middleCols(side * kRhoPerFoot, kRhoPerFoot);
+      col += kRhoPerFoot;
+    }
     b_eq = gravity_wrench - drift;
     joint_limit_bounds();
-    for (int side = 0; side < kSides; ++side) {
-      const int first = side * kPointsPerFoot * kBasisPerPoint, count = kPointsPerFoot * kBasisPerPoint;
-      lower.segment(nv + first, count).setConstant(in.in_contact[side] ? s.rho_min_n : 0.0);
-      upper.segment(nv + first, count).setConstant(in.in_contact[side] ? s.rho_max_n : 0.0);
-    }
     const auto t1 = Clock::now();
 
     SolveResult out;
@@ -256,7 +276,12 @@ struct WholeBodyCore::Impl {
       if (solved) {
         const auto& x = qp->results.x;
         prev_vdot = x.head(nv);
-        prev_rho = x.tail(kRho).cwiseMax(0.0);
+        prev_rho.setZero();
+        for (int side = 0, col = nv; side < kSides; ++side) {
+          if (!side_active(side)) continue;
+          prev_rho.segment(side * kRhoPerFoot, kRhoPerFoot) = x.segment(col, kRhoPerFoot).cwiseMax(0.0);
+          col += kRhoPerFoot;
+        }
         const Eigen::Matrix<double, 6, 1> r = ag * prev_vdot - wrench_matrix * prev_rho - b_eq;
         prev_residual = std::sqrt(r.dot(r));
         out.iterations = static_cast<int>(info.iter);
