@@ -221,9 +221,10 @@ def test_a_reset_core_solves_as_a_new_one_bit_for_bit(recorded):
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
 
 
-def full_problem_solution(robot, t: dict, settings: QPSettings) -> tuple[np.ndarray, np.ndarray]:
-    """The QP with all 32 rho as variables, a foot not in contact bounded to 0 <= rho <= 0, solved cold
-    and tightly (a fresh solver, the previous rho zero): the problem the reduced QP must have the solution of."""
+def full_problem_solution(robot, t: dict, settings: QPSettings, rho_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The QP with all 32 rho as variables, a foot not in contact bounded to 0 <= rho <= 0, the rate term
+    pulling towards ``rho_prev`` (32,), solved cold and tightly: the problem the reduced QP must have the
+    solution of."""
     import proxsuite
 
     nv = robot.nv
@@ -232,7 +233,7 @@ def full_problem_solution(robot, t: dict, settings: QPSettings) -> tuple[np.ndar
     h = np.zeros((n, n))
     h[:nv, :nv] = weighted.T @ t["task_jacobian"] + settings.vdot_weight * np.eye(nv)
     h[nv:, nv:] = (settings.rho_weight + settings.rho_rate_weight) * np.eye(N_RHO)
-    g = np.concatenate([-(weighted.T @ t["task_target"]), np.zeros(N_RHO)])
+    g = np.concatenate([-(weighted.T @ t["task_target"]), -settings.rho_rate_weight * rho_prev])
     wrench = contact_wrench_matrix(t["contact_points"], t["com"], friction_pyramid_basis(MU))
     a_eq = np.hstack([t["centroidal_map"], -wrench])
     b_eq = gravity_wrench(robot.total_mass) - t["centroidal_drift"]
@@ -250,20 +251,52 @@ def full_problem_solution(robot, t: dict, settings: QPSettings) -> tuple[np.ndar
 
 
 def test_the_reduced_qp_has_the_full_problems_solution(robot, recorded):
-    """Leaving a lifted foot's rho out of the QP changes the problem's size, not its solution: each recorded
-    tick, single and double support, solved from a cold start in both forms."""
-    ticks = recorded["walk"]
-    assert {t["in_contact"] for t in ticks} >= {(True, True), (True, False)} or \
-        {t["in_contact"] for t in ticks} >= {(True, True), (False, True)}
+    """Leaving a lifted foot's rho out of the QP changes the problem's size, not its solution: the recorded
+    walk's ticks in order (double support, then single), the core warm-started and its rate term pulling
+    towards its previous rho, against the full problem with the same previous rho solved cold and tightly."""
     settings = QPSettings()
-    for i, t in enumerate(ticks[::4]):
-        r = make_core(settings).solve(**t)
+    core = make_core(settings)
+    rho_prev = np.zeros(N_RHO)
+    checked = []
+    for i, t in enumerate(recorded["walk"]):
+        r = core.solve(**t)
         assert r.solved
-        vdot, rho = full_problem_solution(robot, t, settings)
-        np.testing.assert_allclose(r.rho, np.maximum(rho, 0.0), rtol=0, atol=2e-4 * np.abs(rho).max(),
-                                   err_msg=f"tick {4 * i}, in contact {t['in_contact']}")
-        np.testing.assert_allclose(r.vdot, vdot, rtol=0, atol=1e-6 * np.abs(vdot).max(),
-                                   err_msg=f"tick {4 * i}, in contact {t['in_contact']}")
+        if i % 4 == 0:
+            vdot, rho = full_problem_solution(robot, t, settings, rho_prev)
+            where = f"tick {i}, in contact {t['in_contact']}"
+            np.testing.assert_allclose(r.rho, np.maximum(rho, 0.0), rtol=0, atol=2e-4 * np.abs(rho).max(), err_msg=where)
+            np.testing.assert_allclose(r.vdot, vdot, rtol=0, atol=1e-6 * np.abs(vdot).max(), err_msg=where)
+            checked.append(t["in_contact"])
+        rho_prev = r.rho
+    assert set(checked) >= {(True, True), (True, False)} or set(checked) >= {(True, True), (False, True)}
+
+
+def test_contact_switches_both_ways_equal_the_python_reference(robot, recorded):
+    """Touchdowns and lift-offs back and forth, a set of feet met again after another (the Python reference
+    keeps each set's arrays), and no foot at all: the same solutions and iterations as the reference."""
+    walk = recorded["walk"]
+    double = [t for t in walk if t["in_contact"] == (True, True)]
+    single = [t for t in walk if t["in_contact"] != (True, True)]
+    flight = dict(single[0], in_contact=(False, False))
+    mirrored = dict(single[1], in_contact=tuple(not c for c in single[1]["in_contact"]))
+    ticks = double[:3] + single[:3] + double[3:6] + [flight] + single[3:6] + [mirrored] + double[6:8]
+    assert_equivalent(PythonReference(robot), make_core(), ticks)
+
+
+def test_a_non_finite_input_leaves_both_solvers_as_they_were(robot, recorded):
+    """The compiled core rejects a NaN at its boundary, before anything runs; the reference returns the previous
+    solution without touching its solver either: the ticks after it are the same in both."""
+    from atlas_env.controller.whole_body import make_whole_body_qp
+
+    ticks = recorded["walk"][30:46]  # a lift-off among them (the 9th), after the NaN
+    assert ticks[3]["in_contact"] == ticks[4]["in_contact"] != ticks[8]["in_contact"]
+    python, compiled = (make_whole_body_qp(core, robot, QPSettings(), MU) for core in ("python", "compiled"))
+    bad = dict(ticks[4], task_target=np.full(len(ticks[4]["task_target"]), np.nan))
+    for i, t in enumerate(ticks[:4] + [bad] + ticks[4:]):
+        a, b = python.solve(**t), compiled.solve(**t)
+        assert a.solved == b.solved and a.iterations == b.iterations, f"tick {i}"
+        assert a.status == b.status, f"tick {i}"
+        assert relative_difference(a.rho, b.rho) <= RTOL and relative_difference(a.vdot, b.vdot) <= RTOL, f"tick {i}"
 
 
 _DETERMINISM_SCRIPT = textwrap.dedent("""

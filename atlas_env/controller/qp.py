@@ -4,7 +4,7 @@ Decision variables ``x = [vdot (nv); rho of the feet in contact]``: 4 contact po
 pyramid basis vectors each. A foot not in contact has no force, so its 16 coefficients are left out of the
 problem rather than bounded to 0 (in single support the QP has 52 variables instead of 68). The solver is
 warm-started from its previous result while the set of feet in contact stays the same, and starts cold at
-each touchdown and lift-off (a problem of another size).
+each touchdown and lift-off (a problem of another size) and after a reset.
 
     min  sum_i w_i |J_i vdot - p_i|^2 + w_vdot |vdot|^2 + w_rho |rho|^2 + w_drho |rho - rho_prev|^2
     s.t. A vdot - Q rho = W_g - Adot v          (Newton-Euler, 6 rows, a hard equality)
@@ -53,7 +53,7 @@ class QPSolution:
     solved: bool  # False: the previous solution was reused (the safe fallback)
     iterations: int
     newton_euler_residual: float  # |A vdot - Q rho - (W_g - Adot v)|
-    status: str = "not solved yet"  # the solver's status ("PROXQP_SOLVED", ...) or "non-finite input"
+    status: str = "not solved yet"  # the solver's status ("PROXQP_SOLVED", ...), "non-finite input" or "non-finite problem"
 
 
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -96,6 +96,7 @@ class MomentumQP:
         self._problems: dict[bytes, _ContactSetProblem] = {}
         self._problem: _ContactSetProblem | None = None
         self._key = b""
+        self._qp = None  # made at the first solve of a problem, and again after each cold start
         self.reset()
 
     def reset(self) -> None:
@@ -113,11 +114,21 @@ class MomentumQP:
               joint_acc_bounds: tuple[np.ndarray, np.ndarray] | None = None) -> QPSolution:
         """Assemble and solve. The stacked task rows ``task_jacobian`` (k, nv) ``vdot = task_target`` (k,)
         with weights (k,) (:func:`~atlas_env.controller.tasks.stack_tasks`); ``wrench_matrix`` Q
-        (6, n_rho); ``rho_active`` (n_rho,) bool; ``joint_acc_bounds`` (lower, upper) for the joints,
-        e.g. from :func:`joint_limit_acceleration_bounds`. The returned rho has all n_rho entries (0 for
-        the inactive ones)."""
+        (6, n_rho); ``rho_active`` (n_rho,) bool (the compiled core knows only a foot's 16 together);
+        ``joint_acc_bounds`` (lower, upper) for the joints, e.g. from :func:`joint_limit_acceleration_bounds`
+        (None: +-``max_joint_acceleration``). A solved QP's rho has all n_rho entries, 0 for the inactive
+        ones; a failed one returns the previous solution as it was.
+
+        A non-finite input returns the previous solution and leaves the solver as it was (the compiled
+        core rejects such input at its boundary, before anything runs); a problem that still overflows
+        when assembled, or a failed solve, also makes the next solve start cold."""
         t0 = time.perf_counter()
         s, nv = self.settings, self.nv
+        inputs = (task_jacobian, task_target, task_weight, centroidal_map, centroidal_drift, gravity_wrench,
+                  wrench_matrix) + (tuple(joint_acc_bounds) if joint_acc_bounds is not None else ())
+        if not all(np.isfinite(a).all() for a in inputs):
+            prev = self._previous
+            return QPSolution(prev.vdot, prev.rho, False, 0, prev.newton_euler_residual, "non-finite input")
         p = self._select(rho_active)
         jac, target, weight = task_jacobian, task_target, task_weight
         weighted = jac * weight[:, None]
@@ -130,18 +141,20 @@ class MomentumQP:
         p.a_eq[:, :nv] = centroidal_map
         np.negative(wrench_matrix[:, p.columns], out=p.a_eq[:, nv:])
         b_eq = gravity_wrench - centroidal_drift
-        if joint_acc_bounds is not None:
+        if joint_acc_bounds is None:
+            p.lower[6:nv], p.upper[6:nv] = -s.max_joint_acceleration, s.max_joint_acceleration
+        else:
             p.lower[6:nv], p.upper[6:nv] = joint_acc_bounds
 
         t1 = time.perf_counter()
         self.last_assembly_s = t1 - t0
-        # One sum of the arrays' sums: a NaN or inf anywhere makes it non-finite.
+        # Finite inputs may still overflow in products: one sum of the arrays' sums is then non-finite.
         if not math.isfinite(np.add.reduce(h_v, None) + np.add.reduce(g) + np.add.reduce(p.a_eq, None)
                              + np.add.reduce(b_eq)):
-            return self._fallback("non-finite input")
-        if not self._initialized:
+            return self._fallback("non-finite problem")
+        if self._qp is None:
+            self._qp = _make_solver(nv + len(p.columns), s)
             self._qp.init(h, g, p.a_eq, b_eq, None, None, None, p.lower, p.upper)
-            self._initialized = True
         else:
             self._qp.update(H=h, g=g, A=p.a_eq, b=b_eq, l_box=p.lower, u_box=p.upper,
                             update_preconditioner=False)
@@ -171,7 +184,8 @@ class MomentumQP:
 
     def _select(self, rho_active: np.ndarray) -> _ContactSetProblem:
         """The problem of the active basis vectors; a new set (a touchdown or a lift-off) starts the solver
-        cold, since the previous solution belongs to a problem of another size."""
+        cold, since the previous solution belongs to a problem of another size. Each set's arrays are kept:
+        every solve rewrites all but their constant parts."""
         key = np.asarray(rho_active, dtype=bool).tobytes()
         if key != self._key:
             problem = self._problems.get(key)
@@ -185,9 +199,7 @@ class MomentumQP:
         return self._problem
 
     def _cold_start(self) -> None:
-        n = self.nv + (len(self._problem.columns) if self._problem is not None else self.n_rho)
-        self._qp = _make_solver(n, self.settings)
-        self._initialized = False
+        self._qp = None
 
     def _fallback(self, status: str) -> QPSolution:
         prev = self._previous

@@ -5,7 +5,7 @@ accelerations, contact forces and joint torques that realize them:
 
 1. joint-limit acceleration bounds from (q, v) (:func:`~atlas_env.controller.qp.joint_limit_acceleration_bounds`);
 2. the friction-pyramid contact wrench matrix Q about the CoM for the 8 sole corners (4 per foot, l then r);
-   a foot not in contact has no rho in the QP (and ``rho = 0`` in the solution);
+   a foot not in contact has no rho in the QP (``rho = 0`` in a solved QP's solution);
 3. the momentum QP (:class:`~atlas_env.controller.qp.MomentumQP`, proxsuite dense, warm-started, with the
    previous rho as its rate regularisation: both kept inside);
 4. inverse dynamics ``tau = RNEA(q, v, vdot) - sum_feet J_foot^T w_foot + damping v`` with each foot's
@@ -157,7 +157,8 @@ class CompiledWholeBodyQP:
         return CoreTerms(self.robot, q, v, frame_names, self._core.terms(q, v, frame_names))
 
     def reset(self) -> None:
-        """Forget the previous solution and the tasks' state (limiters, ICP integral, swing foot)."""
+        """Forget the previous solution and the tasks' state (limiters, ICP integral, swing foot); the next
+        solve starts cold."""
         self._core.reset()
         self._timings = (0.0, 0.0)
         self._tasks_s = 0.0

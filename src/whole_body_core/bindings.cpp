@@ -657,7 +657,8 @@ NB_MODULE(_core, m) {
            "mjcf_path"_a, "settings"_a, "friction_coefficient"_a,
            "The robot from its MJCF (free-flyer root), the QP settings (the fields of QPSettings) and the friction "
            "coefficient of the contact pyramid.")
-      .def("reset", &WholeBodyCore::reset, "Forget the previous solution (the rho rate term's reference and the fallback).")
+      .def("reset", &WholeBodyCore::reset, "Forget the previous solution (the rho rate term's reference and the fallback) and the tasks' state; the "
+           "next solve starts cold.")
       .def(
           "solve",
           [](WholeBodyCore& core, nb::handle q, nb::handle v, nb::handle task_jacobian, nb::handle task_target,
