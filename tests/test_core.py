@@ -264,7 +264,8 @@ def test_the_reduced_qp_has_the_full_problems_solution(robot, recorded):
         if i % 4 == 0:
             vdot, rho = full_problem_solution(robot, t, settings, rho_prev)
             where = f"tick {i}, in contact {t['in_contact']}"
-            np.testing.assert_allclose(r.rho, np.maximum(rho, 0.0), rtol=0, atol=2e-4 * np.abs(rho).max(), err_msg=where)
+            np.testing.assert_allclose(r.rho, np.maximum(rho, 0.0), rtol=0, atol=2e-4 * np.abs(rho).max(),
+                                       err_msg=where)
             np.testing.assert_allclose(r.vdot, vdot, rtol=0, atol=1e-6 * np.abs(vdot).max(), err_msg=where)
             checked.append(t["in_contact"])
         rho_prev = r.rho

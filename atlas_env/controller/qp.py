@@ -53,7 +53,8 @@ class QPSolution:
     solved: bool  # False: the previous solution was reused (the safe fallback)
     iterations: int
     newton_euler_residual: float  # |A vdot - Q rho - (W_g - Adot v)|
-    status: str = "not solved yet"  # the solver's status ("PROXQP_SOLVED", ...), "non-finite input" or "non-finite problem"
+    # the solver's status ("PROXQP_SOLVED", ...), "non-finite input" or "non-finite problem"
+    status: str = "not solved yet"
 
 
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
