@@ -82,9 +82,7 @@ class _ContactSetProblem:
         self.a_eq = np.zeros((6, n))
         self.lower = np.empty(n)
         self.upper = np.empty(n)
-        self.lower[:6], self.upper[:6] = -1e8, 1e8  # floating base: free
-        self.lower[6:nv] = -settings.max_joint_acceleration
-        self.upper[6:nv] = settings.max_joint_acceleration
+        self.lower[:6], self.upper[:6] = -1e8, 1e8  # floating base: free (the joints' bounds: each solve's)
         self.lower[nv:], self.upper[nv:] = settings.rho_min_n, settings.rho_max_n
         # The rho block of the cost is constant: written once.
         self.h[nv:, nv:] = np.diag(np.full(m, settings.rho_weight + settings.rho_rate_weight))

@@ -146,10 +146,8 @@ struct WholeBodyCore::Impl {
     a_eq.setZero(6, n);
     lower.resize(n);
     upper.resize(n);
-    lower.head(6).setConstant(-kFreeBound);
+    lower.head(6).setConstant(-kFreeBound);  // the joints' bounds: each solve's joint_limit_bounds()
     upper.head(6).setConstant(kFreeBound);
-    lower.segment(6, nv - 6).setConstant(-settings.max_joint_acceleration);
-    upper.segment(6, nv - 6).setConstant(settings.max_joint_acceleration);
     lower.tail(m).setConstant(settings.rho_min_n);
     upper.tail(m).setConstant(settings.rho_max_n);
     // The rho block of the cost is constant: written once.
