@@ -32,6 +32,7 @@ nanobind_add_module(_core NB_STATIC NOMINSIZE
   src/whole_body_core/tasks.cpp
   src/whole_body_core/servo.cpp
   src/whole_body_core/controller_tick.cpp
+  src/whole_body_core/walking_tick.cpp
   src/whole_body_core/estimator.cpp
   src/whole_body_core/sensor_processing.cpp
   src/whole_body_core/model_loader.cpp)

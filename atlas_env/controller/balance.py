@@ -444,6 +444,20 @@ class StandingBalance:
                            self._pelvis_height_reference(time_s), posture_ref, self._posture_weight, chest_orientation,
                            goal_tasks)
 
+    def core_constants(self) -> dict | None:
+        """What :meth:`core_request` gives the compiled walking tick that stays constant until this object is
+        changed (:meth:`core_constants_key`): the pelvis height's move, the posture set point and weights, the
+        LIP's omega0. None with a goal: the goals' tasks are evaluated in Python every tick."""
+        if self.chest_goal is not None or self.hand_goals:
+            return None
+        return dict(height_move=self._height_move, posture_ref=self.posture_ref, posture_weight=self._posture_weight,
+                    omega0=self.omega0, frame_names=list(self.required_frames()))
+
+    def core_constants_key(self) -> tuple[tuple, tuple]:
+        """What :meth:`core_constants` depends on: (the objects, by identity; the numbers, by value)."""
+        return ((self.chest_goal, self._height_move, self.posture_ref, self._posture_weight),
+                (len(self.hand_goals), self.omega0))
+
     @property
     def posture_v_indices(self) -> np.ndarray:
         """The posture task's joints, as indices in v."""

@@ -30,7 +30,7 @@ from ..robot import FOOT_FRAMES, SIDES, RobotModel
 from .capture_step import CaptureStep, CaptureStepConfig, CaptureStepKnobs
 from .balance import (BALANCE_FRAMES, CONTROLLED_FRAMES, POINT_FRAMES, BalanceConfig, BalanceInput, BalanceOutput, ChestRotationGoal,
                       HandGoal, StandingBalance)
-from .dynamics import WholeBodyTerms, compute_terms
+from .dynamics import CoreTerms, WholeBodyTerms, compute_terms
 from .estimation import CompiledStateEstimator, EstimatorConfig, make_state_estimator
 from .interfaces import ActuatorCommand, EstimatedState, SensorReadings
 from .joint_servo import CompiledJointServo, JointServoGains, make_joint_servo
@@ -40,6 +40,7 @@ from .qp import QPFailure, QPSettings
 from .sensor_processing import CompiledSensorProcessor, SensorProcessingConfig, make_sensor_processor
 from .tasks import stack_tasks
 from .walking import WalkingConfig, WalkingController, WalkingInput, WalkingKnobs, WalkingOutput
+from .walking_tick import CompiledWalkingTick
 from .whole_body import CORES, WholeBodySolution, make_whole_body_qp
 
 
@@ -124,7 +125,8 @@ class TickDiagnostics:
 
     def _derived_figures(self) -> _Derived:
         if self._derived is None:
-            self._derived = _NO_SOLUTION if self._solution is None else _derive(self._solution)
+            source = self._solution() if callable(self._solution) else self._solution  # (a compiled walking tick's)
+            self._derived = _NO_SOLUTION if source is None else _derive(source)
         return self._derived
 
 
@@ -209,6 +211,8 @@ class AtlasController:
         self.servo = make_joint_servo(config.core, config.servo)
         self.sensor_processor = make_sensor_processor(config.core, config.sensor_processing)
         self.diagnostics = TickDiagnostics()
+        self._walking_core: CompiledWalkingTick | None = None  # the compiled walking tick (tick_array's)
+        self._walking_result = None  # the last QP tick's, when the compiled walking tick ran it
         self.last_qp_tick: QPTickOutput | None = None
         self._state: EstimatedState | None = None
         self.terms: WholeBodyTerms | None = None
@@ -221,6 +225,7 @@ class AtlasController:
 
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> None:
         readings.validate()
+        self._release_walking_tick()
         self.sensor_processor.reset()
         self.servo.reset()
         readings = self.sensor_processor.process(readings, self.config.physics_dt_s)
@@ -239,6 +244,9 @@ class AtlasController:
     def set_whole_body(self, whole_body) -> None:
         """Use ``whole_body`` (from :func:`~atlas_env.controller.whole_body.make_whole_body_qp`) for the QP ticks
         from now on; the compiled core is configured with this controller's tasks (their state starts over)."""
+        if getattr(self, "_walking_core", None) is not None:
+            self._release_walking_tick()
+            self._walking_core = None
         self.whole_body = whole_body
         if whole_body.evaluates_tasks:  # the compiled core: the per-tick tasks in C++, configured here
             c = self.config
@@ -267,6 +275,35 @@ class AtlasController:
     def set_capture_knobs(self, knobs: CaptureStepKnobs) -> None:
         """The residual's knobs on the capture step: its swing duration and trigger margin."""
         self.capture_step.set_knobs(knobs)
+
+    @property
+    def terms(self) -> WholeBodyTerms | None:
+        """The last QP tick's kinematics (made when first read after a compiled walking tick)."""
+        if self._terms is None and self._walking_result is not None:
+            r = self._walking_result[1]
+            self._terms = CoreTerms(self.robot, r.q, r.v, self._walking_core.frame_names, r.terms)
+        return self._terms
+
+    @terms.setter
+    def terms(self, terms: WholeBodyTerms | None) -> None:
+        self._terms, self._walking_result = terms, None
+
+    @property
+    def last_qp_tick(self) -> QPTickOutput | None:
+        """The last QP tick's solution and the walking and balance outputs behind it (made when first read after a
+        compiled walking tick)."""
+        if self._last_qp_tick is None and self._walking_result is not None:
+            sol, r = self._walking_result
+            tick, wt = r.tick, self._walking_core
+            walking = WalkingOutput(True, wt.in_contact, tick.icp_des, r.icp_rate_des, wt.icp_gains, wt.heading,
+                                    None, None, None)
+            balance = BalanceOutput([], tick.icp, tick.icp_des, tick.cmp_des, tick.cmp_projected, tick.support_hull)
+            self._last_qp_tick = QPTickOutput(sol, walking, balance)
+        return self._last_qp_tick
+
+    @last_qp_tick.setter
+    def last_qp_tick(self, out: QPTickOutput | None) -> None:
+        self._last_qp_tick = out
 
     @property
     def time_s(self) -> float:
@@ -335,10 +372,69 @@ class AtlasController:
         self._state = None
         t_est = time.perf_counter()
         self.qp_ticked = True
-        self._qp_tick(self._time, core.joint_position, core.joint_velocity, t0, t_est)
+        if not self._compiled_walking_tick(t0, t_est):
+            self._qp_tick(self._time, core.joint_position, core.joint_velocity, t0, t_est)
+            self._arm_walking_tick(compiled)
         self._tick += 1
         self._last_torque = torque = core.actuate()
         return torque
+
+    def _arm_walking_tick(self, compiled: CompiledTick) -> None:
+        """After a QP tick in Python: the compiled walking tick for the next ones, when the walk allows it."""
+        if not self.whole_body.evaluates_tasks:
+            return
+        wt = self._walking_core
+        if wt is None or wt.tick_core is not compiled.core:
+            wt = self._walking_core = CompiledWalkingTick(compiled.core, self.estimator, self.servo, self.whole_body)
+        wt.arm(self.walking, self.balance, self._dt_qp)
+
+    def _release_walking_tick(self) -> None:
+        if self._walking_core is not None:
+            self._walking_core.release(self.balance.omega0)
+
+    def _compiled_walking_tick(self, t0: float, t_est: float) -> bool:
+        """The QP tick by the compiled walking tick, if armed and what it was armed with holds; False: an event
+        (or not armed), for Python's QP tick."""
+        wt = self._walking_core
+        if wt is None or not wt.armed:
+            return False
+        if not wt.matches(self.walking, self.balance):
+            return False
+        r = wt.core.tick(self._time)
+        if not r.ticked:
+            return False
+        tick = r.tick
+        wb, w = self.whole_body, self.walking
+        sol = wb._solution(tick.solution)
+        wb._tasks_s = tick.tasks_s
+        w.icp_des, w.icp_rate_des = tick.icp_des, r.icp_rate_des
+        self._terms = self._last_qp_tick = None
+        self._walking_result = (sol, r)
+        t_end = time.perf_counter()
+        d = self.diagnostics
+        d.time_s = self._time
+        d.qp_solved, d.qp_status, d.qp_iterations = sol.solved, sol.status, sol.iterations
+        if sol.solved:
+            d.qp_consecutive_failures = 0
+        else:
+            d.qp_failures += 1
+            d.qp_consecutive_failures += 1
+        d.newton_euler_residual = sol.newton_euler_residual
+        d.com = r.terms.com
+        d.icp, d.icp_des, d.cmp_des = tick.icp, tick.icp_des, tick.cmp_des
+        in_contact = wt.in_contact
+        d.set_solution(lambda: _DerivedSource(sol, wb.active_mask(in_contact), any(in_contact), self._terms_of(r),
+                                              self.robot.effort_limit))
+        s = tick.solution
+        d.timings_s = {"estimator": t_est - t0, "kinematics": r.terms_s, "tasks": tick.tasks_s,
+                       "qp_assembly": s.assembly_s, "qp_solve": s.solve_s, "inverse_dynamics": s.inverse_dynamics_s,
+                       "total": t_end - t0}
+        if d.qp_consecutive_failures >= self.config.max_consecutive_qp_failures:
+            raise QPFailure(d.time_s, sol.status, d.qp_consecutive_failures)
+        return True
+
+    def _terms_of(self, r) -> WholeBodyTerms:
+        return CoreTerms(self.robot, r.q, r.v, self._walking_core.frame_names, r.terms)
 
     @property
     def ticks_to_qp_tick(self) -> int:
@@ -389,6 +485,7 @@ class AtlasController:
     def _qp_tick(self, time_s: float, joint_position: np.ndarray, joint_velocity: np.ndarray, t0: float,
                  t_est: float) -> None:
         """The QP tick after the estimator's advance: the QP, the servo re-referenced from the processed joints."""
+        self._release_walking_tick()
         terms = self._compute_terms(self.state)
         self.terms = terms
         t_kin = time.perf_counter()

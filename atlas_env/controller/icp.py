@@ -127,15 +127,20 @@ def icp_from_preview(preview: IcpPreview, omega0: float, swing_duration_s: float
                      phase: SwingPhase | TransferPhase) -> tuple[np.ndarray, np.ndarray]:
     """:func:`plan_icp` from its :func:`preview_icp` (the same durations and ``omega0``): the first segment's
     share of the recursion, and in a transfer the Hermite."""
-    half_transfer = 0.5 * transfer_duration_s
     if isinstance(phase, SwingPhase):
-        return _first_segment(preview, phase.remaining_s + half_transfer, omega0)
-    if preview.first_cmp_xy is not None:
-        end_icp, end_rate = _first_segment(preview, swing_duration_s + half_transfer, omega0)
-    else:  # the final transfer: come to rest at the final ICP
-        end_icp, end_rate = np.array(preview.first_segment_end_xy), np.zeros(2)
+        return _first_segment(preview, phase.remaining_s + 0.5 * transfer_duration_s, omega0)
+    end_icp, end_rate = transfer_end(preview, omega0, swing_duration_s, transfer_duration_s)
     return cubic_hermite(phase.start_icp_xy, phase.start_rate_xy, end_icp, end_rate, transfer_duration_s,
                          phase.elapsed_s)
+
+
+def transfer_end(preview: IcpPreview, omega0: float, swing_duration_s: float,
+                 transfer_duration_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where a transfer's Hermite ends (:func:`icp_from_preview`): the next swing's start on the first segment,
+    or, in the final transfer, at rest at the final ICP."""
+    if preview.first_cmp_xy is not None:
+        return _first_segment(preview, swing_duration_s + 0.5 * transfer_duration_s, omega0)
+    return np.array(preview.first_segment_end_xy), np.zeros(2)
 
 
 def _first_segment(preview: IcpPreview, duration_s: float, omega0: float) -> tuple[np.ndarray, np.ndarray]:

@@ -100,9 +100,7 @@ class StepAdjustmentTrigger:
             self._error = (fx + a * (ex - fx), fy + a * (ey - fy))
         self._last_time_s = time_s
         c = self.config
-        growth = math.exp(omega0 * remaining_s)
-        fx, fy = self._error
-        self.excess_m = growth * math.hypot(fx, fy) - (growth - 1.0) * c.cmp_authority_m
+        self.excess_m = self._excess(remaining_s, omega0)
         release = c.release_fraction * c.threshold_m
         if self.recovering and self.excess_m < release:
             self.recovering = False
@@ -111,3 +109,26 @@ class StepAdjustmentTrigger:
         self._fired_swing = swing_index
         self.recovering = True
         return True
+
+    def _excess(self, remaining_s: float, omega0: float) -> float:
+        growth = math.exp(omega0 * remaining_s)
+        fx, fy = self._error
+        return growth * math.hypot(fx, fy) - (growth - 1.0) * self.config.cmp_authority_m
+
+    def as_array(self) -> list[float]:
+        """The settings and state as the compiled walking tick takes them (its ``trigger``): threshold_m,
+        cmp_authority_m, filter_break_frequency_hz, release_fraction, then the swing and the swing that fired
+        (-1: none), the filtered error, whether there is a last time and that time, and recovering (1.0 or 0.0)."""
+        c, (ex, ey) = self.config, self._error if self._error is not None else (0.0, 0.0)
+        last = self._last_time_s
+        return [c.threshold_m, c.cmp_authority_m, c.filter_break_frequency_hz, c.release_fraction,
+                -1 if self._swing is None else self._swing, -1 if self._fired_swing is None else self._fired_swing,
+                ex, ey, float(last is not None), 0.0 if last is None else last, float(self.recovering)]
+
+    def restore(self, swing: int, fired_swing: int, error_x: float, error_y: float, last_time_s: float,
+                recovering: bool, remaining_s: float, omega0: float) -> None:
+        """The state the compiled walking tick updated (:meth:`update`'s, its last call at ``remaining_s`` and
+        ``omega0``): the same numbers, and ``excess_m`` recomputed by this object's own arithmetic."""
+        self._swing, self._fired_swing = (None if swing < 0 else swing), (None if fired_swing < 0 else fired_swing)
+        self._error, self._last_time_s, self.recovering = (error_x, error_y), last_time_s, bool(recovering)
+        self.excess_m = self._excess(remaining_s, omega0)

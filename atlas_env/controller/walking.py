@@ -37,7 +37,7 @@ from ..constants import GRAVITY_MPS2
 from ..robot import FOOT_FRAMES, SIDES, RobotModel
 from .dynamics import WholeBodyTerms
 from .footsteps import STEP_DURATION_RANGE_S, Footstep, FootstepLimits, FootstepPlan, other_side
-from .icp import IcpFeedbackGains, SwingPhase, TransferPhase, icp_from_preview, preview_icp
+from .icp import IcpFeedbackGains, SwingPhase, TransferPhase, icp_from_preview, preview_icp, transfer_end
 from .step_adjustment import StepAdjustmentConfig, StepAdjustmentTrigger
 from .tasks import AccelerationLimiter, MotionTask, PDGains, constant_weights, pd_acceleration, spatial_task
 from .trajectories import SwingTrajectory, plan_swing, replan_swing, rot_z, rotation_error, yaw_of
@@ -351,17 +351,61 @@ class WalkingController:
         if self.state is WalkingState.STANDING:
             raise RuntimeError("desired_icp while standing: standing balance holds its own set point")
         timing = self.step_timing
-        swing_step = self.swing.step if self.swing is not None else None
-        key = (self.state, swing_step, self.stance_feet.get("l"), self.stance_feet.get("r"), self.plan,
-               self.plan.revision, timing, omega0)
-        kept = self._icp_preview
-        if kept is None or not all(a is b or a == b for a, b in zip(kept[0], key)):
-            kept = self._icp_preview = (key, preview_icp(*self.icp_plan_points(), omega0, *timing))
+        kept = self._preview(omega0)
         if self.state is WalkingState.SWING:
             phase = SwingPhase(max(self.swing.planned_end_time - time_s, 0.0))
         else:
             phase = TransferPhase(time_s - self.state_start_time, *self._transfer_start)
         return icp_from_preview(kept[1], omega0, *timing, phase)
+
+    def _preview(self, omega0: float):
+        """(what it came from, :class:`~atlas_env.controller.icp.IcpPreview`) of the walk as it stands."""
+        swing_step = self.swing.step if self.swing is not None else None
+        key = (self.state, swing_step, self.stance_feet.get("l"), self.stance_feet.get("r"), self.plan,
+               self.plan.revision, self.step_timing, omega0)
+        kept = self._icp_preview
+        if kept is None or not all(a is b or a == b for a, b in zip(kept[0], key)):
+            kept = self._icp_preview = (key, preview_icp(*self.icp_plan_points(), omega0, *self.step_timing))
+        return kept
+
+    def core_plan(self, omega0: float) -> dict | None:
+        """What the compiled walking tick (``_core.WalkingTickCore.arm``) needs to run this walk's QP ticks
+        until its next event, or None when a tick needs Python: standing, a capture step's swing (its step
+        follows the capture point every tick), or a re-timing the residual asked for and this walk has not
+        applied yet. Valid while :meth:`core_plan_key` stays the same."""
+        swing, c = self.swing, self.config
+        if (self.state is WalkingState.STANDING or self.icp_des is None or self.knobs.swing_remaining_s is not None
+                or (swing is not None and self._capture_timing is not None)):
+            return None
+        timing = self.step_timing
+        preview = self._preview(omega0)[1]
+        first_cmp = preview.first_cmp_xy if preview.first_cmp_xy is not None else (0.0, 0.0)
+        if swing is None:
+            end_icp, end_rate = transfer_end(preview, omega0, *timing)
+        else:
+            end_icp, end_rate = (0.0, 0.0), (0.0, 0.0)  # (unused in a swing)
+        start_icp, start_rate = self._transfer_start
+        return dict(
+            swing=swing is not None, swing_side=SIDES.index(swing.side) if swing is not None else 0,
+            times=(self.state_start_time, swing.planned_end_time if swing is not None else 0.0, timing[1], timing[0]),
+            touchdown=(c.touchdown_load_fraction * self._weight, c.min_swing_fraction, c.max_late_s),
+            first_cmp=first_cmp, first_segment_end=preview.first_segment_end_xy,
+            transfer_start_icp=start_icp, transfer_start_rate=start_rate, transfer_end_icp=end_icp,
+            transfer_end_rate=end_rate,
+            trigger_active=swing is not None and not swing.adjusted and self._capture_timing is None,
+            steps_taken=self.steps_taken, icp_des_previous=self.icp_des, icp_gains=self.knobs.icp_gains,
+            in_contact=self.feet_in_contact, heading=self.heading_rotation(), trigger=self._step_trigger.as_array())
+
+    def core_plan_key(self) -> tuple[tuple, tuple]:
+        """What :meth:`core_plan` depends on: (the objects, compared by identity; the numbers, by value). A changed
+        key is a changed plan (an event, a new walk, new knobs, a replanned or re-timed swing, a reset)."""
+        swing = self.swing
+        objects = (swing, swing.trajectory if swing is not None else None, self.knobs, self._capture_timing,
+                   self.plan, self.stance_feet.get("l"), self.stance_feet.get("r"), self._transfer_start,
+                   self._icp_preview, self._step_trigger)
+        values = (self.state, self.state_start_time, swing is not None and swing.adjusted,
+                  swing.planned_end_time if swing is not None else 0.0, self.plan.revision, self.steps_taken)
+        return objects, values
 
     def icp_plan_points(self) -> tuple[list[tuple[float, float]], tuple[float, float]]:
         """:func:`~atlas_env.controller.icp.plan_icp`'s CMP points and final ICP for the walk as it stands."""

@@ -233,17 +233,21 @@ class CompiledWholeBodyQP:
         """Seconds the last :meth:`tick` spent evaluating the tasks in the core."""
         return self._tasks_s
 
+    def icp_gains_array(self, g) -> np.ndarray:
+        """An :class:`~atlas_env.controller.icp.IcpFeedbackGains` as the core takes it (kept while it is the same)."""
+        gains_object, gains = self._icp_gains
+        if g is not gains_object:
+            gains = np.array([g.kp_parallel, g.kp_perpendicular, g.ki, g.integral_cap_m, g.integral_leak_rate_per_s,
+                              g.direction_rate_threshold_mps])
+            self._icp_gains = (g, gains)
+        return gains
+
     def tick(self, time_s: float, dt_s: float, omega0: float, in_contact: tuple[bool, bool], request):
         """One QP tick on the last :meth:`terms`: the tasks of ``request`` (a
         :class:`~atlas_env.controller.balance.CoreRequest`) and the swing foot, the QP and inverse dynamics.
         Returns the :class:`WholeBodySolution` and the core's tick result (icp, icp_des, cmp_des,
         cmp_projected, support_hull)."""
-        gains_object, gains = self._icp_gains
-        if request.icp_gains is not gains_object:
-            g = request.icp_gains
-            gains = np.array([g.kp_parallel, g.kp_perpendicular, g.ki, g.integral_cap_m, g.integral_leak_rate_per_s,
-                              g.direction_rate_threshold_mps])
-            self._icp_gains = (g, gains)
+        gains = self.icp_gains_array(request.icp_gains)
         rows = stack_tasks(request.goal_tasks) if request.goal_tasks else self._no_rows
         args = (float(time_s), float(dt_s), float(omega0), in_contact, request.icp_des_xy, request.icp_rate_des_xy,
                 gains, request.pelvis_rotation_ref, request.chest_rotation_ref, request.chest_orientation_task,

@@ -5,6 +5,7 @@
 #include "estimator.hpp"
 #include "sensor_processing.hpp"
 #include "servo.hpp"
+#include "walking_tick.hpp"
 #include "whole_body_core.hpp"
 
 #include <nanobind/nanobind.h>
@@ -254,6 +255,38 @@ nb::ndarray<nb::numpy, double> numpy_owned(Eigen::VectorXd&& data) {
 }
 
 }  // namespace
+
+static atlas_core::Vec2 vec2(nb::handle obj, const char* name) { return atlas_core::Vec2(checked(obj, name, {2}).data()); }
+
+// step_adjustment.StepAdjustmentTrigger's settings and state as (threshold_m, cmp_authority_m,
+// filter_break_frequency_hz, release_fraction, swing, fired_swing, error_x, error_y, has_last_time, last_time_s,
+// recovering): Python's Nones as -1 (swing, fired_swing) and has_last_time 0; threshold_m may be inf.
+static atlas_core::StepTriggerState checked_trigger(nb::handle obj) {
+  const Array a = checked(obj, "trigger", {11}, true);
+  const double* p = a.data();
+  for (int i = 1; i < 11; ++i) {
+    if (!std::isfinite(p[i])) throw nb::value_error("trigger: only threshold_m may be inf");
+  }
+  if (!(p[0] >= 0 && p[1] >= 0 && p[2] >= 0 && p[3] >= 0 && p[3] <= 1)) throw nb::value_error("trigger: settings out of range");
+  for (int i : {4, 5}) {
+    if (p[i] != std::floor(p[i]) || p[i] < -1) throw nb::value_error("trigger: swing and fired_swing must be integers >= -1");
+  }
+  atlas_core::StepTriggerState t;
+  t.threshold_m = p[0];
+  t.cmp_authority_m = p[1];
+  t.filter_break_frequency_hz = p[2];
+  t.release_fraction = p[3];
+  t.swing = static_cast<long>(p[4]);
+  t.fired_swing = static_cast<long>(p[5]);
+  t.error_x = p[6];
+  t.error_y = p[7];
+  t.has_last_time = p[8] != 0.0;
+  t.last_time_s = p[9];
+  t.recovering = p[10] != 0.0;
+  return t;
+}
+
+static void bind_walking_tick(nb::module_& m);
 
 NB_MODULE(_core, m) {
   m.doc() = "The compiled whole-body core: momentum QP (proxsuite dense) and inverse dynamics of one QP tick.";
@@ -817,4 +850,127 @@ NB_MODULE(_core, m) {
       .def_prop_ro("position_upper", &WholeBodyCore::position_upper)
       .def_prop_ro("friction_basis", &WholeBodyCore::friction_basis, "(4, 3) unit basis vectors of the friction pyramid")
       .def_prop_ro("friction_coefficient", &WholeBodyCore::friction_coefficient);
+
+  bind_walking_tick(m);
+}
+
+static void bind_walking_tick(nb::module_& m) {
+  using atlas_core::WalkingTickCore;
+  using atlas_core::WalkingTickResult;
+  using atlas_core::ControllerTick;
+  using atlas_core::JointServoCore;
+  using atlas_core::StateEstimatorCore;
+  nb::class_<WalkingTickResult>(m, "WalkingTickResult")
+      .def_ro("ticked", &WalkingTickResult::ticked, "False: an event; Python runs this QP tick itself")
+      .def_ro("tick", &WalkingTickResult::tick, "the core's TickResult")
+      .def_ro("terms", &WalkingTickResult::terms, "the Terms of the estimate")
+      .def_ro("q", &WalkingTickResult::q)
+      .def_ro("v", &WalkingTickResult::v)
+      .def_ro("icp_rate_des", &WalkingTickResult::icp_rate_des)
+      .def_ro("terms_s", &WalkingTickResult::terms_s, "seconds spent in the terms");
+
+  nb::class_<WalkingTickCore>(m, "WalkingTickCore")
+      .def(
+          "__init__",
+          [](WalkingTickCore* self, ControllerTick& tick, StateEstimatorCore& estimator, JointServoCore& servo,
+             WholeBodyCore& whole_body) {
+            try {
+              new (self) WalkingTickCore(tick, estimator, servo, whole_body);
+            } catch (const std::invalid_argument& e) {
+              throw nb::value_error(e.what());
+            }
+          },
+          "tick"_a, "estimator"_a, "servo"_a, "whole_body"_a, nb::keep_alive<1, 2>(), nb::keep_alive<1, 3>(),
+          nb::keep_alive<1, 4>(), nb::keep_alive<1, 5>(),
+          "A walking QP tick in one call over these stages (walking_tick.hpp).")
+      .def(
+          "arm",
+          [](WalkingTickCore& core, WholeBodyCore& whole_body, nb::handle swing, int swing_side, nb::handle times,
+             nb::handle touchdown, nb::handle first_cmp, nb::handle first_segment_end, nb::handle transfer_start_icp,
+             nb::handle transfer_start_rate, nb::handle transfer_end_icp, nb::handle transfer_end_rate,
+             nb::handle trigger_active, long steps_taken, nb::handle icp_des_previous, nb::handle height_move,
+             nb::handle dt_s, nb::handle omega0, nb::handle in_contact, nb::handle icp_gains,
+             nb::handle pelvis_rotation_ref, nb::handle chest_rotation_ref, nb::handle posture_ref,
+             nb::handle posture_weight, const std::vector<std::string>& frame_names, nb::handle trigger) {
+            atlas_core::WalkingTickPlan p;
+            p.swing = checked_bool(swing, "swing");
+            p.swing_side = swing_side;
+            const Array t = checked(times, "times", {4});  // state start, planned end, transfer, swing duration
+            p.state_start_time_s = t.data()[0];
+            p.planned_end_time_s = t.data()[1];
+            p.transfer_duration_s = t.data()[2];
+            p.swing_duration_s = t.data()[3];
+            const Array td = checked(touchdown, "touchdown", {3});  // load_n, min_swing_fraction, max_late_s
+            p.touchdown_load_n = td.data()[0];
+            p.min_swing_fraction = td.data()[1];
+            p.max_late_s = td.data()[2];
+            p.first_cmp = vec2(first_cmp, "first_cmp");
+            p.first_segment_end = vec2(first_segment_end, "first_segment_end");
+            p.transfer_start_icp = vec2(transfer_start_icp, "transfer_start_icp");
+            p.transfer_start_rate = vec2(transfer_start_rate, "transfer_start_rate");
+            p.transfer_end_icp = vec2(transfer_end_icp, "transfer_end_icp");
+            p.transfer_end_rate = vec2(transfer_end_rate, "transfer_end_rate");
+            p.trigger_active = checked_bool(trigger_active, "trigger_active");
+            if (steps_taken < 0) throw nb::value_error("steps_taken must be >= 0");
+            p.steps_taken = steps_taken;
+            p.icp_des_previous = vec2(icp_des_previous, "icp_des_previous");
+            const Array h = checked(height_move, "height_move", {4});  // start, goal, duration, t0
+            p.height_start_m = h.data()[0];
+            p.height_goal_m = h.data()[1];
+            p.height_duration_s = h.data()[2];
+            p.height_t0_s = h.data()[3];
+            if (p.height_duration_s < 0) throw nb::value_error("height_move: the duration must be >= 0");
+            atlas_core::TickInput& in = p.tick;
+            in.dt_s = finite_number(dt_s, "dt_s", true);
+            in.omega0 = finite_number(omega0, "omega0", true);
+            const auto contact = checked_contact(in_contact);
+            if (!contact.first && !contact.second) throw nb::value_error("in_contact: at least one foot must be in contact");
+            in.in_contact[0] = contact.first;
+            in.in_contact[1] = contact.second;
+            in.icp_gains = checked_icp_gains(icp_gains);
+            in.pelvis_rotation_ref = mat3(pelvis_rotation_ref, "pelvis_rotation_ref");
+            in.chest_rotation_ref = mat3(chest_rotation_ref, "chest_rotation_ref");
+            in.chest_orientation_task = true;
+            const long n = whole_body.posture_size();
+            in.posture_ref = owned(checked(posture_ref, "posture_ref", {n}));
+            in.posture_weight = owned(checked(posture_weight, "posture_weight", {n}));
+            in.extra_jacobian.resize(0, whole_body.nv());
+            for (const std::string& name : frame_names) {
+              const int id = whole_body.frame_id(name);
+              if (id < 0) throw nb::value_error(("frame_names: unknown frame '" + name + "'").c_str());
+              p.frame_ids.push_back(id);
+            }
+            try {
+              core.arm(p, checked_trigger(trigger));
+            } catch (const std::invalid_argument& e) {
+              throw nb::value_error(e.what());
+            }
+          },
+          "whole_body"_a, "swing"_a, "swing_side"_a, "times"_a, "touchdown"_a, "first_cmp"_a, "first_segment_end"_a,
+          "transfer_start_icp"_a, "transfer_start_rate"_a, "transfer_end_icp"_a, "transfer_end_rate"_a,
+          "trigger_active"_a, "steps_taken"_a, "icp_des_previous"_a, "height_move"_a, "dt_s"_a, "omega0"_a,
+          "in_contact"_a, "icp_gains"_a, "pelvis_rotation_ref"_a, "chest_rotation_ref"_a, "posture_ref"_a,
+          "posture_weight"_a, "frame_names"_a, "trigger"_a,
+          "What stays constant until the walk's next event (WalkingTickPlan's fields; times: state start, planned "
+          "end, transfer and swing durations; touchdown: load_n, min_swing_fraction, max_late_s; height_move: "
+          "start, goal, duration, t0; trigger: as checked_trigger).")
+      .def("disarm", &WalkingTickCore::disarm)
+      .def_prop_ro("armed", &WalkingTickCore::armed)
+      .def(
+          "tick",
+          [](WalkingTickCore& core, nb::handle time_s) {
+            const double t = finite_number(time_s, "time_s");
+            if (!core.armed()) throw std::runtime_error("WalkingTickCore.tick before arm (or after an event)");
+            return core.tick(t);
+          },
+          "time_s"_a, "One QP tick after the ControllerTickCore's sense (walking_tick.hpp); disarmed by an event.")
+      .def_prop_ro(
+          "trigger",
+          [](const WalkingTickCore& core) {
+            const atlas_core::StepTriggerState& t = core.trigger();
+            return nb::make_tuple(t.swing, t.fired_swing, t.error_x, t.error_y, t.last_time_s, t.recovering, t.updated,
+                                  t.last_remaining_s);
+          },
+          "(swing, fired_swing, error_x, error_y, last_time_s, recovering, updated, last_remaining_s): the trigger "
+          "as updated here since the last arm (updated False: not at all).");
 }
