@@ -147,6 +147,7 @@ def _rollout(env_id, kwargs, seed, steps, compiled_loop):
         out.append((obs, reward, terminated, truncated, info["reward_terms"], info["knobs"]))
         if terminated or truncated:
             break
+    sim.sim.walking_core_ticks = sim.controller.walking_core_ticks  # (read by the test below)
     return out, sim.sim
 
 
@@ -158,8 +159,10 @@ def _rollout(env_id, kwargs, seed, steps, compiled_loop):
 def test_env_with_the_compiled_loop_equals_the_python_ticks(env_id, kwargs):
     fast, sim = _rollout(env_id, kwargs, 7, 60, True)
     assert sim._loop is not None  # the loop ran
+    # walking, most QP ticks by the compiled walking tick (the policy's knobs change every step: Python's QP tick)
+    assert sim.walking_core_ticks > (100 if env_id.startswith("AtlasWalk") else -1)
     slow, sim = _rollout(env_id, kwargs, 7, 60, False)
-    assert sim._loop is None
+    assert sim._loop is None and sim.walking_core_ticks == 0
     assert len(fast) == len(slow)
     for k, (a, b) in enumerate(zip(fast, slow)):
         assert pickle.dumps(a) == pickle.dumps(b), f"step {k}"  # bit for bit

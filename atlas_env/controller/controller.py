@@ -212,6 +212,10 @@ class AtlasController:
         self.sensor_processor = make_sensor_processor(config.core, config.sensor_processing)
         self.diagnostics = TickDiagnostics()
         self._walking_core: CompiledWalkingTick | None = None  # the compiled walking tick (tick_array's)
+        # tick_array's walking QP ticks in one compiled call (walking_tick.py; off for comparisons: the same
+        # torques bit for bit, slower), and how many QP ticks it ran since reset
+        self.use_walking_core = True
+        self.walking_core_ticks = 0
         self._walking_result = None  # the last QP tick's, when the compiled walking tick ran it
         self.last_qp_tick: QPTickOutput | None = None
         self._state: EstimatedState | None = None
@@ -226,6 +230,7 @@ class AtlasController:
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> None:
         readings.validate()
         self._release_walking_tick()
+        self.walking_core_ticks = 0
         self.sensor_processor.reset()
         self.servo.reset()
         readings = self.sensor_processor.process(readings, self.config.physics_dt_s)
@@ -381,7 +386,7 @@ class AtlasController:
 
     def _arm_walking_tick(self, compiled: CompiledTick) -> None:
         """After a QP tick in Python: the compiled walking tick for the next ones, when the walk allows it."""
-        if not self.whole_body.evaluates_tasks:
+        if not (self.use_walking_core and self.whole_body.evaluates_tasks):
             return
         wt = self._walking_core
         if wt is None or wt.tick_core is not compiled.core:
@@ -396,13 +401,14 @@ class AtlasController:
         """The QP tick by the compiled walking tick, if armed and what it was armed with holds; False: an event
         (or not armed), for Python's QP tick."""
         wt = self._walking_core
-        if wt is None or not wt.armed:
+        if wt is None or not (wt.armed and self.use_walking_core):
             return False
         if not wt.matches(self.walking, self.balance):
             return False
         r = wt.core.tick(self._time)
         if not r.ticked:
             return False
+        self.walking_core_ticks += 1
         tick = r.tick
         wb, w = self.whole_body, self.walking
         sol = wb._solution(tick.solution)
