@@ -398,13 +398,18 @@ class AtlasController:
             self._walking_core.release(self.balance.omega0)
 
     def _compiled_walking_tick(self, t0: float, t_est: float) -> bool:
-        """The QP tick by the compiled walking tick, if armed and what it was armed with holds; False: an event
-        (or not armed), for Python's QP tick."""
+        """The QP tick by the compiled walking tick; False: an event or a walk it cannot run (Python's QP tick).
+        When what it was armed with changed between QP ticks (new knobs, a moved swing), it is armed again from
+        Python's state first, as Python's QP tick would start from it."""
         wt = self._walking_core
-        if wt is None or not (wt.armed and self.use_walking_core):
+        if wt is None or not self.use_walking_core:
             return False
-        if not wt.matches(self.walking, self.balance):
-            return False
+        if wt.armed and not wt.matches(self.walking, self.balance):
+            wt.release(self.balance.omega0)
+        if not wt.armed:
+            self._sync_swing()  # (as Python's QP tick does before the core's tick)
+            if not wt.arm(self.walking, self.balance, self._dt_qp):
+                return False
         r = wt.core.tick(self._time)
         if not r.ticked:
             return False

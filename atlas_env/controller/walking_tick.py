@@ -52,6 +52,7 @@ class CompiledWalkingTick:
             plan["icp_des_previous"], constants["height_move"], dt_s, constants["omega0"], plan["in_contact"], gains,
             heading, heading, constants["posture_ref"], constants["posture_weight"], constants["frame_names"],
             plan["trigger"])
+        balance.pelvis_rotation_ref = balance.chest_rotation_ref = heading  # (as balance.core_request sets them)
         self.frame_names, self.in_contact = tuple(constants["frame_names"]), plan["in_contact"]
         self.icp_gains, self.heading = plan["icp_gains"], heading
         self._key = (walking.core_plan_key(), balance.core_constants_key())
