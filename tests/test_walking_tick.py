@@ -35,7 +35,8 @@ def _trace(sim, ctrl, ticks, between=None):
         for a in (ctrl.last_torque, d.com, d.icp, d.icp_des, d.cmp_des, w.icp_des, w.icp_rate_des):
             h.update(np.asarray(a, dtype=float).tobytes())
         h.update(repr((d.qp_solved, d.qp_status, d.qp_iterations, d.newton_euler_residual, w.steps_taken)).encode())
-        h.update(repr(_trigger_state(ctrl)).encode())
+        h.update(repr((_trigger_state(ctrl, w._step_trigger), _trigger_state(ctrl, ctrl.capture_step._trigger),
+                       ctrl.capture_step.steps_taken)).encode())
         if between is not None:
             between(ctrl)
         return False
@@ -44,16 +45,15 @@ def _trace(sim, ctrl, ticks, between=None):
     return h.hexdigest()
 
 
-def _trigger_state(ctrl) -> tuple:
-    """The step trigger's state after this QP tick: the core's while it is armed and has updated it (it goes back
-    to Python's trigger at the next event), else the Python trigger's."""
+def _trigger_state(ctrl, trigger) -> tuple:
+    """``trigger``'s state after this QP tick (walking's step trigger or the capture step's): the core's while it
+    is armed with it and has updated it (it goes back to ``trigger`` at the next event), else its own."""
     wt = ctrl._walking_core
-    if wt is not None and wt.armed and wt.core.trigger[6]:
+    if wt is not None and wt.armed and wt._trigger is trigger and wt.core.trigger[6]:
         return wt.core.trigger[:6]
-    t = ctrl.walking._step_trigger
-    swing, fired = (-1 if x is None else x for x in (t._swing, t._fired_swing))
-    ex, ey = t._error if t._error is not None else (0.0, 0.0)
-    return swing, fired, ex, ey, 0.0 if t._last_time_s is None else t._last_time_s, t.recovering
+    swing, fired = (-1 if x is None else x for x in (trigger._swing, trigger._fired_swing))
+    ex, ey = trigger._error if trigger._error is not None else (0.0, 0.0)
+    return swing, fired, ex, ey, 0.0 if trigger._last_time_s is None else trigger._last_time_s, trigger.recovering
 
 
 def _pair(robot, **kwargs):
@@ -130,7 +130,47 @@ def test_a_reset_mid_walk_starts_the_walking_core_over(robot):
         ctrl.reset(sim.readings(), sim.data.qpos[:2].copy())
     assert ctrl_b.walking_core_ticks == 0
     assert _trace(sim_a, ctrl_a, 400) == _trace(sim_b, ctrl_b, 400)  # standing again, the same
-    assert ctrl_b.walking_core_ticks == 0  # standing: Python's ticks (the capture step's rule runs each)
+    # standing in the core once the polygon is cached and the ICP, still moving, is back in the CMP's reach
+    assert ctrl_b.walking_core_ticks > 30
+
+
+@pytest.mark.parametrize("capture_step", [True, False])
+def test_standing_with_pushes_and_capture_steps_equals_pythons_qp_ticks(robot, capture_step):
+    from atlas_env.envs.standing import make_run
+
+    runs = []
+    for use_core in (False, True):
+        robot, sim, ctrl = make_run("all", 11, 250.0, robot)
+        if not capture_step:
+            ctrl.config = replace(ctrl.config, capture_step=replace(ctrl.config.capture_step, enabled=False))
+            ctrl.capture_step = type(ctrl.capture_step)(ctrl.config.capture_step, ctrl.config.balance.support_margin_m)
+        ctrl.use_walking_core = use_core
+        # a push the ankles hold, then one that takes a capture step (when it is on)
+        sim.pushes = [Push((90.0, 0.0, 0.0), 0.5, 0.1), Push((900.0, 0.0, 0.0), 1.5, 0.1)]
+        runs.append((sim, ctrl, _trace(sim, ctrl, 4000)))
+    (sim_a, ctrl_a, trace_a), (sim_b, ctrl_b, trace_b) = runs
+    assert trace_a == trace_b
+    np.testing.assert_array_equal(sim_a.data.qpos, sim_b.data.qpos)
+    assert ctrl_a.capture_step.steps_taken == ctrl_b.capture_step.steps_taken == (1 if capture_step else 0)
+    ctrl_b._release_walking_tick()
+    ta, tb = ctrl_a.capture_step._trigger, ctrl_b.capture_step._trigger
+    assert (ta._swing, ta._error, ta._last_time_s, ta.recovering, ta.excess_m) == \
+        (tb._swing, tb._error, tb._last_time_s, tb.recovering, tb.excess_m)
+    assert ctrl_b.walking_core_ticks > 0.7 * 1000 and ctrl_a.walking_core_ticks == 0
+
+
+class _Recorder:
+    """The core with its last arm's arguments kept."""
+
+    def __init__(self, core):
+        self.core, self.kwargs = core, None
+
+    def arm(self, *args, **kwargs):
+        self.kwargs = dict(kwargs, whole_body=args[0])
+        return self.core.arm(*args, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self.core, name)
 
 
 def test_the_walking_core_refuses_bad_input(robot):
@@ -138,27 +178,20 @@ def test_the_walking_core_refuses_bad_input(robot):
     sim.run(ctrl, 41)
     wt = ctrl._walking_core
     assert wt is not None and wt.armed
-    plan = ctrl.walking.core_plan(ctrl.balance.omega0)
-    constants = ctrl.balance.core_constants()
-    args = dict(whole_body=ctrl.whole_body._core, swing=plan["swing"], swing_side=plan["swing_side"],
-                times=plan["times"], touchdown=plan["touchdown"], first_cmp=plan["first_cmp"],
-                first_segment_end=plan["first_segment_end"], transfer_start_icp=plan["transfer_start_icp"],
-                transfer_start_rate=plan["transfer_start_rate"], transfer_end_icp=plan["transfer_end_icp"],
-                transfer_end_rate=plan["transfer_end_rate"], trigger_active=plan["trigger_active"],
-                steps_taken=plan["steps_taken"], icp_des_previous=plan["icp_des_previous"],
-                height_move=constants["height_move"], dt_s=0.004, omega0=constants["omega0"],
-                in_contact=plan["in_contact"], icp_gains=ctrl.whole_body.icp_gains_array(plan["icp_gains"]),
-                pelvis_rotation_ref=plan["heading"], chest_rotation_ref=plan["heading"],
-                posture_ref=constants["posture_ref"], posture_weight=constants["posture_weight"],
-                frame_names=constants["frame_names"], trigger=plan["trigger"])
-    core = wt.core
+    wt.core = recorder = _Recorder(wt.core)
+    wt.release(ctrl.balance.omega0)
+    assert wt.arm(ctrl.walking, ctrl.balance, ctrl.capture_step, 0.004)
+    args, core = recorder.kwargs, recorder.core
     core.arm(**args)  # the good arguments arm it
+    trigger = list(args["trigger"])
     bad = [("posture_ref", np.zeros(3), "posture_ref"), ("first_cmp", [np.nan, 0.0], "first_cmp"),
            ("in_contact", (False, False), "in_contact"), ("dt_s", 0.0, "dt_s"), ("swing_side", 2, "swing_side"),
            ("times", [0.0, 1.0, 0.2], "times"), ("frame_names", ["pelvis", "nowhere"], "nowhere"),
-           ("trigger", plan["trigger"][:4] + [0.5] + plan["trigger"][5:], "integers"),
+           ("trigger", trigger[:4] + [0.5] + trigger[5:], "integers"),
            ("trigger", [np.inf] * 11, "only threshold_m"), ("height_move", [1.0, 1.0, -1.0, 0.0], "duration"),
-           ("icp_gains", np.zeros(6), "icp_gains")]
+           ("icp_gains", np.zeros(6), "icp_gains"), ("capture_planes", np.zeros((2, 2)), "capture_planes"),
+           ("capture_active", True, "at least 3 edges"), ("capture_marks", np.zeros(7), "capture_marks"),
+           ("capture_reuse_m", -1.0, "capture_reuse_m"), ("standing", 1, "standing")]
     for name, value, message in bad:
         with pytest.raises(ValueError, match=message):
             core.arm(**{**args, name: value})

@@ -454,9 +454,16 @@ class StandingBalance:
                     omega0=self.omega0, frame_names=list(self.required_frames()))
 
     def core_constants_key(self) -> tuple[tuple, tuple]:
-        """What :meth:`core_constants` depends on: (the objects, by identity; the numbers, by value)."""
-        return ((self.chest_goal, self._height_move, self.posture_ref, self._posture_weight),
-                (len(self.hand_goals), self.omega0))
+        """What :meth:`core_constants` and :meth:`core_standing` depend on: (the objects, by identity; the
+        numbers, by value)."""
+        return ((self.chest_goal, self._height_move, self.posture_ref, self._posture_weight, self.com_setpoint_xy,
+                 self.icp_gains, self.pelvis_rotation_ref, self.chest_rotation_ref), (len(self.hand_goals), self.omega0))
+
+    def core_standing(self) -> dict:
+        """Standing's references for the compiled walking tick (:meth:`_icp_targets` and the orientations with no
+        walking heading): the set point, a zero rate, balance's own gains."""
+        return dict(standing_icp_des=self.com_setpoint_xy, icp_gains=self.icp_gains,
+                    pelvis_rotation_ref=self.pelvis_rotation_ref, chest_rotation_ref=self.chest_rotation_ref)
 
     @property
     def posture_v_indices(self) -> np.ndarray:

@@ -215,6 +215,25 @@ class CaptureStep:
         if knobs.trigger_margin_m != self._trigger.config.threshold_m:
             self._trigger.config = replace(self._trigger.config, threshold_m=knobs.trigger_margin_m)
 
+    def core_check(self) -> dict | None:
+        """What the compiled walking tick needs to run :meth:`fires` while standing (the ICP inside the cached
+        polygon's reach, the trigger's update on a zero offset), or None before the polygon is cached."""
+        if not self.config.enabled:
+            return dict(capture_active=False, capture_planes=np.zeros((0, 3)), capture_marks=np.zeros(8),
+                        capture_reuse_m=0.0, capture_trigger_index=0, capture_horizon_s=0.0, trigger=None)
+        # (a trigger: the compiled walking tick writes the state it updated back into it)
+        if self._polygon is None:
+            return None
+        marks, _, planes = self._polygon
+        return dict(capture_active=True, capture_planes=np.array(planes, dtype=float).reshape(len(planes), 3),
+                    capture_marks=np.array(marks), capture_reuse_m=_POLYGON_REUSE_M,
+                    capture_trigger_index=self._trigger_index, capture_horizon_s=self.config.prediction_horizon_s,
+                    trigger=self._trigger)
+
+    def core_check_key(self) -> tuple[tuple, tuple]:
+        """What :meth:`core_check` depends on: (the objects, by identity; the numbers, by value)."""
+        return (self.config, self._trigger, self._trigger.config, self._polygon), (self._trigger_index,)
+
     def fires(self, icp_xy: np.ndarray, sole_corners: dict[str, np.ndarray], time_s: float, omega0: float) -> bool:
         """One QP tick while standing on both feet: whether a capture step is called for now (then ask
         :meth:`plan` for it). ``icp_xy``: the estimated ICP (finite, (2,)); ``sole_corners``: side -> the

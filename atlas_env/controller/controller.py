@@ -299,9 +299,13 @@ class AtlasController:
         compiled walking tick)."""
         if self._last_qp_tick is None and self._walking_result is not None:
             sol, r = self._walking_result
-            tick, wt = r.tick, self._walking_core
-            walking = WalkingOutput(True, wt.in_contact, tick.icp_des, r.icp_rate_des, wt.icp_gains, wt.heading,
-                                    None, None, None)
+            tick, walking_output = r.tick, self._walking_core.walking_output
+            if walking_output is None:  # standing
+                walking = WalkingOutput(False, (True, True), None, None, None, None, None, None, None)
+            else:
+                in_contact, gains, heading = walking_output
+                walking = WalkingOutput(True, in_contact, tick.icp_des, r.icp_rate_des, gains, heading, None, None,
+                                        None)
             balance = BalanceOutput([], tick.icp, tick.icp_des, tick.cmp_des, tick.cmp_projected, tick.support_hull)
             self._last_qp_tick = QPTickOutput(sol, walking, balance)
         return self._last_qp_tick
@@ -391,7 +395,7 @@ class AtlasController:
         wt = self._walking_core
         if wt is None or wt.tick_core is not compiled.core:
             wt = self._walking_core = CompiledWalkingTick(compiled.core, self.estimator, self.servo, self.whole_body)
-        wt.arm(self.walking, self.balance, self._dt_qp)
+        wt.arm(self.walking, self.balance, self.capture_step, self._dt_qp)
 
     def _release_walking_tick(self) -> None:
         if self._walking_core is not None:
@@ -404,11 +408,11 @@ class AtlasController:
         wt = self._walking_core
         if wt is None or not self.use_walking_core:
             return False
-        if wt.armed and not wt.matches(self.walking, self.balance):
+        if wt.armed and not wt.matches(self.walking, self.balance, self.capture_step):
             wt.release(self.balance.omega0)
         if not wt.armed:
             self._sync_swing()  # (as Python's QP tick does before the core's tick)
-            if not wt.arm(self.walking, self.balance, self._dt_qp):
+            if not wt.arm(self.walking, self.balance, self.capture_step, self._dt_qp):
                 return False
         r = wt.core.tick(self._time)
         if not r.ticked:
@@ -418,7 +422,8 @@ class AtlasController:
         wb, w = self.whole_body, self.walking
         sol = wb._solution(tick.solution)
         wb._tasks_s = tick.tasks_s
-        w.icp_des, w.icp_rate_des = tick.icp_des, r.icp_rate_des
+        if wt.walking_output is not None:  # (standing, walking keeps no plan)
+            w.icp_des, w.icp_rate_des = tick.icp_des, r.icp_rate_des
         self._terms = self._last_qp_tick = None
         self._walking_result = (sol, r)
         t_end = time.perf_counter()

@@ -394,7 +394,7 @@ class WalkingController:
             transfer_end_rate=end_rate,
             trigger_active=swing is not None and not swing.adjusted and self._capture_timing is None,
             steps_taken=self.steps_taken, icp_des_previous=self.icp_des, icp_gains=self.knobs.icp_gains,
-            in_contact=self.feet_in_contact, heading=self.heading_rotation(), trigger=self._step_trigger.as_array())
+            in_contact=self.feet_in_contact, heading=self.heading_rotation())
 
     def core_plan_key(self) -> tuple[tuple, tuple]:
         """What :meth:`core_plan` depends on: (the objects, compared by identity; the numbers, by value). A changed

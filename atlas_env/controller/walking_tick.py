@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import operator
 
+import numpy as np
+
 
 class CompiledWalkingTick:
     """The compiled walking tick over a controller's compiled stages (``tick_core``: its
@@ -30,43 +32,60 @@ class CompiledWalkingTick:
         self._trigger = None  # the walking's trigger the core was armed with (its state written back there)
         self.frame_names: tuple[str, ...] = ()
         self.in_contact: tuple[bool, bool] = (True, True)
-        self.icp_gains = None
-        self.heading = None
+        self.walking_output = None  # (feet in contact, icp_gains, heading) of the walk's WalkingOutput; None standing
 
     @property
     def armed(self) -> bool:
         return self._key is not None
 
-    def arm(self, walking, balance, dt_s: float) -> bool:
-        """Arm the core for the walk's next QP ticks; False (and not armed) when a tick needs Python."""
-        plan = walking.core_plan(balance.omega0)
-        constants = balance.core_constants() if plan is not None else None
+    def arm(self, walking, balance, capture, dt_s: float) -> bool:
+        """Arm the core for the next QP ticks; False (and not armed) when a tick needs Python."""
+        constants = balance.core_constants()
         if constants is None:
             return False
-        gains = self.whole_body.icp_gains_array(plan["icp_gains"])
-        heading = plan["heading"]
-        self.core.arm(
-            self.whole_body._core, plan["swing"], plan["swing_side"], plan["times"], plan["touchdown"],
-            plan["first_cmp"], plan["first_segment_end"], plan["transfer_start_icp"], plan["transfer_start_rate"],
-            plan["transfer_end_icp"], plan["transfer_end_rate"], plan["trigger_active"], plan["steps_taken"],
-            plan["icp_des_previous"], constants["height_move"], dt_s, constants["omega0"], plan["in_contact"], gains,
-            heading, heading, constants["posture_ref"], constants["posture_weight"], constants["frame_names"],
-            plan["trigger"])
-        balance.pelvis_rotation_ref = balance.chest_rotation_ref = heading  # (as balance.core_request sets them)
-        self.frame_names, self.in_contact = tuple(constants["frame_names"]), plan["in_contact"]
-        self.icp_gains, self.heading = plan["icp_gains"], heading
-        self._key = (walking.core_plan_key(), balance.core_constants_key())
-        self._trigger = walking._step_trigger
+        if walking.walking:
+            plan = walking.core_plan(balance.omega0)
+            if plan is None:
+                return False
+            heading = plan.pop("heading")
+            balance.pelvis_rotation_ref = balance.chest_rotation_ref = heading  # (as balance.core_request sets them)
+            args = dict(plan, pelvis_rotation_ref=heading, chest_rotation_ref=heading, standing=False,
+                        standing_icp_des=(0.0, 0.0), **_NO_CAPTURE)
+            trigger = walking._step_trigger
+            self.walking_output = (plan["in_contact"], plan["icp_gains"], heading)
+        else:
+            check = capture.core_check()
+            if check is None:
+                return False
+            trigger = check.pop("trigger")  # None: the capture step is off
+            args = dict(self._standing_walk(walking), **balance.core_standing(), **check, standing=True)
+            self.walking_output = None
+        gains = self.whole_body.icp_gains_array(args.pop("icp_gains"))
+        self.core.arm(self.whole_body._core, **args, icp_gains=gains,
+                      trigger=(trigger or walking._step_trigger).as_array(), height_move=constants["height_move"],
+                      dt_s=dt_s, omega0=constants["omega0"], posture_ref=constants["posture_ref"],
+                      posture_weight=constants["posture_weight"], frame_names=constants["frame_names"])
+        self.frame_names, self.in_contact = tuple(constants["frame_names"]), args["in_contact"]
+        self._key = (walking.core_plan_key(), balance.core_constants_key(), capture.core_check_key())
+        self._trigger = trigger
         return True
 
-    def matches(self, walking, balance) -> bool:
+    @staticmethod
+    def _standing_walk(walking) -> dict:
+        """The walking part of the core's arguments while standing (no transfer, swing or step trigger)."""
+        zero = (0.0, 0.0)
+        return dict(swing=False, swing_side=0, times=(0.0, 0.0, 0.0, 0.0), touchdown=(0.0, 0.0, 0.0), first_cmp=zero,
+                    first_segment_end=zero, transfer_start_icp=zero, transfer_start_rate=zero, transfer_end_icp=zero,
+                    transfer_end_rate=zero, trigger_active=False, steps_taken=walking.steps_taken,
+                    icp_des_previous=zero, in_contact=(True, True))
+
+    def matches(self, walking, balance, capture) -> bool:
         """Whether what the core was armed with still holds (the same objects, the same numbers)."""
-        (objects, values), (balance_objects, balance_values) = self._key
-        now_objects, now_values = walking.core_plan_key()
-        now_balance_objects, now_balance_values = balance.core_constants_key()
-        return (now_values == values and now_balance_values == balance_values
-                and all(map(operator.is_, now_objects, objects))
-                and all(map(operator.is_, now_balance_objects, balance_objects)))
+        for (objects, values), (now_objects, now_values) in zip(
+                self._key, (walking.core_plan_key(), balance.core_constants_key(), capture.core_check_key())):
+            if now_values != values or not all(map(operator.is_, now_objects, objects)):
+                return False
+        return True
 
     def release(self, omega0: float) -> None:
         """Disarm; the trigger's state as the core left it goes back to the trigger it was armed with."""
@@ -75,6 +94,11 @@ class CompiledWalkingTick:
         self._key = None
         self.core.disarm()
         state = self.core.trigger
-        if state[6]:  # updated
+        if state[6] and self._trigger is not None:  # updated
             swing, fired, ex, ey, last, recovering, _, remaining = state
             self._trigger.restore(swing, fired, ex, ey, last, recovering, remaining, omega0)
+
+
+# The capture step's part of the core's arguments while walking (its check runs standing only).
+_NO_CAPTURE = dict(capture_active=False, capture_planes=np.zeros((0, 3)), capture_marks=np.zeros(8),
+                   capture_reuse_m=0.0, capture_trigger_index=0, capture_horizon_s=0.0)

@@ -891,8 +891,26 @@ static void bind_walking_tick(nb::module_& m) {
              nb::handle trigger_active, long steps_taken, nb::handle icp_des_previous, nb::handle height_move,
              nb::handle dt_s, nb::handle omega0, nb::handle in_contact, nb::handle icp_gains,
              nb::handle pelvis_rotation_ref, nb::handle chest_rotation_ref, nb::handle posture_ref,
-             nb::handle posture_weight, const std::vector<std::string>& frame_names, nb::handle trigger) {
+             nb::handle posture_weight, const std::vector<std::string>& frame_names, nb::handle trigger,
+             nb::handle standing, nb::handle standing_icp_des, nb::handle capture_active, nb::handle capture_planes,
+             nb::handle capture_marks, nb::handle capture_reuse_m, long capture_trigger_index,
+             nb::handle capture_horizon_s) {
             atlas_core::WalkingTickPlan p;
+            p.standing = checked_bool(standing, "standing");
+            p.standing_icp_des = vec2(standing_icp_des, "standing_icp_des");
+            atlas_core::CaptureCheck& c = p.capture;
+            c.active = checked_bool(capture_active, "capture_active");
+            const Array planes = checked(capture_planes, "capture_planes", {-1, 3});
+            for (std::size_t i = 0; i < planes.shape(0); ++i) c.planes.emplace_back(planes.data() + 3 * i);
+            const Array marks = checked(capture_marks, "capture_marks", {8});
+            std::copy(marks.data(), marks.data() + 8, c.marks);
+            c.reuse_m = finite_number(capture_reuse_m, "capture_reuse_m");
+            if (c.reuse_m < 0) throw nb::value_error("capture_reuse_m must be >= 0");
+            if (capture_trigger_index < 0) throw nb::value_error("capture_trigger_index must be >= 0");
+            c.trigger_index = capture_trigger_index;
+            c.horizon_s = finite_number(capture_horizon_s, "capture_horizon_s");
+            if (c.horizon_s < 0) throw nb::value_error("capture_horizon_s must be >= 0");
+            if (c.active && c.planes.size() < 3) throw nb::value_error("capture_planes: the reach needs at least 3 edges");
             p.swing = checked_bool(swing, "swing");
             p.swing_side = swing_side;
             const Array t = checked(times, "times", {4});  // state start, planned end, transfer, swing duration
@@ -950,10 +968,14 @@ static void bind_walking_tick(nb::module_& m) {
           "transfer_start_icp"_a, "transfer_start_rate"_a, "transfer_end_icp"_a, "transfer_end_rate"_a,
           "trigger_active"_a, "steps_taken"_a, "icp_des_previous"_a, "height_move"_a, "dt_s"_a, "omega0"_a,
           "in_contact"_a, "icp_gains"_a, "pelvis_rotation_ref"_a, "chest_rotation_ref"_a, "posture_ref"_a,
-          "posture_weight"_a, "frame_names"_a, "trigger"_a,
+          "posture_weight"_a, "frame_names"_a, "trigger"_a, "standing"_a, "standing_icp_des"_a, "capture_active"_a,
+          "capture_planes"_a, "capture_marks"_a, "capture_reuse_m"_a, "capture_trigger_index"_a,
+          "capture_horizon_s"_a,
           "What stays constant until the walk's next event (WalkingTickPlan's fields; times: state start, planned "
           "end, transfer and swing durations; touchdown: load_n, min_swing_fraction, max_late_s; height_move: "
-          "start, goal, duration, t0; trigger: as checked_trigger).")
+          "start, goal, duration, t0; trigger: as checked_trigger, walking's or, standing, the capture step's; "
+          "capture_planes (k, 3): (nx, ny, b) of the CMP's reach; capture_marks: the soles' corners it was built "
+          "at).")
       .def("disarm", &WalkingTickCore::disarm)
       .def_prop_ro("armed", &WalkingTickCore::armed)
       .def(

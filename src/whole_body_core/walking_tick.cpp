@@ -86,6 +86,7 @@ void WalkingTickCore::arm(const WalkingTickPlan& plan, const StepTriggerState& t
 // walking.WalkingController.update's transitions: a transfer's end, a touchdown (loaded or forced).
 bool WalkingTickCore::is_event(double time_s, const Eigen::VectorXd& load) const {
   const WalkingTickPlan& p = plan_;
+  if (p.standing) return false;
   if (!p.swing) return time_s - p.state_start_time_s >= p.transfer_duration_s - 1e-9;
   const double elapsed = time_s - p.state_start_time_s;
   const double duration = p.planned_end_time_s - p.state_start_time_s;
@@ -94,16 +95,21 @@ bool WalkingTickCore::is_event(double time_s, const Eigen::VectorXd& load) const
   return time_s >= p.planned_end_time_s + p.max_late_s;
 }
 
-// step_adjustment.StepAdjustmentTrigger.update (with walking._maybe_adjust_step's error and time left).
+// walking._maybe_adjust_step: the trigger on the ICP's error from the last tick's plan, the swing's time left.
 bool WalkingTickCore::update_trigger(double time_s, const Vec2& icp, StepTriggerState& next, bool& fires) const {
   const WalkingTickPlan& p = plan_;
   const double ex = icp(0) - p.icp_des_previous(0), ey = icp(1) - p.icp_des_previous(1);
-  const double remaining = at_least_zero(p.planned_end_time_s - time_s);
-  const double omega0 = p.tick.omega0;
+  return trigger_step(time_s, p.steps_taken, ex, ey, at_least_zero(p.planned_end_time_s - time_s), next, fires);
+}
+
+// step_adjustment.StepAdjustmentTrigger.update.
+bool WalkingTickCore::trigger_step(double time_s, long index, double ex, double ey, double remaining_s,
+                                   StepTriggerState& next, bool& fires) const {
+  const double omega0 = plan_.tick.omega0;
   if (!(std::isfinite(ex) && std::isfinite(ey))) return false;  // Python raises
   next = trigger_;
-  if (p.steps_taken != next.swing) {
-    next.swing = p.steps_taken;
+  if (index != next.swing) {
+    next.swing = index;
     next.error_x = ex;
     next.error_y = ey;
   } else {
@@ -117,19 +123,54 @@ bool WalkingTickCore::update_trigger(double time_s, const Vec2& icp, StepTrigger
   next.has_last_time = true;
   next.last_time_s = time_s;
   next.updated = true;
-  next.last_remaining_s = remaining;
-  const double growth = std::exp(omega0 * remaining);
+  next.last_remaining_s = remaining_s;
+  const double growth = std::exp(omega0 * remaining_s);
   const double excess = growth * std::hypot(next.error_x, next.error_y) - (growth - 1.0) * next.cmp_authority_m;
   const double release = next.release_fraction * next.threshold_m;
   if (near(excess, release) || near(excess, next.threshold_m)) return false;
   if (next.recovering && excess < release) next.recovering = false;
-  fires = !(next.fired_swing == p.steps_taken || !(excess > (next.recovering ? release : next.threshold_m)));
+  fires = !(next.fired_swing == index || !(excess > (next.recovering ? release : next.threshold_m)));
   return true;
+}
+
+// capture_step.CaptureStep.fires with _support's cached polygon and _offset_from_reach.
+bool WalkingTickCore::capture_check(double time_s, const TermsResult& terms, StepTriggerState& next) const {
+  const CaptureCheck& c = plan_.capture;
+  // the marks: the first and last sole corners of each foot (dynamics.SoleCorners: corners R^T + p), xy
+  const TaskConfig& config = whole_body_.task_config();
+  double moved = 0.0;
+  for (int side = 0; side < kSides; ++side) {
+    const int f = 2 + side;  // the balance frames: pelvis, chest, l_foot, r_foot
+    const auto rotation = terms.frame_rotations.middleRows<3>(3 * f);
+    for (int end = 0; end < 2; ++end) {
+      const auto corner = config.sole_corners_in_foot.row(side * kPointsPerFoot + (end == 0 ? 0 : kPointsPerFoot - 1));
+      for (int i = 0; i < 2; ++i) {
+        const double world = corner(0) * rotation(i, 0) + corner(1) * rotation(i, 1) + corner(2) * rotation(i, 2) +
+                             terms.frame_positions(f, i);
+        moved = std::max(moved, std::fabs(world - c.marks[4 * side + 2 * end + i]));
+      }
+    }
+  }
+  // (these corners may differ from numpy's matrix product in the last bit: near the threshold, Python decides)
+  if (moved > c.reuse_m || std::fabs(moved - c.reuse_m) <= kTriggerBand_m) return false;
+  const double omega0 = plan_.tick.omega0;
+  const double x = terms.com(0) + terms.com_velocity(0) / omega0, y = terms.com(1) + terms.com_velocity(1) / omega0;
+  if (c.planes.empty()) return false;
+  for (const Eigen::Vector3d& plane : c.planes) {
+    if (!(plane(0) * x + plane(1) * y - plane(2) >= 0.0)) return false;  // outside the reach: Python projects
+  }
+  bool fires = false;
+  return trigger_step(time_s, c.trigger_index, 0.0, 0.0, c.horizon_s, next, fires) && !fires;
 }
 
 // walking.WalkingController.desired_icp through icp.icp_from_preview.
 void WalkingTickCore::desired_icp(double time_s, double omega0, Vec2& icp_des, Vec2& icp_rate_des) const {
   const WalkingTickPlan& p = plan_;
+  if (p.standing) {
+    icp_des = p.standing_icp_des;
+    icp_rate_des = Vec2::Zero();
+    return;
+  }
   if (!p.swing) {
     const auto r = cubic_hermite(p.transfer_start_icp, p.transfer_start_rate, p.transfer_end_icp, p.transfer_end_rate,
                                  p.transfer_duration_s, time_s - p.state_start_time_s);
@@ -170,7 +211,8 @@ WalkingTickResult WalkingTickCore::tick(double time_s) {
   const Eigen::Vector2d load(estimator_.load[0], estimator_.load[1]);
   if (is_event(time_s, load)) return out;
   StepTriggerState next = trigger_;
-  if (plan_.swing && plan_.trigger_active) {
+  if (plan_.standing && plan_.capture.active && !capture_check(time_s, out.terms, next)) return out;
+  if (!plan_.standing && plan_.swing && plan_.trigger_active) {
     const double omega0 = plan_.tick.omega0;
     const Vec2 icp(out.terms.com(0) + out.terms.com_velocity(0) / omega0,
                    out.terms.com(1) + out.terms.com_velocity(1) / omega0);

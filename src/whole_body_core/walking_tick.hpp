@@ -31,8 +31,20 @@ struct StepTriggerState {
   double last_remaining_s = 0.0;
 };
 
+// Standing: capture_step.CaptureStep.fires while the ICP stays inside the CMP's reach (the soles' polygon,
+// cached by Python, shrunk by the margin), where its offset from the reach is exactly zero.
+struct CaptureCheck {
+  bool active = false;  // the capture step is on
+  std::vector<Eigen::Vector3d> planes;  // (nx, ny, b): inside iff nx x + ny y - b >= 0 for each
+  double marks[8] = {0, 0, 0, 0, 0, 0, 0, 0};  // the soles' corners the polygon was built at (Python's _support)
+  double reuse_m = 0.0;  // the polygon is rebuilt (by Python) when a mark moved more than this
+  long trigger_index = 0;
+  double horizon_s = 0.0;  // the trigger's prediction horizon
+};
+
 // What stays constant from one of Python's QP ticks to the walk's next event.
 struct WalkingTickPlan {
+  bool standing = false;  // standing balance (the capture step's check), not a walk
   bool swing = false;  // false: a transfer
   int swing_side = 0;  // 0 = l, 1 = r
   double state_start_time_s = 0.0, planned_end_time_s = 0.0;  // the swing's planned touchdown
@@ -51,6 +63,8 @@ struct WalkingTickPlan {
   Vec2 icp_des_previous = Vec2::Zero();  // the last tick's plan (walking.icp_des), the trigger's reference
   // balance: the pelvis height's move (balance._height_move: start, goal, duration, t0)
   double height_start_m = 0.0, height_goal_m = 0.0, height_duration_s = 0.0, height_t0_s = 0.0;
+  CaptureCheck capture;  // standing
+  Vec2 standing_icp_des = Vec2::Zero();  // standing: balance's set point (the rate is zero)
   // The rest of WholeBodyCore.tick's input (icp_des, icp_rate_des, pelvis_height_ref and time_s per tick).
   TickInput tick;
   std::vector<int> frame_ids;  // the balance frames of terms()
@@ -80,6 +94,12 @@ class WalkingTickCore {
   bool is_event(double time_s, const Eigen::VectorXd& load) const;
   // The trigger's update on the tick's ICP error; false: no decision here (an event). fires: it would fire.
   bool update_trigger(double time_s, const Vec2& icp, StepTriggerState& next, bool& fires) const;
+  // The trigger's update on error (ex, ey) of swing index, remaining_s ahead: false: no decision here.
+  bool trigger_step(double time_s, long index, double ex, double ey, double remaining_s, StepTriggerState& next,
+                    bool& fires) const;
+  // Standing: false when the capture step's check needs Python (the ICP outside the reach, a sole moved enough
+  // to rebuild the polygon, the trigger firing or too close to its threshold).
+  bool capture_check(double time_s, const TermsResult& terms, StepTriggerState& next) const;
   void desired_icp(double time_s, double omega0, Vec2& icp_des, Vec2& icp_rate_des) const;
   Vec3 pelvis_height_reference(double time_s) const;
 

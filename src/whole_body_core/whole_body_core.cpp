@@ -584,6 +584,7 @@ void WholeBodyCore::configure_tasks(const TaskConfig& config) {
 }
 
 bool WholeBodyCore::tasks_configured() const { return impl_->tasks.configured; }
+const TaskConfig& WholeBodyCore::task_config() const { return impl_->tasks.config; }
 int WholeBodyCore::posture_size() const { return static_cast<int>(impl_->tasks.config.posture_v_indices.size()); }
 
 void WholeBodyCore::set_swing(int side, const SwingTrajectory& trajectory, double start_time_s, bool reset_limiter) {

@@ -130,6 +130,7 @@ class WholeBodyCore {
   // The per-tick task evaluation: configure once, then one tick() per QP tick after terms().
   void configure_tasks(const TaskConfig& config);
   bool tasks_configured() const;
+  const TaskConfig& task_config() const;
   int posture_size() const;
   // The swing foot's trajectory (planned in Python), from start_time_s; reset_limiter for a new swing (a
   // replanned swing keeps its acceleration limiter's state).
