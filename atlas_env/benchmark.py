@@ -137,6 +137,7 @@ class LoopReport:
     realtime_factor: float
     mujoco_only_realtime_factor: float
     fell: bool
+    walking_core_share: float = 0.0  # of the QP ticks, run by the compiled walking tick (walking_tick.py)
 
     @property
     def ratio(self) -> float:
@@ -152,7 +153,9 @@ def loop_realtime_factor(qp_rate_hz: float, steps: int = 10, speed_mps: float = 
     mujoco0, wall0 = sim.loop_mujoco_seconds, time.perf_counter()
     sim.run(controller, n)
     wall, mujoco = time.perf_counter() - wall0, sim.loop_mujoco_seconds - mujoco0
-    return LoopReport(n * sim.dt / wall, n * sim.dt / mujoco, sim.has_fallen(sim.truth().com[2]))
+    qp_ticks = -(-n // controller.qp_period_ticks)
+    return LoopReport(n * sim.dt / wall, n * sim.dt / mujoco, sim.has_fallen(sim.truth().com[2]),
+                      controller.walking_core_ticks / qp_ticks)
 
 
 def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4,

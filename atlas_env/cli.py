@@ -173,7 +173,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
             fell = any(r.fell for r in loops)
             print(f"compiled core and physics loop, QP {rate:6g} Hz: {factor:6.2f}x real time, ratio to the same "
                   f"run's bare MuJoCo {ratio:.3f} (medians of {LOOP_REPEATS} runs: ratios "
-                  f"{', '.join(f'{r.ratio:.3f}' for r in loops)}){'  FELL' if fell else ''}")
+                  f"{', '.join(f'{r.ratio:.3f}' for r in loops)}; {100 * loops[0].walking_core_share:.1f} % of the QP "
+                  f"ticks by the compiled walking tick){'  FELL' if fell else ''}")
             payload[f"loop_realtime_factor_{_rate_name(rate)}"] = factor
             payload[f"loop_ratio_to_bare_mujoco_{_rate_name(rate)}"] = ratio
             payload[f"loop_runs_{_rate_name(rate)}"] = [vars(r) for r in loops]

@@ -184,7 +184,8 @@ def test_the_walking_core_refuses_bad_input(robot):
     args, core = recorder.kwargs, recorder.core
     core.arm(**args)  # the good arguments arm it
     trigger = list(args["trigger"])
-    bad = [("posture_ref", np.zeros(3), "posture_ref"), ("first_cmp", [np.nan, 0.0], "first_cmp"),
+    bad = [("posture_ref", np.zeros(3), "posture_ref"), ("icp_plan", np.full((6, 2), np.nan), "icp_plan"),
+           ("icp_plan", np.zeros((5, 2)), "icp_plan"),
            ("in_contact", (False, False), "in_contact"), ("dt_s", 0.0, "dt_s"), ("swing_side", 2, "swing_side"),
            ("times", [0.0, 1.0, 0.2], "times"), ("frame_names", ["pelvis", "nowhere"], "nowhere"),
            ("trigger", trigger[:4] + [0.5] + trigger[5:], "integers"),

@@ -13,6 +13,10 @@ One call of :meth:`AtlasController.tick` per physics step (1 kHz):
         diagnose:  TickDiagnostics (QP failures counted; too many in a row raise QPFailure)
     joint servo (every tick) --> torque, clipped to the effort limits, never NaN
 
+With the compiled core in a compiled physics loop (``tick_array``), a QP tick of a walk following its plan, or
+of standing, is one compiled call instead (:mod:`~atlas_env.controller.walking_tick`): the same torques bit for
+bit, with Python's QP tick above taking every event.
+
 The controller reads only :class:`SensorReadings`; it never sees simulator state.
 """
 
@@ -99,8 +103,9 @@ class TickDiagnostics:
     _solution: _DerivedSource | None = field(default=None, init=False, repr=False, compare=False)
     _derived: _Derived | None = field(default=None, init=False, repr=False, compare=False)
 
-    def set_solution(self, source: _DerivedSource) -> None:
-        """The QP tick's solution the derived figures come from (computed when first read)."""
+    def set_solution(self, source) -> None:
+        """The QP tick's solution the derived figures come from (computed when first read): a
+        :class:`_DerivedSource`, or a function that makes one."""
         self._solution, self._derived = source, None
 
     @property
@@ -427,26 +432,13 @@ class AtlasController:
         self._terms = self._last_qp_tick = None
         self._walking_result = (sol, r)
         t_end = time.perf_counter()
-        d = self.diagnostics
-        d.time_s = self._time
-        d.qp_solved, d.qp_status, d.qp_iterations = sol.solved, sol.status, sol.iterations
-        if sol.solved:
-            d.qp_consecutive_failures = 0
-        else:
-            d.qp_failures += 1
-            d.qp_consecutive_failures += 1
-        d.newton_euler_residual = sol.newton_euler_residual
-        d.com = r.terms.com
-        d.icp, d.icp_des, d.cmp_des = tick.icp, tick.icp_des, tick.cmp_des
-        in_contact = wt.in_contact
-        d.set_solution(lambda: _DerivedSource(sol, wb.active_mask(in_contact), any(in_contact), self._terms_of(r),
-                                              self.robot.effort_limit))
-        s = tick.solution
-        d.timings_s = {"estimator": t_est - t0, "kinematics": r.terms_s, "tasks": tick.tasks_s,
-                       "qp_assembly": s.assembly_s, "qp_solve": s.solve_s, "inverse_dynamics": s.inverse_dynamics_s,
-                       "total": t_end - t0}
-        if d.qp_consecutive_failures >= self.config.max_consecutive_qp_failures:
-            raise QPFailure(d.time_s, sol.status, d.qp_consecutive_failures)
+        in_contact, s = wt.in_contact, tick.solution
+        self._record(self._time, sol, r.terms.com, tick.icp, tick.icp_des, tick.cmp_des,
+                     lambda: _DerivedSource(sol, wb.active_mask(in_contact), any(in_contact), self._terms_of(r),
+                                            self.robot.effort_limit),
+                     {"estimator": t_est - t0, "kinematics": r.terms_s, "tasks": tick.tasks_s,
+                      "qp_assembly": s.assembly_s, "qp_solve": s.solve_s, "inverse_dynamics": s.inverse_dynamics_s,
+                      "total": t_end - t0})
         return True
 
     def _terms_of(self, r) -> WholeBodyTerms:
@@ -523,9 +515,6 @@ class AtlasController:
         out = QPTickOutput(sol, walking, balance)
         self.last_qp_tick = out
         self._diagnose(terms, time_s, in_contact, out, (t0, t_est, t_kin, t_tasks, t_id))
-        d = self.diagnostics
-        if d.qp_consecutive_failures >= self.config.max_consecutive_qp_failures:
-            raise QPFailure(d.time_s, sol.status, d.qp_consecutive_failures)
 
     def _walking_tick(self, terms: WholeBodyTerms, t: float) -> tuple[WalkingOutput, BalanceInput]:
         """Walking's QP tick (after the capture step's decision) and what it asks of balance."""
@@ -613,6 +602,19 @@ class AtlasController:
                   stamps: tuple[float, ...]) -> None:
         sol, balance = out.solution, out.balance
         t0, t_est, t_kin, t_tasks, t_id = stamps
+        assembly_s, solve_s = self.whole_body.last_timings_s
+        # (terms' arrays are new every QP tick and never written to)
+        self._record(time_s, sol, terms.com, balance.icp_xy, balance.icp_des_xy, balance.cmp_des_xy,
+                     _DerivedSource(sol, self.whole_body.active_mask(in_contact), any(in_contact), terms,
+                                    self.robot.effort_limit),
+                     {"estimator": t_est - t0, "kinematics": t_kin - t_est, "tasks": t_tasks - t_kin,
+                      "qp_assembly": assembly_s, "qp_solve": solve_s,
+                      "inverse_dynamics": t_id - t_tasks - assembly_s - solve_s, "total": t_id - t0})
+
+    def _record(self, time_s: float, sol: WholeBodySolution, com: np.ndarray, icp: np.ndarray, icp_des: np.ndarray,
+                cmp_des: np.ndarray, source, timings_s: dict[str, float]) -> None:
+        """A QP tick's diagnostics (``source``: the derived figures' :class:`_DerivedSource`, or a function that
+        makes it); QPFailure after too many failed QPs in a row."""
         d = self.diagnostics
         d.time_s = time_s
         d.capture_steps = self.capture_step.steps_taken
@@ -623,12 +625,8 @@ class AtlasController:
             d.qp_failures += 1
             d.qp_consecutive_failures += 1
         d.newton_euler_residual = sol.newton_euler_residual
-        d.com = terms.com  # terms' arrays are new every QP tick and never written to
-        d.icp, d.icp_des, d.cmp_des = balance.icp_xy, balance.icp_des_xy, balance.cmp_des_xy
-        d.set_solution(_DerivedSource(sol, self.whole_body.active_mask(in_contact), any(in_contact), terms,
-                                      self.robot.effort_limit))
-        assembly_s, solve_s = self.whole_body.last_timings_s
-        d.timings_s = {"estimator": t_est - t0, "kinematics": t_kin - t_est, "tasks": t_tasks - t_kin,
-                       "qp_assembly": assembly_s, "qp_solve": solve_s,
-                       "inverse_dynamics": t_id - t_tasks - assembly_s - solve_s,
-                       "total": t_id - t0}
+        d.com, d.icp, d.icp_des, d.cmp_des = com, icp, icp_des, cmp_des
+        d.set_solution(source)
+        d.timings_s = timings_s
+        if d.qp_consecutive_failures >= self.config.max_consecutive_qp_failures:
+            raise QPFailure(d.time_s, sol.status, d.qp_consecutive_failures)

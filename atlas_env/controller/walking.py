@@ -389,9 +389,7 @@ class WalkingController:
             swing=swing is not None, swing_side=SIDES.index(swing.side) if swing is not None else 0,
             times=(self.state_start_time, swing.planned_end_time if swing is not None else 0.0, timing[1], timing[0]),
             touchdown=(c.touchdown_load_fraction * self._weight, c.min_swing_fraction, c.max_late_s),
-            first_cmp=first_cmp, first_segment_end=preview.first_segment_end_xy,
-            transfer_start_icp=start_icp, transfer_start_rate=start_rate, transfer_end_icp=end_icp,
-            transfer_end_rate=end_rate,
+            icp_plan=np.array([first_cmp, preview.first_segment_end_xy, start_icp, start_rate, end_icp, end_rate]),
             trigger_active=swing is not None and not swing.adjusted and self._capture_timing is None,
             steps_taken=self.steps_taken, icp_des_previous=self.icp_des, icp_gains=self.knobs.icp_gains,
             in_contact=self.feet_in_contact, heading=self.heading_rotation())

@@ -1,15 +1,19 @@
-"""A walking QP tick in one compiled call (``_core.WalkingTickCore``, src/whole_body_core/walking_tick.hpp).
+"""A walking (or standing) QP tick in one compiled call (``_core.WalkingTickCore``,
+src/whole_body_core/walking_tick.hpp).
 
-While a walk follows its plan, most QP ticks change nothing but numbers: walking checks for a touchdown or the
-transfer's end, updates the step adjustment's trigger and evaluates the ICP plan; balance evaluates the pelvis
-height's profile; the core evaluates the tasks, solves the QP and the inverse dynamics; the servo is
-re-referenced. The compiled core runs that whole tick, operation for operation as the Python controller does
-over the compiled stages (the same torques bit for bit, ``tests/test_walking_tick.py``). Python keeps every
-decision: after each of its own QP ticks the controller arms the core with what stays constant until the walk's
-next event (:meth:`~atlas_env.controller.walking.WalkingController.core_plan`,
-:meth:`~atlas_env.controller.balance.StandingBalance.core_constants`), and the core hands a tick back, before
-changing anything, when it holds an event (a transfer's end, a touchdown, the trigger firing) or when what it was
-armed with changed (new knobs, a replanned swing, a goal, a reset: the keys).
+While a walk follows its plan, or the robot stands, most QP ticks change nothing but numbers: walking checks for
+a touchdown or the transfer's end, updates the step adjustment's trigger and evaluates the ICP plan (standing:
+the capture step's check that the ICP stays in the CMP's reach); balance evaluates the pelvis height's profile;
+the core evaluates the tasks, solves the QP and the inverse dynamics; the servo is re-referenced. The compiled
+core runs that whole tick, operation for operation as the Python controller does over the compiled stages (the
+same torques bit for bit, ``tests/test_walking_tick.py``). Python keeps every decision: after each of its own QP
+ticks the controller arms the core with what stays constant until the next event
+(:meth:`~atlas_env.controller.walking.WalkingController.core_plan`,
+:meth:`~atlas_env.controller.balance.StandingBalance.core_constants`,
+:meth:`~atlas_env.controller.capture_step.CaptureStep.core_check`), and the core hands a tick back, before
+changing anything, when it holds an event (a transfer's end, a touchdown, a trigger firing or too near its
+threshold, the ICP outside the reach) or when what it was armed with changed (a new plan, a moved swing, a goal,
+a reset: the keys; new knobs arm it again without a Python tick).
 """
 
 from __future__ import annotations
@@ -73,11 +77,9 @@ class CompiledWalkingTick:
     @staticmethod
     def _standing_walk(walking) -> dict:
         """The walking part of the core's arguments while standing (no transfer, swing or step trigger)."""
-        zero = (0.0, 0.0)
-        return dict(swing=False, swing_side=0, times=(0.0, 0.0, 0.0, 0.0), touchdown=(0.0, 0.0, 0.0), first_cmp=zero,
-                    first_segment_end=zero, transfer_start_icp=zero, transfer_start_rate=zero, transfer_end_icp=zero,
-                    transfer_end_rate=zero, trigger_active=False, steps_taken=walking.steps_taken,
-                    icp_des_previous=zero, in_contact=(True, True))
+        return dict(swing=False, swing_side=0, times=(0.0, 0.0, 0.0, 0.0), touchdown=(0.0, 0.0, 0.0),
+                    icp_plan=np.zeros((6, 2)), trigger_active=False, steps_taken=walking.steps_taken,
+                    icp_des_previous=(0.0, 0.0), in_contact=(True, True))
 
     def matches(self, walking, balance, capture) -> bool:
         """Whether what the core was armed with still holds (the same objects, the same numbers)."""

@@ -286,6 +286,20 @@ static atlas_core::StepTriggerState checked_trigger(nb::handle obj) {
   return t;
 }
 
+// WholeBodyCore.tick's references that the walking tick is armed with as well, checked.
+static void checked_references(atlas_core::TickInput& in, nb::handle dt_s, nb::handle omega0, nb::handle in_contact,
+                               nb::handle icp_gains, nb::handle pelvis_rotation_ref, nb::handle chest_rotation_ref) {
+  in.dt_s = finite_number(dt_s, "dt_s", true);
+  in.omega0 = finite_number(omega0, "omega0", true);
+  const auto contact = checked_contact(in_contact);
+  if (!contact.first && !contact.second) throw nb::value_error("in_contact: at least one foot must be in contact");
+  in.in_contact[0] = contact.first;
+  in.in_contact[1] = contact.second;
+  in.icp_gains = checked_icp_gains(icp_gains);
+  in.pelvis_rotation_ref = mat3(pelvis_rotation_ref, "pelvis_rotation_ref");
+  in.chest_rotation_ref = mat3(chest_rotation_ref, "chest_rotation_ref");
+}
+
 static void bind_walking_tick(nb::module_& m);
 
 NB_MODULE(_core, m) {
@@ -807,17 +821,9 @@ NB_MODULE(_core, m) {
             if (!core.tasks_configured()) throw nb::value_error("tick before configure_tasks");
             atlas_core::TickInput in;
             in.time_s = finite_number(time_s, "time_s");
-            in.dt_s = finite_number(dt_s, "dt_s", true);
-            in.omega0 = finite_number(omega0, "omega0", true);
-            const auto contact = checked_contact(in_contact);
-            if (!contact.first && !contact.second) throw nb::value_error("in_contact: at least one foot must be in contact");
-            in.in_contact[0] = contact.first;
-            in.in_contact[1] = contact.second;
+            checked_references(in, dt_s, omega0, in_contact, icp_gains, pelvis_rotation_ref, chest_rotation_ref);
             in.icp_des = atlas_core::Vec2(checked(icp_des, "icp_des", {2}).data());
             in.icp_rate_des = atlas_core::Vec2(checked(icp_rate_des, "icp_rate_des", {2}).data());
-            in.icp_gains = checked_icp_gains(icp_gains);
-            in.pelvis_rotation_ref = mat3(pelvis_rotation_ref, "pelvis_rotation_ref");
-            in.chest_rotation_ref = mat3(chest_rotation_ref, "chest_rotation_ref");
             in.chest_orientation_task = checked_bool(chest_orientation_task, "chest_orientation_task");
             in.pelvis_height_ref = atlas_core::Vec3(checked(pelvis_height_ref, "pelvis_height_ref", {3}).data());
             const long n = core.posture_size(), nv = core.nv();
@@ -886,9 +892,7 @@ static void bind_walking_tick(nb::module_& m) {
       .def(
           "arm",
           [](WalkingTickCore& core, WholeBodyCore& whole_body, nb::handle swing, int swing_side, nb::handle times,
-             nb::handle touchdown, nb::handle first_cmp, nb::handle first_segment_end, nb::handle transfer_start_icp,
-             nb::handle transfer_start_rate, nb::handle transfer_end_icp, nb::handle transfer_end_rate,
-             nb::handle trigger_active, long steps_taken, nb::handle icp_des_previous, nb::handle height_move,
+             nb::handle touchdown, nb::handle icp_plan, nb::handle trigger_active, long steps_taken, nb::handle icp_des_previous, nb::handle height_move,
              nb::handle dt_s, nb::handle omega0, nb::handle in_contact, nb::handle icp_gains,
              nb::handle pelvis_rotation_ref, nb::handle chest_rotation_ref, nb::handle posture_ref,
              nb::handle posture_weight, const std::vector<std::string>& frame_names, nb::handle trigger,
@@ -922,12 +926,12 @@ static void bind_walking_tick(nb::module_& m) {
             p.touchdown_load_n = td.data()[0];
             p.min_swing_fraction = td.data()[1];
             p.max_late_s = td.data()[2];
-            p.first_cmp = vec2(first_cmp, "first_cmp");
-            p.first_segment_end = vec2(first_segment_end, "first_segment_end");
-            p.transfer_start_icp = vec2(transfer_start_icp, "transfer_start_icp");
-            p.transfer_start_rate = vec2(transfer_start_rate, "transfer_start_rate");
-            p.transfer_end_icp = vec2(transfer_end_icp, "transfer_end_icp");
-            p.transfer_end_rate = vec2(transfer_end_rate, "transfer_end_rate");
+            // rows: first_cmp, first_segment_end, transfer_start_icp, transfer_start_rate, transfer_end_icp,
+            // transfer_end_rate
+            const Array plan = checked(icp_plan, "icp_plan", {6, 2});
+            atlas_core::Vec2* rows[6] = {&p.first_cmp, &p.first_segment_end, &p.transfer_start_icp, &p.transfer_start_rate,
+                                         &p.transfer_end_icp, &p.transfer_end_rate};
+            for (int i = 0; i < 6; ++i) *rows[i] = atlas_core::Vec2(plan.data() + 2 * i);
             p.trigger_active = checked_bool(trigger_active, "trigger_active");
             if (steps_taken < 0) throw nb::value_error("steps_taken must be >= 0");
             p.steps_taken = steps_taken;
@@ -939,15 +943,7 @@ static void bind_walking_tick(nb::module_& m) {
             p.height_t0_s = h.data()[3];
             if (p.height_duration_s < 0) throw nb::value_error("height_move: the duration must be >= 0");
             atlas_core::TickInput& in = p.tick;
-            in.dt_s = finite_number(dt_s, "dt_s", true);
-            in.omega0 = finite_number(omega0, "omega0", true);
-            const auto contact = checked_contact(in_contact);
-            if (!contact.first && !contact.second) throw nb::value_error("in_contact: at least one foot must be in contact");
-            in.in_contact[0] = contact.first;
-            in.in_contact[1] = contact.second;
-            in.icp_gains = checked_icp_gains(icp_gains);
-            in.pelvis_rotation_ref = mat3(pelvis_rotation_ref, "pelvis_rotation_ref");
-            in.chest_rotation_ref = mat3(chest_rotation_ref, "chest_rotation_ref");
+            checked_references(in, dt_s, omega0, in_contact, icp_gains, pelvis_rotation_ref, chest_rotation_ref);
             in.chest_orientation_task = true;
             const long n = whole_body.posture_size();
             in.posture_ref = owned(checked(posture_ref, "posture_ref", {n}));
@@ -964,15 +960,15 @@ static void bind_walking_tick(nb::module_& m) {
               throw nb::value_error(e.what());
             }
           },
-          "whole_body"_a, "swing"_a, "swing_side"_a, "times"_a, "touchdown"_a, "first_cmp"_a, "first_segment_end"_a,
-          "transfer_start_icp"_a, "transfer_start_rate"_a, "transfer_end_icp"_a, "transfer_end_rate"_a,
-          "trigger_active"_a, "steps_taken"_a, "icp_des_previous"_a, "height_move"_a, "dt_s"_a, "omega0"_a,
+          "whole_body"_a, "swing"_a, "swing_side"_a, "times"_a, "touchdown"_a, "icp_plan"_a, "trigger_active"_a, "steps_taken"_a, "icp_des_previous"_a, "height_move"_a, "dt_s"_a, "omega0"_a,
           "in_contact"_a, "icp_gains"_a, "pelvis_rotation_ref"_a, "chest_rotation_ref"_a, "posture_ref"_a,
           "posture_weight"_a, "frame_names"_a, "trigger"_a, "standing"_a, "standing_icp_des"_a, "capture_active"_a,
           "capture_planes"_a, "capture_marks"_a, "capture_reuse_m"_a, "capture_trigger_index"_a,
           "capture_horizon_s"_a,
           "What stays constant until the walk's next event (WalkingTickPlan's fields; times: state start, planned "
-          "end, transfer and swing durations; touchdown: load_n, min_swing_fraction, max_late_s; height_move: "
+          "end, transfer and swing durations; touchdown: load_n, min_swing_fraction, max_late_s; icp_plan (6, 2): "
+          "first_cmp, first_segment_end, transfer_start_icp, transfer_start_rate, transfer_end_icp, "
+          "transfer_end_rate; height_move: "
           "start, goal, duration, t0; trigger: as checked_trigger, walking's or, standing, the capture step's; "
           "capture_planes (k, 3): (nx, ny, b) of the CMP's reach; capture_marks: the soles' corners it was built "
           "at).")
