@@ -25,7 +25,9 @@ import numpy as np
 
 class CompiledWalkingTick:
     """The compiled walking tick over a controller's compiled stages (``tick_core``: its
-    ``_core.ControllerTickCore``) and compiled whole-body core."""
+    ``_core.ControllerTickCore``) and compiled whole-body core. While it is armed, the trigger it was armed with
+    (walking's step trigger, or standing the capture step's) is the core's: the Python object is written back at
+    the next event or Python QP tick (:meth:`release`), and reads as of the last one until then."""
 
     def __init__(self, tick_core, estimator, servo, whole_body):
         from ._core import WalkingTickCore  # the compiled module: built by the package's install
