@@ -374,7 +374,7 @@ class AtlasController:
         compiled = self.compiled_tick() if self.ticks_to_qp_tick == 0 else None
         if compiled is None:
             return self.tick(SensorReadings.from_array(readings)).torque
-        if self.terms is None:
+        if self._terms is None and self._walking_result is None:  # (not self.terms: it would make them)
             raise RuntimeError("AtlasController.tick before reset")
         core = compiled.core
         core.set_last_torque(self._last_torque)  # what a non-finite command is replaced with

@@ -286,7 +286,7 @@ def quintic_coefficients(
     arrays = [finite_array(v, n) for v, n in zip(
         (p0, v0, a0, p1, v1, a1), ("p0", "v0", "a0", "p1", "v1", "a1"))]
     shape = np.broadcast_shapes(*(a.shape for a in arrays))
-    p0, v0, a0, p1, v1, a1 = (np.broadcast_to(a, shape) for a in arrays)
+    p0, v0, a0, p1, v1, a1 = (a if a.shape == shape else np.broadcast_to(a, shape) for a in arrays)
     v0n, v1n = v0 * duration, v1 * duration
     a0n, a1n = a0 * duration**2, a1 * duration**2
     dp = p1 - p0
