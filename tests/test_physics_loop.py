@@ -159,8 +159,8 @@ def _rollout(env_id, kwargs, seed, steps, compiled_loop):
 def test_env_with_the_compiled_loop_equals_the_python_ticks(env_id, kwargs):
     fast, sim = _rollout(env_id, kwargs, 7, 60, True)
     assert sim._loop is not None  # the loop ran
-    # walking, most QP ticks by the compiled walking tick (the policy's knobs change every step: Python's QP tick)
-    assert sim.walking_core_ticks > (100 if env_id.startswith("AtlasWalk") else -1)
+    # most QP ticks by the compiled walking tick, walking or standing (600 QP ticks)
+    assert sim.walking_core_ticks > 300
     slow, sim = _rollout(env_id, kwargs, 7, 60, False)
     assert sim._loop is None and sim.walking_core_ticks == 0
     assert len(fast) == len(slow)

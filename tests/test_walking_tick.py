@@ -35,8 +35,9 @@ def _trace(sim, ctrl, ticks, between=None):
         for a in (ctrl.last_torque, d.com, d.icp, d.icp_des, d.cmp_des, w.icp_des, w.icp_rate_des):
             h.update(np.asarray(a, dtype=float).tobytes())
         h.update(repr((d.qp_solved, d.qp_status, d.qp_iterations, d.newton_euler_residual, w.steps_taken)).encode())
-        h.update(repr((_trigger_state(ctrl, w._step_trigger), _trigger_state(ctrl, ctrl.capture_step._trigger),
-                       ctrl.capture_step.steps_taken)).encode())
+        h.update(repr((_trigger_state(w._step_trigger), _trigger_state(ctrl.capture_step._trigger),
+                       ctrl.capture_step.steps_taken, ctrl.capture_step.predicted_offset_m,
+                       ctrl.balance.pelvis_rotation_ref.tolist(), ctrl.servo.reference._support)).encode())
         if between is not None:
             between(ctrl)
         return False
@@ -45,15 +46,11 @@ def _trace(sim, ctrl, ticks, between=None):
     return h.hexdigest()
 
 
-def _trigger_state(ctrl, trigger) -> tuple:
-    """``trigger``'s state after this QP tick (walking's step trigger or the capture step's): the core's while it
-    is armed with it and has updated it (it goes back to ``trigger`` at the next event), else its own."""
-    wt = ctrl._walking_core
-    if wt is not None and wt.armed and wt._trigger is trigger and wt.core.trigger[6]:
-        return wt.core.trigger[:6]
-    swing, fired = (-1 if x is None else x for x in (trigger._swing, trigger._fired_swing))
-    ex, ey = trigger._error if trigger._error is not None else (0.0, 0.0)
-    return swing, fired, ex, ey, 0.0 if trigger._last_time_s is None else trigger._last_time_s, trigger.recovering
+def _trigger_state(trigger) -> tuple:
+    """A step trigger's state (walking's or the capture step's): the compiled walking tick writes its own back
+    after every tick, so the Python object is read as it is."""
+    return trigger._swing, trigger._fired_swing, trigger._error, trigger._last_time_s, trigger.recovering, \
+        trigger.excess_m
 
 
 def _pair(robot, **kwargs):
@@ -63,7 +60,6 @@ def _pair(robot, **kwargs):
 
 
 def _assert_same_walk(ctrl_a, ctrl_b, sim_a, sim_b):
-    ctrl_b._release_walking_tick()  # the trigger's state written back
     np.testing.assert_array_equal(sim_a.data.qpos, sim_b.data.qpos)
     np.testing.assert_array_equal(sim_a.data.qvel, sim_b.data.qvel)
     wa, wb = ctrl_a.walking, ctrl_b.walking
@@ -90,7 +86,6 @@ def test_the_walking_core_equals_pythons_qp_ticks_through_pushes_and_step_adjust
     assert _trace(sim_a, ctrl_a, ticks) == _trace(sim_b, ctrl_b, ticks)
     _assert_same_walk(ctrl_a, ctrl_b, sim_a, sim_b)
     qp_ticks = ticks // 4
-    assert ctrl_a.walking_core_ticks == 0
     # most walking QP ticks in the core: each step's events (a touchdown, a transfer's end) and the adjusted
     # steps' ticks in Python
     assert ctrl_b.walking_core_ticks > 0.7 * qp_ticks
@@ -128,7 +123,6 @@ def test_a_reset_mid_walk_starts_the_walking_core_over(robot):
     for sim, ctrl in ((sim_a, ctrl_a), (sim_b, ctrl_b)):
         sim.run(ctrl, 1203)
         ctrl.reset(sim.readings(), sim.data.qpos[:2].copy())
-    assert ctrl_b.walking_core_ticks == 0
     assert _trace(sim_a, ctrl_a, 400) == _trace(sim_b, ctrl_b, 400)  # standing again, the same
     # standing in the core once the polygon is cached and the ICP, still moving, is back in the CMP's reach
     assert ctrl_b.walking_core_ticks > 30
@@ -152,11 +146,84 @@ def test_standing_with_pushes_and_capture_steps_equals_pythons_qp_ticks(robot, c
     assert trace_a == trace_b
     np.testing.assert_array_equal(sim_a.data.qpos, sim_b.data.qpos)
     assert ctrl_a.capture_step.steps_taken == ctrl_b.capture_step.steps_taken == (1 if capture_step else 0)
-    ctrl_b._release_walking_tick()
     ta, tb = ctrl_a.capture_step._trigger, ctrl_b.capture_step._trigger
     assert (ta._swing, ta._error, ta._last_time_s, ta.recovering, ta.excess_m) == \
         (tb._swing, tb._error, tb._last_time_s, tb.recovering, tb.excess_m)
-    assert ctrl_b.walking_core_ticks > 0.7 * 1000 and ctrl_a.walking_core_ticks == 0
+    assert ctrl_b.walking_core_ticks > 0.7 * 1000
+
+
+def _standing_pair(robot, capture_step=True):
+    from atlas_env.envs.standing import make_run
+
+    runs = []
+    for use_core in (False, True):
+        robot, sim, ctrl = make_run("all", 11, 250.0, robot)
+        if not capture_step:
+            ctrl.config = replace(ctrl.config, capture_step=replace(ctrl.config.capture_step, enabled=False))
+            ctrl.capture_step = type(ctrl.capture_step)(ctrl.config.capture_step, ctrl.config.balance.support_margin_m)
+        ctrl.use_walking_core = use_core
+        runs.append((sim, ctrl))
+    return runs
+
+
+@pytest.mark.parametrize("capture_step", [True, False])
+def test_a_reset_while_standing_in_the_core_is_pythons_reset(robot, capture_step):
+    # (the servo's reset forgets which ankles are torque-only: the core's first tick after it sets them too)
+    (sim_a, ctrl_a), (sim_b, ctrl_b) = _standing_pair(robot, capture_step)
+    traces = []
+    for sim, ctrl in ((sim_a, ctrl_a), (sim_b, ctrl_b)):
+        first = _trace(sim, ctrl, 400)
+        ctrl.reset(sim.readings(), sim.data.qpos[:2].copy())
+        traces.append((first, _trace(sim, ctrl, 400)))
+    assert traces[0] == traces[1]
+    np.testing.assert_array_equal(sim_a.data.qpos, sim_b.data.qpos)
+    assert ctrl_b.walking_core_ticks > 80
+
+
+def test_a_new_whole_body_or_servo_after_core_ticks_goes_on_as_python(robot):
+    from atlas_env.controller.joint_servo import make_joint_servo
+    from atlas_env.controller.whole_body import make_whole_body_qp
+
+    (sim_a, ctrl_a), (sim_b, ctrl_b) = _standing_pair(robot)
+    traces = []
+    for sim, ctrl in ((sim_a, ctrl_a), (sim_b, ctrl_b)):
+        first = _trace(sim, ctrl, 200)  # (200: the next tick is a QP tick)
+        c = ctrl.config
+        ctrl.set_whole_body(make_whole_body_qp(c.core, robot, c.qp, c.balance.friction_coefficient))
+        com = ctrl.terms.com.copy()  # the last QP tick's, read after the swap
+        second = _trace(sim, ctrl, 200)
+        ctrl.servo = make_joint_servo(c.core, c.servo)  # a new servo, referenced at the next QP tick
+        ctrl.servo.reset()
+        traces.append((first, com.tolist(), second, _trace(sim, ctrl, 400)))
+    assert traces[0] == traces[1]
+    assert ctrl_b.walking_core_ticks > 150
+
+
+def test_stopping_a_turning_walk_a_tick_before_a_transfer_ends_keeps_pythons_heading(robot):
+    from atlas_env.envs.standing import make_run
+    from atlas_env.envs.walk import plan_from_command
+
+    runs = []
+    for use_core in (False, True):
+        robot, sim, ctrl = make_run("default", 2, 250.0, robot)
+        ctrl.use_walking_core = use_core
+        feet = ctrl.walking.feet_from_terms(ctrl.terms)
+        ctrl.walk(plan_from_command(0.3, 0.0, 0.5, 6, feet["l"].position, feet["r"].position))
+        stopped = []
+
+        def between(ctrl, stopped=stopped):
+            w = ctrl.walking
+            if (not stopped and w.steps_taken >= 2 and w.state.name == "TRANSFER"
+                    and w.state_start_time + w.step_timing[1] - ctrl.time_s < 0.006):  # one QP tick before its end
+                ctrl.walk([])
+                stopped.append(ctrl.time_s)
+
+        runs.append((sim, ctrl, _trace(sim, ctrl, 2400, between), stopped))
+    (sim_a, ctrl_a, trace_a, stop_a), (sim_b, ctrl_b, trace_b, stop_b) = runs
+    assert stop_a == stop_b and len(stop_a) == 1
+    assert trace_a == trace_b
+    np.testing.assert_array_equal(ctrl_a.balance.pelvis_rotation_ref, ctrl_b.balance.pelvis_rotation_ref)
+    assert abs(ctrl_b.walking.heading_rotation()[1, 0]) > 0.1  # it turned
 
 
 class _Recorder:
@@ -179,7 +246,7 @@ def test_the_walking_core_refuses_bad_input(robot):
     wt = ctrl._walking_core
     assert wt is not None and wt.armed
     wt.core = recorder = _Recorder(wt.core)
-    wt.release(ctrl.balance.omega0)
+    wt.release()
     assert wt.arm(ctrl.walking, ctrl.balance, ctrl.capture_step, 0.004)
     args, core = recorder.kwargs, recorder.core
     core.arm(**args)  # the good arguments arm it

@@ -454,10 +454,14 @@ class StandingBalance:
                     omega0=self.omega0, frame_names=list(self.required_frames()))
 
     def core_constants_key(self) -> tuple[tuple, tuple]:
-        """What :meth:`core_constants` and :meth:`core_standing` depend on: (the objects, by identity; the
-        numbers, by value)."""
-        return ((self.chest_goal, self._height_move, self.posture_ref, self._posture_weight, self.com_setpoint_xy,
-                 self.icp_gains, self.pelvis_rotation_ref, self.chest_rotation_ref), (len(self.hand_goals), self.omega0))
+        """What :meth:`core_constants` depends on: (the objects, by identity; the numbers, by value)."""
+        return ((self.config, self.chest_goal, self._height_move, self.posture_ref, self._posture_weight),
+                (len(self.hand_goals), self.omega0))
+
+    def core_standing_key(self) -> tuple[tuple, tuple]:
+        """What :meth:`core_standing` depends on (the set point also by value: it is an array)."""
+        return ((self.com_setpoint_xy, self.icp_gains, self.pelvis_rotation_ref, self.chest_rotation_ref),
+                tuple(np.asarray(self.com_setpoint_xy, dtype=float).tolist()))
 
     def core_standing(self) -> dict:
         """Standing's references for the compiled walking tick (:meth:`_icp_targets` and the orientations with no

@@ -235,6 +235,7 @@ class AtlasController:
     def reset(self, readings: SensorReadings, base_xy: np.ndarray = np.zeros(2)) -> None:
         readings.validate()
         self._release_walking_tick()
+        self._walking_core = None  # (a new one after the reset's first QP tick in Python)
         self.walking_core_ticks = 0
         self.sensor_processor.reset()
         self.servo.reset()
@@ -290,8 +291,7 @@ class AtlasController:
     def terms(self) -> WholeBodyTerms | None:
         """The last QP tick's kinematics (made when first read after a compiled walking tick)."""
         if self._terms is None and self._walking_result is not None:
-            r = self._walking_result[1]
-            self._terms = CoreTerms(self.robot, r.q, r.v, self._walking_core.frame_names, r.terms)
+            self._terms = self._terms_of(self._walking_result)
         return self._terms
 
     @terms.setter
@@ -303,8 +303,8 @@ class AtlasController:
         """The last QP tick's solution and the walking and balance outputs behind it (made when first read after a
         compiled walking tick)."""
         if self._last_qp_tick is None and self._walking_result is not None:
-            sol, r = self._walking_result
-            tick, walking_output = r.tick, self._walking_core.walking_output
+            sol, r, _, walking_output = self._walking_result
+            tick = r.tick
             if walking_output is None:  # standing
                 walking = WalkingOutput(False, (True, True), None, None, None, None, None, None, None)
             else:
@@ -386,7 +386,7 @@ class AtlasController:
         self._state = None
         t_est = time.perf_counter()
         self.qp_ticked = True
-        if not self._compiled_walking_tick(t0, t_est):
+        if not self._compiled_walking_tick(compiled, t0, t_est):
             self._qp_tick(self._time, core.joint_position, core.joint_velocity, t0, t_est)
             self._arm_walking_tick(compiled)
         self._tick += 1
@@ -404,17 +404,21 @@ class AtlasController:
 
     def _release_walking_tick(self) -> None:
         if self._walking_core is not None:
-            self._walking_core.release(self.balance.omega0)
+            self._walking_core.release()
 
-    def _compiled_walking_tick(self, t0: float, t_est: float) -> bool:
+    def _compiled_walking_tick(self, compiled: CompiledTick, t0: float, t_est: float) -> bool:
         """The QP tick by the compiled walking tick; False: an event or a walk it cannot run (Python's QP tick).
         When what it was armed with changed between QP ticks (new knobs, a moved swing), it is armed again from
         Python's state first, as Python's QP tick would start from it."""
         wt = self._walking_core
         if wt is None or not self.use_walking_core:
             return False
+        if wt.tick_core is not compiled.core:  # a stage was swapped: a new walking tick over the new stages
+            wt.release()
+            self._walking_core = None
+            return False
         if wt.armed and not wt.matches(self.walking, self.balance, self.capture_step):
-            wt.release(self.balance.omega0)
+            wt.release()
         if not wt.armed:
             self._sync_swing()  # (as Python's QP tick does before the core's tick)
             if not wt.arm(self.walking, self.balance, self.capture_step, self._dt_qp):
@@ -423,26 +427,31 @@ class AtlasController:
         if not r.ticked:
             return False
         self.walking_core_ticks += 1
+        wt.write_back(self.balance.omega0)
         tick = r.tick
         wb, w = self.whole_body, self.walking
         sol = wb._solution(tick.solution)
         wb._tasks_s = tick.tasks_s
-        if wt.walking_output is not None:  # (standing, walking keeps no plan)
-            w.icp_des, w.icp_rate_des = tick.icp_des, r.icp_rate_des
+        walking_output = wt.walking_output
+        if walking_output is not None:  # walking's plan and heading, as its tick and balance.core_request set them
+            w.icp_des, w.icp_rate_des = tick.icp_des.copy(), r.icp_rate_des
+            self.balance.pelvis_rotation_ref = self.balance.chest_rotation_ref = walking_output[2]
         self._terms = self._last_qp_tick = None
-        self._walking_result = (sol, r)
+        self._walking_result = result = (sol, r, wt.frame_names, walking_output)
         t_end = time.perf_counter()
         in_contact, s = wt.in_contact, tick.solution
         self._record(self._time, sol, r.terms.com, tick.icp, tick.icp_des, tick.cmp_des,
-                     lambda: _DerivedSource(sol, wb.active_mask(in_contact), any(in_contact), self._terms_of(r),
+                     lambda: _DerivedSource(sol, wb.active_mask(in_contact), any(in_contact), self._terms_of(result),
                                             self.robot.effort_limit),
                      {"estimator": t_est - t0, "kinematics": r.terms_s, "tasks": tick.tasks_s,
                       "qp_assembly": s.assembly_s, "qp_solve": s.solve_s, "inverse_dynamics": s.inverse_dynamics_s,
                       "total": t_end - t0})
         return True
 
-    def _terms_of(self, r) -> WholeBodyTerms:
-        return CoreTerms(self.robot, r.q, r.v, self._walking_core.frame_names, r.terms)
+    def _terms_of(self, result) -> WholeBodyTerms:
+        """The kinematics of a compiled walking tick's result (``_walking_result``)."""
+        _, r, frame_names, _ = result
+        return CoreTerms(self.robot, r.q, r.v, frame_names, r.terms)
 
     @property
     def ticks_to_qp_tick(self) -> int:

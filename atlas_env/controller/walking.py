@@ -398,8 +398,8 @@ class WalkingController:
         """What :meth:`core_plan` depends on: (the objects, compared by identity; the numbers, by value). A changed
         key is a changed plan (an event, a new walk, new knobs, a replanned or re-timed swing, a reset)."""
         swing = self.swing
-        objects = (swing, swing.trajectory if swing is not None else None, self.knobs, self._capture_timing,
-                   self.plan, self.stance_feet.get("l"), self.stance_feet.get("r"), self._transfer_start,
+        objects = (self.config, swing, swing.trajectory if swing is not None else None, self.knobs,
+                   self._capture_timing, self.plan, self.stance_feet.get("l"), self.stance_feet.get("r"), self._transfer_start,
                    self._icp_preview, self._step_trigger)
         values = (self.state, self.state_start_time, swing is not None and swing.adjusted,
                   swing.planned_end_time if swing is not None else 0.0, self.plan.revision, self.steps_taken)

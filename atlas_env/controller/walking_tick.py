@@ -25,17 +25,16 @@ import numpy as np
 
 class CompiledWalkingTick:
     """The compiled walking tick over a controller's compiled stages (``tick_core``: its
-    ``_core.ControllerTickCore``) and compiled whole-body core. While it is armed, the trigger it was armed with
-    (walking's step trigger, or standing the capture step's) is the core's: the Python object is written back at
-    the next event or Python QP tick (:meth:`release`), and reads as of the last one until then."""
+    ``_core.ControllerTickCore``, with ``estimator`` and ``servo``) and compiled whole-body core."""
 
     def __init__(self, tick_core, estimator, servo, whole_body):
         from ._core import WalkingTickCore  # the compiled module: built by the package's install
 
-        self.tick_core, self.whole_body = tick_core, whole_body
+        self.tick_core, self.servo, self.whole_body = tick_core, servo, whole_body
         self.core = WalkingTickCore(tick_core, estimator._core, servo._core, whole_body._core)
-        self._key = None  # ((objects, values) of walking, of balance) while armed
-        self._trigger = None  # the walking's trigger the core was armed with (its state written back there)
+        self._key = None  # the keys of what it was armed with, while armed
+        self._standing = False
+        self._trigger = None  # the trigger the core runs (walking's or the capture step's; None: none)
         self.frame_names: tuple[str, ...] = ()
         self.in_contact: tuple[bool, bool] = (True, True)
         self.walking_output = None  # (feet in contact, icp_gains, heading) of the walk's WalkingOutput; None standing
@@ -54,7 +53,6 @@ class CompiledWalkingTick:
             if plan is None:
                 return False
             heading = plan.pop("heading")
-            balance.pelvis_rotation_ref = balance.chest_rotation_ref = heading  # (as balance.core_request sets them)
             args = dict(plan, pelvis_rotation_ref=heading, chest_rotation_ref=heading, standing=False,
                         standing_icp_des=(0.0, 0.0), **_NO_CAPTURE)
             trigger = walking._step_trigger
@@ -71,9 +69,12 @@ class CompiledWalkingTick:
                       trigger=(trigger or walking._step_trigger).as_array(), height_move=constants["height_move"],
                       dt_s=dt_s, omega0=constants["omega0"], posture_ref=constants["posture_ref"],
                       posture_weight=constants["posture_weight"], frame_names=constants["frame_names"])
+        # The ankles of the feet in contact torque-only, as Python's QP tick sets them before the servo's new
+        # reference (a no-op unless the support changed, e.g. after the servo's reset).
+        self.servo.set_support_ankles(args["in_contact"])
         self.frame_names, self.in_contact = tuple(constants["frame_names"]), args["in_contact"]
-        self._key = (walking.core_plan_key(), balance.core_constants_key(), capture.core_check_key())
-        self._trigger = trigger
+        self._standing, self._trigger = not walking.walking, trigger
+        self._key = self._keys(walking, balance, capture)
         return True
 
     @staticmethod
@@ -83,24 +84,34 @@ class CompiledWalkingTick:
                     icp_plan=np.zeros((6, 2)), trigger_active=False, steps_taken=walking.steps_taken,
                     icp_des_previous=(0.0, 0.0), in_contact=(True, True))
 
+    def _keys(self, walking, balance, capture) -> tuple:
+        """What the arming read, as (objects, values) pairs: walking's, balance's, and standing balance's
+        references and the capture step's (walking: the heading is walking's, the capture step's check is off)."""
+        if self._standing:
+            return walking.core_plan_key(), balance.core_constants_key(), balance.core_standing_key(), \
+                capture.core_check_key()
+        return walking.core_plan_key(), balance.core_constants_key()
+
     def matches(self, walking, balance, capture) -> bool:
         """Whether what the core was armed with still holds (the same objects, the same numbers)."""
-        for (objects, values), (now_objects, now_values) in zip(
-                self._key, (walking.core_plan_key(), balance.core_constants_key(), capture.core_check_key())):
+        for (objects, values), (now_objects, now_values) in zip(self._key, self._keys(walking, balance, capture)):
             if now_values != values or not all(map(operator.is_, now_objects, objects)):
                 return False
         return True
 
-    def release(self, omega0: float) -> None:
-        """Disarm; the trigger's state as the core left it goes back to the trigger it was armed with."""
-        if self._key is None:
-            return
-        self._key = None
-        self.core.disarm()
+    def write_back(self, omega0: float) -> None:
+        """The trigger's state as the core updated it, into the trigger it was armed with (after every tick of
+        the core: the Python object reads as Python's own tick would have left it)."""
         state = self.core.trigger
-        if state[6] and self._trigger is not None:  # updated
+        if state[6] and self._trigger is not None:  # updated since the arming
             swing, fired, ex, ey, last, recovering, _, remaining = state
             self._trigger.restore(swing, fired, ex, ey, last, recovering, remaining, omega0)
+
+    def release(self) -> None:
+        """Disarm (the trigger was written back after the core's last tick)."""
+        if self._key is not None:
+            self._key = None
+            self.core.disarm()
 
 
 # The capture step's part of the core's arguments while walking (its check runs standing only).
