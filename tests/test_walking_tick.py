@@ -128,30 +128,6 @@ def test_a_reset_mid_walk_starts_the_walking_core_over(robot):
     assert ctrl_b.walking_core_ticks > 30
 
 
-@pytest.mark.parametrize("capture_step", [True, False])
-def test_standing_with_pushes_and_capture_steps_equals_pythons_qp_ticks(robot, capture_step):
-    from atlas_env.envs.standing import make_run
-
-    runs = []
-    for use_core in (False, True):
-        robot, sim, ctrl = make_run("all", 11, 250.0, robot)
-        if not capture_step:
-            ctrl.config = replace(ctrl.config, capture_step=replace(ctrl.config.capture_step, enabled=False))
-            ctrl.capture_step = type(ctrl.capture_step)(ctrl.config.capture_step, ctrl.config.balance.support_margin_m)
-        ctrl.use_walking_core = use_core
-        # a push the ankles hold, then one that takes a capture step (when it is on)
-        sim.pushes = [Push((90.0, 0.0, 0.0), 0.5, 0.1), Push((900.0, 0.0, 0.0), 1.5, 0.1)]
-        runs.append((sim, ctrl, _trace(sim, ctrl, 4000)))
-    (sim_a, ctrl_a, trace_a), (sim_b, ctrl_b, trace_b) = runs
-    assert trace_a == trace_b
-    np.testing.assert_array_equal(sim_a.data.qpos, sim_b.data.qpos)
-    assert ctrl_a.capture_step.steps_taken == ctrl_b.capture_step.steps_taken == (1 if capture_step else 0)
-    ta, tb = ctrl_a.capture_step._trigger, ctrl_b.capture_step._trigger
-    assert (ta._swing, ta._error, ta._last_time_s, ta.recovering, ta.excess_m) == \
-        (tb._swing, tb._error, tb._last_time_s, tb.recovering, tb.excess_m)
-    assert ctrl_b.walking_core_ticks > 0.7 * 1000
-
-
 def _standing_pair(robot, capture_step=True):
     from atlas_env.envs.standing import make_run
 
@@ -164,6 +140,23 @@ def _standing_pair(robot, capture_step=True):
         ctrl.use_walking_core = use_core
         runs.append((sim, ctrl))
     return runs
+
+
+@pytest.mark.parametrize("capture_step", [True, False])
+def test_standing_with_pushes_and_capture_steps_equals_pythons_qp_ticks(robot, capture_step):
+    runs = []
+    for sim, ctrl in _standing_pair(robot, capture_step):
+        # a push the ankles hold, then one that takes a capture step (when it is on)
+        sim.pushes = [Push((90.0, 0.0, 0.0), 0.5, 0.1), Push((900.0, 0.0, 0.0), 1.5, 0.1)]
+        runs.append((sim, ctrl, _trace(sim, ctrl, 4000)))
+    (sim_a, ctrl_a, trace_a), (sim_b, ctrl_b, trace_b) = runs
+    assert trace_a == trace_b
+    np.testing.assert_array_equal(sim_a.data.qpos, sim_b.data.qpos)
+    assert ctrl_a.capture_step.steps_taken == ctrl_b.capture_step.steps_taken == (1 if capture_step else 0)
+    ta, tb = ctrl_a.capture_step._trigger, ctrl_b.capture_step._trigger
+    assert (ta._swing, ta._error, ta._last_time_s, ta.recovering, ta.excess_m) == \
+        (tb._swing, tb._error, tb._last_time_s, tb.recovering, tb.excess_m)
+    assert ctrl_b.walking_core_ticks > 0.7 * 1000
 
 
 @pytest.mark.parametrize("capture_step", [True, False])
