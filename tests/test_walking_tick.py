@@ -247,7 +247,7 @@ def test_the_walking_core_refuses_bad_input(robot):
     bad = [("posture_ref", np.zeros(3), "posture_ref"), ("icp_plan", np.full((6, 2), np.nan), "icp_plan"),
            ("icp_plan", np.zeros((5, 2)), "icp_plan"),
            ("in_contact", (False, False), "in_contact"), ("dt_s", 0.0, "dt_s"), ("swing_side", 2, "swing_side"),
-           ("times", [0.0, 1.0, 0.2], "times"), ("frame_names", ["pelvis", "nowhere"], "nowhere"),
+           ("times", [0.0, 1.0], "times"), ("frame_names", ["pelvis", "nowhere"], "nowhere"),
            ("trigger", trigger[:4] + [0.5] + trigger[5:], "integers"),
            ("trigger", [np.inf] * 11, "only threshold_m"), ("height_move", [1.0, 1.0, -1.0, 0.0], "duration"),
            ("icp_gains", np.zeros(6), "icp_gains"), ("capture_planes", np.zeros((2, 2)), "capture_planes"),

@@ -387,7 +387,7 @@ class WalkingController:
         start_icp, start_rate = self._transfer_start
         return dict(
             swing=swing is not None, swing_side=SIDES.index(swing.side) if swing is not None else 0,
-            times=(self.state_start_time, swing.planned_end_time if swing is not None else 0.0, timing[1], timing[0]),
+            times=(self.state_start_time, swing.planned_end_time if swing is not None else 0.0, timing[1]),
             touchdown=(c.touchdown_load_fraction * self._weight, c.min_swing_fraction, c.max_late_s),
             icp_plan=np.array([first_cmp, preview.first_segment_end_xy, start_icp, start_rate, end_icp, end_rate]),
             trigger_active=swing is not None and not swing.adjusted and self._capture_timing is None,
@@ -399,8 +399,8 @@ class WalkingController:
         key is a changed plan (an event, a new walk, new knobs, a replanned or re-timed swing, a reset)."""
         swing = self.swing
         objects = (self.config, swing, swing.trajectory if swing is not None else None, self.knobs,
-                   self._capture_timing, self.plan, self.stance_feet.get("l"), self.stance_feet.get("r"), self._transfer_start,
-                   self._icp_preview, self._step_trigger)
+                   self._capture_timing, self.plan, self.stance_feet.get("l"), self.stance_feet.get("r"),
+                   self._transfer_start, self._icp_preview, self._step_trigger)
         values = (self.state, self.state_start_time, swing is not None and swing.adjusted,
                   swing.planned_end_time if swing is not None else 0.0, self.plan.revision, self.steps_taken)
         return objects, values

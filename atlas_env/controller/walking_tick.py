@@ -80,7 +80,7 @@ class CompiledWalkingTick:
     @staticmethod
     def _standing_walk(walking) -> dict:
         """The walking part of the core's arguments while standing (no transfer, swing or step trigger)."""
-        return dict(swing=False, swing_side=0, times=(0.0, 0.0, 0.0, 0.0), touchdown=(0.0, 0.0, 0.0),
+        return dict(swing=False, swing_side=0, times=(0.0, 0.0, 0.0), touchdown=(0.0, 0.0, 0.0),
                     icp_plan=np.zeros((6, 2)), trigger_active=False, steps_taken=walking.steps_taken,
                     icp_des_previous=(0.0, 0.0), in_contact=(True, True))
 

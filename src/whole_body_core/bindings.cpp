@@ -917,11 +917,10 @@ static void bind_walking_tick(nb::module_& m) {
             if (c.active && c.planes.size() < 3) throw nb::value_error("capture_planes: the reach needs at least 3 edges");
             p.swing = checked_bool(swing, "swing");
             p.swing_side = swing_side;
-            const Array t = checked(times, "times", {4});  // state start, planned end, transfer, swing duration
+            const Array t = checked(times, "times", {3});  // state start, planned end, transfer duration
             p.state_start_time_s = t.data()[0];
             p.planned_end_time_s = t.data()[1];
             p.transfer_duration_s = t.data()[2];
-            p.swing_duration_s = t.data()[3];
             const Array td = checked(touchdown, "touchdown", {3});  // load_n, min_swing_fraction, max_late_s
             p.touchdown_load_n = td.data()[0];
             p.min_swing_fraction = td.data()[1];
@@ -960,13 +959,14 @@ static void bind_walking_tick(nb::module_& m) {
               throw nb::value_error(e.what());
             }
           },
-          "whole_body"_a, "swing"_a, "swing_side"_a, "times"_a, "touchdown"_a, "icp_plan"_a, "trigger_active"_a, "steps_taken"_a, "icp_des_previous"_a, "height_move"_a, "dt_s"_a, "omega0"_a,
+          "whole_body"_a, "swing"_a, "swing_side"_a, "times"_a, "touchdown"_a, "icp_plan"_a, "trigger_active"_a,
+          "steps_taken"_a, "icp_des_previous"_a, "height_move"_a, "dt_s"_a, "omega0"_a,
           "in_contact"_a, "icp_gains"_a, "pelvis_rotation_ref"_a, "chest_rotation_ref"_a, "posture_ref"_a,
           "posture_weight"_a, "frame_names"_a, "trigger"_a, "standing"_a, "standing_icp_des"_a, "capture_active"_a,
           "capture_planes"_a, "capture_marks"_a, "capture_reuse_m"_a, "capture_trigger_index"_a,
           "capture_horizon_s"_a,
           "What stays constant until the walk's next event (WalkingTickPlan's fields; times: state start, planned "
-          "end, transfer and swing durations; touchdown: load_n, min_swing_fraction, max_late_s; icp_plan (6, 2): "
+          "end, transfer duration; touchdown: load_n, min_swing_fraction, max_late_s; icp_plan (6, 2): "
           "first_cmp, first_segment_end, transfer_start_icp, transfer_start_rate, transfer_end_icp, "
           "transfer_end_rate; height_move: "
           "start, goal, duration, t0; trigger: as checked_trigger, walking's or, standing, the capture step's; "

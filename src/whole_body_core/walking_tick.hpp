@@ -48,7 +48,7 @@ struct WalkingTickPlan {
   bool swing = false;  // false: a transfer
   int swing_side = 0;  // 0 = l, 1 = r
   double state_start_time_s = 0.0, planned_end_time_s = 0.0;  // the swing's planned touchdown
-  double transfer_duration_s = 0.0, swing_duration_s = 0.0;  // walking.step_timing
+  double transfer_duration_s = 0.0;  // walking.step_timing's (the swing's duration is in the ICP plan's points)
   // Touchdown: the swing foot's estimated load at least touchdown_load_n after min_swing_fraction of the swing,
   // or max_late_s after its planned end.
   double touchdown_load_n = 0.0, min_swing_fraction = 0.0, max_late_s = 0.0;
