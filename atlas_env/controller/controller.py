@@ -312,7 +312,7 @@ class AtlasController:
                 walking = WalkingOutput(True, in_contact, tick.icp_des, r.icp_rate_des, gains, heading, None, None,
                                         None)
             balance = BalanceOutput([], tick.icp, tick.icp_des, tick.cmp_des, tick.cmp_projected, tick.support_hull)
-            self._last_qp_tick = QPTickOutput(sol, walking, balance)
+            self._last_qp_tick = QPTickOutput(self.whole_body.solution_of(sol), walking, balance)
         return self._last_qp_tick
 
     @last_qp_tick.setter
@@ -430,19 +430,20 @@ class AtlasController:
         wt.write_back(self.balance.omega0)
         tick = r.tick
         wb, w = self.whole_body, self.walking
-        sol = wb._solution(tick.solution)
+        sol = tick.solution  # (its WholeBodySolution made when read: last_qp_tick, the derived figures)
+        wb.took(sol)
         wb._tasks_s = tick.tasks_s
         walking_output = wt.walking_output
         if walking_output is not None:  # walking's plan and heading, as its tick and balance.core_request set them
-            w.icp_des, w.icp_rate_des = tick.icp_des.copy(), r.icp_rate_des
+            w.icp_des, w.icp_rate_des = tick.icp_des, r.icp_rate_des  # (each read a new array)
             self.balance.pelvis_rotation_ref = self.balance.chest_rotation_ref = walking_output[2]
         self._terms = self._last_qp_tick = None
         self._walking_result = result = (sol, r, wt.frame_names, walking_output)
         t_end = time.perf_counter()
         in_contact, s = wt.in_contact, tick.solution
         self._record(self._time, sol, r.terms.com, tick.icp, tick.icp_des, tick.cmp_des,
-                     lambda: _DerivedSource(sol, wb.active_mask(in_contact), any(in_contact), self._terms_of(result),
-                                            self.robot.effort_limit),
+                     lambda: _DerivedSource(wb.solution_of(sol), wb.active_mask(in_contact), any(in_contact),
+                                            self._terms_of(result), self.robot.effort_limit),
                      {"estimator": t_est - t0, "kinematics": r.terms_s, "tasks": tick.tasks_s,
                       "qp_assembly": s.assembly_s, "qp_solve": s.solve_s, "inverse_dynamics": s.inverse_dynamics_s,
                       "total": t_end - t0})
@@ -620,10 +621,11 @@ class AtlasController:
                       "qp_assembly": assembly_s, "qp_solve": solve_s,
                       "inverse_dynamics": t_id - t_tasks - assembly_s - solve_s, "total": t_id - t0})
 
-    def _record(self, time_s: float, sol: WholeBodySolution, com: np.ndarray, icp: np.ndarray, icp_des: np.ndarray,
+    def _record(self, time_s: float, sol, com: np.ndarray, icp: np.ndarray, icp_des: np.ndarray,
                 cmp_des: np.ndarray, source, timings_s: dict[str, float]) -> None:
-        """A QP tick's diagnostics (``source``: the derived figures' :class:`_DerivedSource`, or a function that
-        makes it); QPFailure after too many failed QPs in a row."""
+        """A QP tick's diagnostics (``sol``: a :class:`WholeBodySolution` or the core's solve result, whose status
+        fields are read; ``source``: the derived figures' :class:`_DerivedSource`, or a function that makes it);
+        QPFailure after too many failed QPs in a row."""
         d = self.diagnostics
         d.time_s = time_s
         d.capture_steps = self.capture_step.steps_taken

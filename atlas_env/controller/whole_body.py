@@ -186,17 +186,28 @@ class CompiledWholeBodyQP:
         return self._solution(r)
 
     def _solution(self, r) -> WholeBodySolution:
+        self.took(r)
+        return self.solution_of(r)
+
+    def took(self, r) -> None:
+        """The core's solve result ``r`` (``_core.SolveResult``) is the last one: its timings, and the fallback's
+        previous solution if it solved (made a :class:`WholeBodySolution` when the fallback needs it)."""
         self._timings = (r.assembly_s, r.solve_s)
+        if r.solved:
+            self._previous = r
+
+    @staticmethod
+    def solution_of(r) -> WholeBodySolution:
+        """The core's solve result as a :class:`WholeBodySolution`."""
         # (the arrays view the core's result, a new object every call: no copies; like the copies before, they
         # are writable and nothing writes into them)
-        sol = WholeBodySolution(r.vdot, r.rho, r.contact_forces, r.joint_torque, r.base_residual, r.solved, r.status,
-                                r.iterations, r.newton_euler_residual)
-        if sol.solved:
-            self._previous = sol
-        return sol
+        return WholeBodySolution(r.vdot, r.rho, r.contact_forces, r.joint_torque, r.base_residual, r.solved, r.status,
+                                 r.iterations, r.newton_euler_residual)
 
     def _failed(self, status: str) -> WholeBodySolution:
         prev = self._previous
+        if not isinstance(prev, WholeBodySolution):
+            prev = self._previous = self.solution_of(prev)
         return WholeBodySolution(prev.vdot, prev.rho, prev.contact_forces, prev.joint_torque, prev.base_residual,
                                  False, status, 0, prev.newton_euler_residual)
 

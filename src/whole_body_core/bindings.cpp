@@ -322,8 +322,10 @@ NB_MODULE(_core, m) {
   using atlas_core::TermsResult;
   auto frames = [](const TermsResult& r) { return static_cast<std::size_t>(r.frame_positions.rows()); };
   nb::class_<TermsResult>(m, "Terms")
-      .def_ro("com", &TermsResult::com)
-      .def_ro("com_velocity", &TermsResult::com_velocity)
+      // (small vectors as NumPy arrays that own a copy: cheaper than a view through nanobind's Eigen caster)
+      .def_prop_ro("com", [](const TermsResult& r) { return numpy_owned(Eigen::VectorXd(r.com)); }, nb::rv_policy::reference)
+      .def_prop_ro("com_velocity", [](const TermsResult& r) { return numpy_owned(Eigen::VectorXd(r.com_velocity)); },
+                   nb::rv_policy::reference)
       .def_ro("momentum", &TermsResult::momentum, "(6,) h = A v, [linear; angular] about the CoM")
       .def_ro("centroidal_map", &TermsResult::centroidal_map, "(6, nv) A")
       .def_ro("centroidal_drift", &TermsResult::centroidal_drift, "(6,) Adot v")
@@ -681,9 +683,12 @@ NB_MODULE(_core, m) {
   using atlas_core::TickResult;
   nb::class_<TickResult>(m, "TickResult")
       .def_ro("solution", &TickResult::solution, "the QP's SolveResult")
-      .def_ro("icp", &TickResult::icp, "(2,) the estimated ICP")
-      .def_ro("icp_des", &TickResult::icp_des)
-      .def_ro("cmp_des", &TickResult::cmp_des, "(2,) the CMP realized, in the support polygon shrunk by the margin")
+      .def_prop_ro("icp", [](const TickResult& r) { return numpy_owned(Eigen::VectorXd(r.icp)); }, nb::rv_policy::reference,
+                   "(2,) the estimated ICP")
+      .def_prop_ro("icp_des", [](const TickResult& r) { return numpy_owned(Eigen::VectorXd(r.icp_des)); },
+                   nb::rv_policy::reference)
+      .def_prop_ro("cmp_des", [](const TickResult& r) { return numpy_owned(Eigen::VectorXd(r.cmp_des)); },
+                   nb::rv_policy::reference, "(2,) the CMP realized, in the support polygon shrunk by the margin")
       .def_ro("cmp_projected", &TickResult::cmp_projected)
       .def_ro("support_hull", &TickResult::support_hull, "(N, 2) CCW")
       .def_ro("tasks_s", &TickResult::tasks_s, "seconds spent evaluating the tasks");
@@ -872,7 +877,8 @@ static void bind_walking_tick(nb::module_& m) {
       .def_ro("terms", &WalkingTickResult::terms, "the Terms of the estimate")
       .def_ro("q", &WalkingTickResult::q)
       .def_ro("v", &WalkingTickResult::v)
-      .def_ro("icp_rate_des", &WalkingTickResult::icp_rate_des)
+      .def_prop_ro("icp_rate_des", [](const WalkingTickResult& r) { return numpy_owned(Eigen::VectorXd(r.icp_rate_des)); },
+                   nb::rv_policy::reference)
       .def_ro("terms_s", &WalkingTickResult::terms_s, "seconds spent in the terms");
 
   nb::class_<WalkingTickCore>(m, "WalkingTickCore")
