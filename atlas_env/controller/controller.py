@@ -407,26 +407,40 @@ class AtlasController:
             self._walking_core.release()
 
     def _compiled_walking_tick(self, compiled: CompiledTick, t0: float, t_est: float) -> bool:
-        """The QP tick by the compiled walking tick; False: an event or a walk it cannot run (Python's QP tick).
-        When what it was armed with changed between QP ticks (new knobs, a moved swing), it is armed again from
-        Python's state first, as Python's QP tick would start from it."""
+        """The QP tick by the compiled walking tick; False: an event or a walk it cannot run (Python's QP tick)."""
+        wt = self._ready_walking_tick(compiled)
+        if wt is None:
+            return False
+        r = wt.core.tick(self._time)
+        if not r.ticked:
+            return False
+        self.walking_core_ticks += 1
+        self._took_walking_tick(r, self._time, t0, t_est, time.perf_counter())
+        return True
+
+    def _ready_walking_tick(self, compiled: CompiledTick) -> "CompiledWalkingTick | None":
+        """The compiled walking tick armed for this QP tick, or None (Python's QP tick). When what it was armed
+        with changed between QP ticks (new knobs, a moved swing), it is armed again from Python's state first, as
+        Python's QP tick would start from it. (Before the readings' sense or after it: neither reads the other.)"""
         wt = self._walking_core
         if wt is None or not self.use_walking_core:
-            return False
+            return None
         if wt.tick_core is not compiled.core:  # a stage was swapped: a new walking tick over the new stages
             wt.release()
             self._walking_core = None
-            return False
+            return None
         if wt.armed and not wt.matches(self.walking, self.balance, self.capture_step):
             wt.release()
         if not wt.armed:
             self._sync_swing()  # (as Python's QP tick does before the core's tick)
             if not wt.arm(self.walking, self.balance, self.capture_step, self._dt_qp):
-                return False
-        r = wt.core.tick(self._time)
-        if not r.ticked:
-            return False
-        self.walking_core_ticks += 1
+                return None
+        return wt
+
+    def _took_walking_tick(self, r, time_s: float, t0: float, t_est: float, t_end: float) -> None:
+        """The controller's state after the compiled walking tick's result ``r`` at ``time_s`` (its last tick,
+        when a physics loop ran several): the trigger written back, the plan, the solution and the diagnostics."""
+        wt = self._walking_core
         wt.write_back(self.balance.omega0)
         tick = r.tick
         wb, w = self.whole_body, self.walking
@@ -439,15 +453,69 @@ class AtlasController:
             self.balance.pelvis_rotation_ref = self.balance.chest_rotation_ref = walking_output[2]
         self._terms = self._last_qp_tick = None
         self._walking_result = result = (sol, r, wt.frame_names, walking_output)
-        t_end = time.perf_counter()
-        in_contact, s = wt.in_contact, tick.solution
-        self._record(self._time, sol, r.terms.com, tick.icp, tick.icp_des, tick.cmp_des,
+        in_contact = wt.in_contact
+        self._record(time_s, sol, r.terms.com, tick.icp, tick.icp_des, tick.cmp_des,
                      lambda: _DerivedSource(wb.solution_of(sol), wb.active_mask(in_contact), any(in_contact),
                                             self._terms_of(result), self.robot.effort_limit),
                      {"estimator": t_est - t0, "kinematics": r.terms_s, "tasks": tick.tasks_s,
-                      "qp_assembly": s.assembly_s, "qp_solve": s.solve_s, "inverse_dynamics": s.inverse_dynamics_s,
+                      "qp_assembly": sol.assembly_s, "qp_solve": sol.solve_s, "inverse_dynamics": sol.inverse_dynamics_s,
                       "total": t_end - t0})
-        return True
+
+    # ---- a physics loop in compiled code running the QP ticks too --------------------------------------
+    def compiled_qp_tick(self, compiled: CompiledTick):
+        """At a QP tick: the compiled walking tick's C ABI (``WalkingTickCore.capsule``) for a physics loop to run
+        this QP tick and the next ones from readings (sense, tick, actuate), armed as :meth:`tick_array` would
+        arm it; None when this QP tick needs Python (then :meth:`tick_array`). After such a loop ran ticks,
+        :meth:`loop_ran` tells the controller; at a QP tick where it stopped for Python, :meth:`resume_qp_tick`
+        goes on from there."""
+        if self.ticks_to_qp_tick != 0:
+            raise RuntimeError("compiled_qp_tick between QP ticks")
+        if self._terms is None and self._walking_result is None:
+            raise RuntimeError("AtlasController.tick before reset")
+        wt = self._ready_walking_tick(compiled)
+        return None if wt is None else wt.capsule
+
+    def loop_ran(self, ticks: int, time_s: float, last_torque: np.ndarray, qp_ticks: int, last_qp: bool,
+                 last_qp_time_s: float) -> None:
+        """A physics loop ran ``ticks`` ticks (``qp_ticks`` of them QP ticks, by :meth:`compiled_qp_tick`'s core,
+        the last at ``last_qp_time_s``; ``last_qp``: the last tick was one), the last at ``time_s`` sending
+        ``last_torque``: the controller's state as after them (the compiled walking tick's last result written
+        back and recorded)."""
+        if not (isinstance(ticks, int) and isinstance(qp_ticks, int) and 0 <= qp_ticks <= ticks):
+            raise ValueError(f"ticks and qp_ticks must be integers with 0 <= qp_ticks <= ticks, got {ticks!r}, {qp_ticks!r}")
+        if ticks == 0:
+            return
+        self._tick += ticks
+        self._time = float(time_s)
+        self._state = None
+        self.qp_ticked = bool(last_qp)
+        self._last_torque = last_torque
+        if qp_ticks > 0:
+            self.walking_core_ticks += qp_ticks
+            r = self._walking_core.core.last_result
+            self._took_walking_tick(r, float(last_qp_time_s), 0.0, r.sense_s, r.total_s)
+
+    def resume_qp_tick(self, compiled: CompiledTick, stop: str, time_s: float) -> np.ndarray:
+        """The QP tick at ``time_s`` at which a physics loop's compiled QP tick stopped (``stop``: "event", its
+        readings sensed; "to_record", all done but the servo's torque: its solve failed), from where it stopped,
+        as :meth:`tick_array` goes on: the torque command."""
+        if stop not in ("event", "to_record"):
+            raise ValueError(f"stop must be 'event' or 'to_record', got {stop!r}")
+        core = compiled.core
+        self._time = float(time_s)
+        self._state = None
+        self.qp_ticked = True
+        if stop == "event":
+            t = time.perf_counter()  # (the sense's time is the loop's)
+            self._qp_tick(self._time, core.joint_position, core.joint_velocity, t, t)
+            self._arm_walking_tick(compiled)
+        else:
+            self.walking_core_ticks += 1
+            r = self._walking_core.core.last_result
+            self._took_walking_tick(r, self._time, 0.0, r.sense_s, r.total_s)
+        self._tick += 1
+        self._last_torque = torque = core.actuate()
+        return torque
 
     def _terms_of(self, result) -> WholeBodyTerms:
         """The kinematics of a compiled walking tick's result (``_walking_result``)."""

@@ -38,6 +38,14 @@ class CompiledWalkingTick:
         self.frame_names: tuple[str, ...] = ()
         self.in_contact: tuple[bool, bool] = (True, True)
         self.walking_output = None  # (feet in contact, icp_gains, heading) of the walk's WalkingOutput; None standing
+        self._capsule = None
+
+    @property
+    def capsule(self):
+        """The core's QP tick as controller_tick_api.hpp's C ABI, for a physics loop (made once)."""
+        if self._capsule is None:
+            self._capsule = self.core.capsule()
+        return self._capsule
 
     @property
     def armed(self) -> bool:

@@ -232,16 +232,9 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         yaw0 = yaw_of_quat_xyzw(sim.truth().q[3:7])
         feet0, loaded0 = self._feet_xy(), self._loaded()
         step_start_s, retimings = sim.time, len(ctrl.walking.swing_retimings)
-        icp_errors = []
-
-        def after_qp_tick() -> bool:
-            d = ctrl.diagnostics
-            icp_errors.append(math.dist(d.icp, d.icp_des))  # the controller's own tracking, its frame
-            if sim.has_fallen(sim.com_height_m()):
-                self._fell = True
-            return self._fell
-
-        sim.run(ctrl, self.policy_ticks, after_qp_tick)
+        icp_errors: list[float] = []  # each QP tick's: the controller's own tracking, its frame
+        sim.run(ctrl, self.policy_ticks, stop_if_fallen=True, icp_errors_m=icp_errors)
+        self._fell = sim.fell_in_run
         self._step_count += 1
         # The re-timing the controller applied in this step (after its bounds), planned remaining after - before.
         self._swing_retime_s = sum(after - before for _, before, after in ctrl.walking.swing_retimings[retimings:])

@@ -111,6 +111,8 @@ class AtlasSimulation:
         self.pushes: list[Push] = []
         self._body_ids: dict[str, int] = {}  # push bodies, by name
         self._pushing = False  # some force is in xfrc_applied
+        self.fell_in_run = False  # the last run stopped because the fall rule held (run's stop_if_fallen)
+        self._fall_rule_set = False  # the physics loop has the fall rule
 
     @property
     def dt(self) -> float:
@@ -192,22 +194,49 @@ class AtlasSimulation:
             self._apply_pushes()
         mujoco.mj_step(self.model, self.data)
 
-    def run(self, controller, ticks: int, on_qp_tick=None) -> int:
+    def run(self, controller, ticks: int, on_qp_tick=None, *, stop_if_fallen: bool = False,
+            icp_errors_m: "list[float] | None" = None) -> int:
         """``ticks`` physics ticks of ``controller`` (an AtlasController): ``step(controller.tick(readings()))``
-        each; ``on_qp_tick()`` after each QP tick's step, True to stop there. Returns the ticks run.
+        each. After each QP tick's step: its ICP tracking error (the controller's own, in its frame:
+        ``|icp - icp_des|`` of its diagnostics, m) appended to ``icp_errors_m`` when given; with
+        ``stop_if_fallen``, a stop when :meth:`has_fallen` holds (``fell_in_run`` tells); then ``on_qp_tick()``,
+        True to stop there. Returns the ticks run.
 
         When the controller's stages and this simulation's effects are compiled (``core``) and
         ``use_physics_loop`` is on (the default; off for comparisons), the same readings, commands and physics
         bit for bit come from compiled code: the ticks between QP ticks from the physics loop
-        (``_sim.PhysicsLoop``, no Python between ticks), and at a QP tick the readings and the step from the
-        loop's module around ``controller.tick_array`` (the QP in Python). Otherwise every tick is Python's.
+        (``_sim.PhysicsLoop``, no Python between ticks), and the QP ticks too while the controller's compiled
+        walking tick runs them (:meth:`AtlasController.compiled_qp_tick`) and no ``on_qp_tick`` is given: Python
+        then runs only the QP ticks that hold an event. Otherwise a QP tick's readings and step come from the
+        loop's module around ``controller.tick_array`` (the QP in Python), or every tick is Python's.
         """
         if not (isinstance(ticks, int) and ticks >= 0):
             raise ValueError(f"ticks must be an integer >= 0, got {ticks!r}")
+        if icp_errors_m is not None and not isinstance(icp_errors_m, list):
+            raise TypeError("icp_errors_m must be a list (the QP ticks' ICP errors are appended) or None")
+        self.fell_in_run = False
         loop = self.use_physics_loop and self.core == "compiled"
         compiled = controller.compiled_tick() if loop else None
+        qp_in_loop = compiled is not None and on_qp_tick is None
         done = 0
+        python_qp_tick = False  # this QP tick in Python (the compiled one was not armed)
         while done < ticks:
+            if qp_in_loop and controller.ticks_to_qp_tick == 0 and not python_qp_tick:
+                qp_capsule = controller.compiled_qp_tick(compiled)
+                if qp_capsule is not None:
+                    ran, stop = self._run_compiled_qp(controller, compiled, qp_capsule, ticks - done, stop_if_fallen,
+                                                      icp_errors_m)
+                    done += ran
+                    if stop == "fell":
+                        self.fell_in_run = True
+                        break
+                    if stop in ("event", "to_record"):  # Python goes on with that QP tick from where it stopped
+                        self._loop_step(controller.resume_qp_tick(compiled, stop, self._last_readings_array[0]))
+                        done += 1
+                        if self._after_qp_tick(controller, stop_if_fallen, icp_errors_m, on_qp_tick):
+                            break
+                    python_qp_tick = stop == "not_armed"  # (its readings kept for it)
+                    continue
             between = min(controller.ticks_to_qp_tick, ticks - done) if compiled is not None else 0
             if between > 0:
                 done += self._run_compiled(controller, compiled, between)
@@ -217,9 +246,20 @@ class AtlasSimulation:
             else:
                 self.step(controller.tick(self.readings()).torque)
             done += 1
-            if controller.qp_ticked and on_qp_tick is not None and on_qp_tick():
+            python_qp_tick = False
+            if controller.qp_ticked and self._after_qp_tick(controller, stop_if_fallen, icp_errors_m, on_qp_tick):
                 break
         return done
+
+    def _after_qp_tick(self, controller, stop_if_fallen: bool, icp_errors_m, on_qp_tick) -> bool:
+        """:meth:`run`'s part after a QP tick's step in Python: True to stop."""
+        if icp_errors_m is not None:
+            d = controller.diagnostics
+            icp_errors_m.append(math.dist(d.icp, d.icp_des))
+        if stop_if_fallen and self.has_fallen(self.com_height_m()):
+            self.fell_in_run = True
+            return True
+        return on_qp_tick is not None and bool(on_qp_tick())
 
     @property
     def loop_mujoco_seconds(self) -> float:
@@ -282,6 +322,30 @@ class AtlasSimulation:
         self._last_readings = self._last_readings_array = None
         controller.ticked(done, time_s, torque)
         return done
+
+    def _run_compiled_qp(self, controller, compiled, qp_capsule, ticks: int, stop_if_fallen: bool,
+                         icp_errors_m) -> tuple[int, str]:
+        """Up to ``ticks`` ticks from a QP tick, the QP ticks by the controller's compiled walking tick: (ticks
+        run, why it stopped: "none", "fell", or at a QP tick that needs Python "not_armed", "event", "to_record",
+        its readings then kept as this time's)."""
+        effects = self._loop_effects(ticks)
+        loop = self._physics_loop()
+        if stop_if_fallen and not self._fall_rule_set:
+            loop.set_fall_rule(self._root_id, FALL_COM_HEIGHT_M, self._is_ground, self._is_sole)
+            self._fall_rule_set = True
+        compiled.core.set_last_torque(controller.last_torque)
+        done, time_s, self._pushing, torque, log, last_qp, stop, readings = loop.run_qp(
+            ticks, self._last_readings_time_s, self._pushing, self._push_table(), compiled.capsule, qp_capsule,
+            controller.qp_period_ticks, 0, stop_if_fallen, effects, self.actuator.core)
+        if effects is not None:
+            self._last_readings_time_s = time_s
+        self._last_readings = self._last_readings_array = None
+        if readings is not None:  # the readings of the QP tick it stopped at: this time's
+            self._last_readings_array = readings
+        if icp_errors_m is not None:
+            icp_errors_m.extend(math.dist(row[1:3], row[3:5]) for row in log.tolist())
+        controller.loop_ran(done, time_s, torque, len(log), last_qp, log[-1, 0] if len(log) else math.nan)
+        return done, stop
 
     def _push_table(self) -> np.ndarray:
         """The pushes as the loop takes them: rows of body id, start_s, duration_s, force_n."""

@@ -70,10 +70,44 @@ bool step(const mjModel* m, mjData* d, double* torque, bool pushing, const std::
   return pushing;
 }
 
+bool has_fallen(const mjModel* m, const mjData* d, const FallRule& rule) {
+  if (d->subtree_com[3 * rule.root_body + 2] < rule.min_com_height_m) return true;
+  for (int i = 0; i < d->ncon; ++i) {
+    const int g1 = d->contact[i].geom[0], g2 = d->contact[i].geom[1];
+    const bool ground1 = rule.is_ground[g1] != 0;
+    if (ground1 != (rule.is_ground[g2] != 0) && !rule.is_sole[ground1 ? g2 : g1]) return true;
+  }
+  (void)m;
+  return false;
+}
+
+namespace {
+
+// The controller's QP tick on readings: false when the loop stops here for Python (out.stop set).
+bool qp_tick(const QpTicks& qp, const double* readings, double* torque, LoopResult& out) {
+  char message[256];
+  atlas_tick::QpTickLog& row = qp.log[out.qp_ticks];
+  const int code = qp.controller->qp_tick(qp.controller->self, readings, torque, &row, message, sizeof(message));
+  if (code == kTicked) return true;
+  if (code == kBadReadings) throw std::invalid_argument(message);
+  if (code == kNotArmed) out.stop = Stop::kNotArmed;
+  else if (code == kEvent) out.stop = Stop::kEvent;
+  else if (code == kToRecord) out.stop = Stop::kToRecord;
+  else throw std::runtime_error(message);
+  for (int i = 0; i < kReadingsSize; ++i) out.stop_readings[i] = readings[i];
+  return false;
+}
+
+}  // namespace
+
 LoopResult run_ticks(const mjModel* m, mjData* d, const Gathers& g, int ticks, double previous_time_s, bool pushing,
-                     const std::vector<Push>& pushes, const ControllerTickApi& controller, const Effects& effects) {
+                     const std::vector<Push>& pushes, const ControllerTickApi& controller, const Effects& effects,
+                     const QpTicks& qp) {
   if (ticks < 0) throw std::invalid_argument("ticks must be >= 0");
   if (m->nu != kJoints) throw std::invalid_argument("the model must have 30 actuators");
+  if (qp.controller != nullptr && (qp.period < 1 || qp.first < 0 || qp.log == nullptr)) {
+    throw std::invalid_argument("the QP ticks need a period >= 1, a first tick >= 0 and a log");
+  }
   LoopResult out;
   out.last_readings_time_s = previous_time_s;
   out.pushing = pushing;
@@ -81,14 +115,27 @@ LoopResult run_ticks(const mjModel* m, mjData* d, const Gathers& g, int ticks, d
   double torque[kJoints];
   char message[256];
   for (int k = 0; k < ticks; ++k) {
+    const bool is_qp = qp.controller != nullptr && k >= qp.first && (k - qp.first) % qp.period == 0;
     sense(d, g, out.last_readings_time_s, effects, readings);
     out.last_readings_time_s = readings[kTime];
-    const int code = controller.tick(controller.self, readings, torque, message, sizeof(message));
-    if (code == kBadReadings) throw std::invalid_argument(message);
-    if (code != kTicked) throw std::runtime_error(message);
+    if (is_qp) {
+      if (!qp_tick(qp, readings, torque, out)) return out;
+    } else {
+      const int code = controller.tick(controller.self, readings, torque, message, sizeof(message));
+      if (code == kBadReadings) throw std::invalid_argument(message);
+      if (code != kTicked) throw std::runtime_error(message);
+    }
     for (int i = 0; i < kJoints; ++i) out.last_torque[i] = torque[i];
     out.pushing = step(m, d, torque, out.pushing, pushes, effects, out.mujoco_s);
     out.ticks = k + 1;
+    out.last_qp = is_qp;
+    if (is_qp) {
+      ++out.qp_ticks;
+      if (qp.fall != nullptr && has_fallen(m, d, *qp.fall)) {
+        out.stop = Stop::kFell;
+        return out;
+      }
+    }
   }
   return out;
 }

@@ -28,12 +28,43 @@ struct Gathers {
   std::array<int, 15> sensor;
 };
 
+// Why run_ticks stopped before its ticks were all run (after a QP tick of the controller's qp_tick).
+enum class Stop {
+  kNone,      // all ticks run
+  kNotArmed,  // at a QP tick the controller's compiled QP tick was not armed: the readings sensed, no more
+  kEvent,     // at a QP tick an event: the readings sensed and the controller's estimator advanced
+  kToRecord,  // at a QP tick the solve failed: all done but the servo's torque and the step
+  kFell,      // after a QP tick's step the fall rule held (that tick counted)
+};
+
+// AtlasSimulation.has_fallen: the root body's subtree CoM below min_com_height_m, or a geom other than the
+// soles touching the ground (by geom id).
+struct FallRule {
+  int root_body = 0;
+  double min_com_height_m = 0.0;
+  std::vector<char> is_ground, is_sole;
+};
+
+bool has_fallen(const mjModel* m, const mjData* d, const FallRule& rule);
+
+// The QP ticks of a run: every period-th tick from first, by the controller's compiled QP tick.
+struct QpTicks {
+  const atlas_tick::ControllerQpTickApi* controller = nullptr;
+  int period = 1, first = 0;
+  atlas_tick::QpTickLog* log = nullptr;  // a row per QP tick run (room for all of the run's QP ticks)
+  const FallRule* fall = nullptr;        // null: no fall check
+};
+
 struct LoopResult {
   int ticks = 0;                        // ticks run
   double last_readings_time_s = 0.0;    // the time of the last readings the controller got
   bool pushing = false;                 // some force is in xfrc_applied
   std::array<double, atlas_tick::kJoints> last_torque{};  // the controller's last command
   double mujoco_s = 0.0;                // wall seconds spent in mj_step (the benchmarks' bare MuJoCo, same run)
+  int qp_ticks = 0;                     // QP ticks run (rows of the log)
+  bool last_qp = false;                 // the last tick run was a QP tick
+  Stop stop = Stop::kNone;
+  std::array<double, atlas_tick::kReadingsSize> stop_readings{};  // kNotArmed, kEvent, kToRecord: that tick's
 };
 
 // The per-tick hooks of the env's effects; null: the effect is off (readings and commands pass through).
@@ -61,8 +92,10 @@ bool step(const mjModel* m, mjData* d, double* torque, bool pushing, const std::
 // Runs ticks (>= 0) ticks. previous_time_s: the time of the readings before these (NaN: none yet).
 // The controller's failed tick throws its message: std::invalid_argument for bad readings, else
 // std::runtime_error (as the Python controller would raise in that tick; the episode cannot go on).
+// With qp.controller: also the QP ticks (the log and the fall rule after each), stopping at one that needs
+// Python (LoopResult.stop). Without: no tick may be a QP tick.
 LoopResult run_ticks(const mjModel* m, mjData* d, const Gathers& g, int ticks, double previous_time_s, bool pushing,
                      const std::vector<Push>& pushes, const atlas_tick::ControllerTickApi& controller,
-                     const Effects& effects);
+                     const Effects& effects, const QpTicks& qp = QpTicks());
 
 }  // namespace atlas_sim

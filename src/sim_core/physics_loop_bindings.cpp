@@ -105,11 +105,7 @@ class PhysicsLoop {
   nb::tuple run(int ticks, nb::handle previous_time_s, bool pushing, nb::handle pushes, nb::capsule controller,
                 atlas_sim::SensorEffectsCore* sensor_effects, atlas_sim::ActuatorCore* actuator) {
     if (ticks < 0) throw nb::value_error("ticks must be >= 0");
-    if (std::strcmp(controller.name(), atlas_tick::kCapsuleName) != 0) {
-      throw nb::value_error("controller must be a ControllerTickCore.capsule()");
-    }
-    const auto* api = static_cast<const atlas_tick::ControllerTickApi*>(controller.data());
-    if (api->version != atlas_tick::kApiVersion) throw nb::value_error("the controller tick's API version differs");
+    const auto* api = tick_api(controller);
     const double previous = time_or_nan(previous_time_s);
     const std::vector<atlas_sim::Push> p = checked_pushes(pushes);
     const atlas_sim::Effects effects = hooked(sensor_effects, actuator, ticks);
@@ -120,6 +116,72 @@ class PhysicsLoop {
     }
     mujoco_s_ += r.mujoco_s;
     return nb::make_tuple(r.ticks, r.last_readings_time_s, r.pushing, last_torque_array(r));
+  }
+
+  // run with the QP ticks too (the controller's compiled QP tick every qp_period ticks from qp_first), the
+  // fall rule after each when check_fall: (ticks run, the last readings' time, pushing, the last torque, the
+  // QP ticks' logs (n, 5): time, icp, icp_des, whether the last tick was a QP tick, why it stopped, the readings of
+  // the tick it stopped at or None).
+  nb::tuple run_qp(int ticks, nb::handle previous_time_s, bool pushing, nb::handle pushes, nb::capsule controller,
+                   nb::capsule qp_controller, int qp_period, int qp_first, bool check_fall,
+                   atlas_sim::SensorEffectsCore* sensor_effects, atlas_sim::ActuatorCore* actuator) {
+    if (ticks < 0) throw nb::value_error("ticks must be >= 0");
+    if (qp_period < 1 || qp_first < 0) throw nb::value_error("qp_period must be >= 1 and qp_first >= 0");
+    if (check_fall && fall_.is_ground.empty()) throw nb::value_error("check_fall before set_fall_rule");
+    const auto* api = tick_api(controller);
+    if (std::strcmp(qp_controller.name(), atlas_tick::kQpCapsuleName) != 0) {
+      throw nb::value_error("qp_controller must be a WalkingTickCore.capsule()");
+    }
+    const auto* qp_api = static_cast<const atlas_tick::ControllerQpTickApi*>(qp_controller.data());
+    if (qp_api->version != atlas_tick::kApiVersion) throw nb::value_error("the controller QP tick's API version differs");
+    const double previous = time_or_nan(previous_time_s);
+    const std::vector<atlas_sim::Push> p = checked_pushes(pushes);
+    const atlas_sim::Effects effects = hooked(sensor_effects, actuator, ticks);
+    log_.resize(static_cast<std::size_t>(ticks / qp_period + 1));
+    atlas_sim::QpTicks qp{qp_api, qp_period, qp_first, log_.data(), check_fall ? &fall_ : nullptr};
+    atlas_sim::LoopResult r;
+    {
+      nb::gil_scoped_release release;
+      r = atlas_sim::run_ticks(m_, d_, g_, ticks, previous, pushing, p, *api, effects, qp);
+    }
+    mujoco_s_ += r.mujoco_s;
+    auto* rows = new double[5 * static_cast<std::size_t>(r.qp_ticks)];
+    for (int k = 0; k < r.qp_ticks; ++k) {
+      const atlas_tick::QpTickLog& row = log_[k];
+      double* out = rows + 5 * k;
+      out[0] = row.time_s;
+      out[1] = row.icp[0], out[2] = row.icp[1], out[3] = row.icp_des[0], out[4] = row.icp_des[1];
+    }
+    nb::capsule owner(rows, [](void* q) noexcept { delete[] static_cast<double*>(q); });
+    nb::ndarray<nb::numpy, double> log(rows, {static_cast<std::size_t>(r.qp_ticks), 5}, owner);
+    nb::object stop_readings = nb::none();
+    if (r.stop != atlas_sim::Stop::kNone && r.stop != atlas_sim::Stop::kFell) {
+      auto* values = new double[atlas_tick::kReadingsSize];
+      std::memcpy(values, r.stop_readings.data(), sizeof(double) * atlas_tick::kReadingsSize);
+      nb::capsule values_owner(values, [](void* q) noexcept { delete[] static_cast<double*>(q); });
+      stop_readings = nb::cast(nb::ndarray<nb::numpy, double>(values, {static_cast<std::size_t>(atlas_tick::kReadingsSize)},
+                                                              values_owner));
+    }
+    return nb::make_tuple(r.ticks, r.last_readings_time_s, r.pushing, last_torque_array(r), log, r.last_qp,
+                          stop_name(r.stop), stop_readings);
+  }
+
+  // AtlasSimulation.has_fallen's rule for run_qp's check_fall: is_ground and is_sole by geom id.
+  void set_fall_rule(int root_body, double min_com_height_m, nb::handle is_ground, nb::handle is_sole) {
+    if (root_body < 0 || root_body >= m_->nbody) throw nb::value_error("root_body is outside the model");
+    if (!std::isfinite(min_com_height_m)) throw nb::value_error("min_com_height_m must be finite");
+    atlas_sim::FallRule rule;
+    rule.root_body = root_body;
+    rule.min_com_height_m = min_com_height_m;
+    rule.is_ground = geom_mask(is_ground, "is_ground");
+    rule.is_sole = geom_mask(is_sole, "is_sole");
+    fall_ = std::move(rule);
+  }
+
+  // AtlasSimulation.has_fallen now, by the rule set_fall_rule gave (for the tests).
+  bool has_fallen() const {
+    if (fall_.is_ground.empty()) throw nb::value_error("has_fallen before set_fall_rule");
+    return atlas_sim::has_fallen(m_, d_, fall_);
   }
 
   // AtlasSimulation.readings now, written into out (kReadingsSize float64: an array NumPy allocated is cheaper
@@ -172,6 +234,34 @@ class PhysicsLoop {
       effects.actuate_self = &hooks_;
     }
     return effects;
+  }
+
+  static const atlas_tick::ControllerTickApi* tick_api(nb::capsule controller) {
+    if (std::strcmp(controller.name(), atlas_tick::kCapsuleName) != 0) {
+      throw nb::value_error("controller must be a ControllerTickCore.capsule()");
+    }
+    const auto* api = static_cast<const atlas_tick::ControllerTickApi*>(controller.data());
+    if (api->version != atlas_tick::kApiVersion) throw nb::value_error("the controller tick's API version differs");
+    return api;
+  }
+
+  static const char* stop_name(atlas_sim::Stop stop) {
+    switch (stop) {
+      case atlas_sim::Stop::kNone: return "none";
+      case atlas_sim::Stop::kNotArmed: return "not_armed";
+      case atlas_sim::Stop::kEvent: return "event";
+      case atlas_sim::Stop::kToRecord: return "to_record";
+      case atlas_sim::Stop::kFell: return "fell";
+    }
+    return "none";
+  }
+
+  std::vector<char> geom_mask(nb::handle obj, const char* name) const {
+    nb::ndarray<const bool, nb::ndim<1>, nb::c_contig, nb::device::cpu> a;
+    if (!nb::try_cast(obj, a, false) || a.shape(0) != static_cast<std::size_t>(m_->ngeom)) {
+      throw nb::value_error((std::string(name) + " must be a bool array of one entry per geom").c_str());
+    }
+    return std::vector<char>(a.data(), a.data() + a.shape(0));
   }
 
   static double time_or_nan(nb::handle t) { return t.is_none() ? std::nan("") : nb::cast<double>(t); }
@@ -227,6 +317,8 @@ class PhysicsLoop {
   atlas_sim::Gathers g_;
   Hooks hooks_;
   double mujoco_s_ = 0.0;
+  std::vector<atlas_tick::QpTickLog> log_;
+  atlas_sim::FallRule fall_;
 };
 
 }  // namespace
@@ -240,6 +332,16 @@ void bind_physics_loop(nb::module_& m) {
            "sensor_effects"_a.none(), "actuator"_a.none(),
            "Run ticks ticks: (ticks run, the last readings' time, pushing, the controller's last torque). "
            "sensor_effects (SensorEffectsCore) and actuator (ActuatorCore): None when the effect is off.")
+      .def("run_qp", &PhysicsLoop::run_qp, "ticks"_a, "previous_time_s"_a.none(), "pushing"_a, "pushes"_a,
+           "controller"_a, "qp_controller"_a, "qp_period"_a, "qp_first"_a, "check_fall"_a, "sensor_effects"_a.none(),
+           "actuator"_a.none(),
+           "run with the QP ticks by qp_controller (a WalkingTickCore.capsule()) every qp_period ticks from qp_first, "
+           "the fall rule after each when check_fall: (ticks run, the last readings' time, pushing, the last torque, "
+           "the QP ticks' (n, 5) time, icp and icp_des, whether the last tick run was a QP tick, why it stopped: 'none', "
+           "'not_armed', 'event', 'to_record' or 'fell', the readings of the QP tick it stopped at or None).")
+      .def("set_fall_rule", &PhysicsLoop::set_fall_rule, "root_body"_a, "min_com_height_m"_a, "is_ground"_a, "is_sole"_a,
+           "AtlasSimulation.has_fallen's rule for run_qp: the root body's subtree CoM height, the geoms by id.")
+      .def("has_fallen", &PhysicsLoop::has_fallen, "The fall rule set_fall_rule gave, now.")
       .def("sense_into", &PhysicsLoop::sense_into, "out"_a, "previous_time_s"_a.none(), "sensor_effects"_a.none(),
            "AtlasSimulation.readings now, as one array, into out (the effects' noise for one tick ensured first).")
       .def("step", &PhysicsLoop::step, "torque"_a, "pushing"_a, "pushes"_a, "actuator"_a.none(),

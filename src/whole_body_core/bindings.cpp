@@ -879,7 +879,9 @@ static void bind_walking_tick(nb::module_& m) {
       .def_ro("v", &WalkingTickResult::v)
       .def_prop_ro("icp_rate_des", [](const WalkingTickResult& r) { return numpy_owned(Eigen::VectorXd(r.icp_rate_des)); },
                    nb::rv_policy::reference)
-      .def_ro("terms_s", &WalkingTickResult::terms_s, "seconds spent in the terms");
+      .def_ro("terms_s", &WalkingTickResult::terms_s, "seconds spent in the terms")
+      .def_ro("sense_s", &WalkingTickResult::sense_s, "a physics loop's tick: seconds spent sensing")
+      .def_ro("total_s", &WalkingTickResult::total_s, "a physics loop's tick: seconds in all but the servo's torque");
 
   nb::class_<WalkingTickCore>(m, "WalkingTickCore")
       .def(
@@ -996,5 +998,17 @@ static void bind_walking_tick(nb::module_& m) {
                                   t.last_remaining_s);
           },
           "(swing, fired_swing, error_x, error_y, last_time_s, recovering, updated, last_remaining_s): the trigger "
-          "as updated here since the last arm (updated False: not at all).");
+          "as updated here since the last arm (updated False: not at all).")
+      .def_prop_ro(
+          "last_result", [](const WalkingTickCore& core) { return WalkingTickResult(core.last_result()); },
+          "A copy of the result of the last QP tick a physics loop ran here (capsule), ticked or not to be recorded.")
+      .def(
+          "capsule",
+          [](WalkingTickCore& core) {
+            auto* api = new atlas_tick::ControllerQpTickApi(core.api());
+            return nb::capsule(api, atlas_tick::kQpCapsuleName,
+                               [](void* p) noexcept { delete static_cast<atlas_tick::ControllerQpTickApi*>(p); });
+          },
+          "The QP tick from readings (sense, tick, actuate) as controller_tick_api.hpp's C ABI, for a physics loop "
+          "in another module (keep this object alive while it is used).");
 }

@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <stdexcept>
 
 namespace atlas_core {
@@ -27,6 +28,27 @@ double at_least_zero(double value) { return 0.0 > value ? 0.0 : value; }
 constexpr double kTriggerBand_m = 1e-12;
 
 bool near(double a, double b) { return std::fabs(a - b) <= kTriggerBand_m; }
+
+double seconds_between(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
+
+void copy_message(const char* what, char* message, int message_size) {
+  if (message == nullptr || message_size <= 0) return;
+  std::strncpy(message, what, static_cast<std::size_t>(message_size) - 1);
+  message[message_size - 1] = '\0';
+}
+
+int call_qp_tick(void* self, const double* readings, double* torque, atlas_tick::QpTickLog* log, char* message,
+                 int message_size) {
+  try {
+    return static_cast<WalkingTickCore*>(self)->loop_tick(readings, torque, *log);
+  } catch (const std::invalid_argument& e) {
+    copy_message(e.what(), message, message_size);
+    return atlas_tick::kBadReadings;
+  } catch (const std::exception& e) {
+    copy_message(e.what(), message, message_size);
+    return atlas_tick::kFailed;
+  }
+}
 
 }  // namespace
 
@@ -234,6 +256,30 @@ WalkingTickResult WalkingTickCore::tick(double time_s) {
   out.ticked = true;
   armed_ = true;
   return out;
+}
+
+int WalkingTickCore::loop_tick(const double* readings, double* torque, atlas_tick::QpTickLog& log) {
+  if (!armed_) return atlas_tick::kNotArmed;
+  const auto t0 = Clock::now();
+  tick_.sense(readings);
+  const auto t_sensed = Clock::now();
+  WalkingTickResult r = tick(readings[atlas_tick::kTime]);
+  if (!r.ticked) return atlas_tick::kEvent;
+  r.sense_s = seconds_between(t0, t_sensed);
+  r.total_s = seconds_between(t0, Clock::now());
+  log.time_s = readings[atlas_tick::kTime];
+  for (int i = 0; i < 2; ++i) {
+    log.icp[i] = r.tick.icp(i);
+    log.icp_des[i] = r.tick.icp_des(i);
+  }
+  last_ = std::move(r);
+  if (!last_.tick.solution.solved) return atlas_tick::kToRecord;
+  tick_.actuate(torque);
+  return atlas_tick::kTicked;
+}
+
+atlas_tick::ControllerQpTickApi WalkingTickCore::api() {
+  return atlas_tick::ControllerQpTickApi{atlas_tick::kApiVersion, this, &call_qp_tick};
 }
 
 }  // namespace atlas_core

@@ -77,6 +77,8 @@ struct WalkingTickResult {
   Eigen::VectorXd q, v;  // the estimate the terms came from
   Vec2 icp_rate_des = Vec2::Zero();
   double terms_s = 0.0;
+  // loop_tick's wall seconds: the readings' sense (the estimator), and its whole QP tick but the servo's torque
+  double sense_s = 0.0, total_s = 0.0;
 };
 
 class WalkingTickCore {
@@ -89,6 +91,13 @@ class WalkingTickCore {
   // the core's tasks, QP and inverse dynamics, and the servo's new reference. An event disarms.
   WalkingTickResult tick(double time_s);
   const StepTriggerState& trigger() const { return trigger_; }
+  // A whole QP tick from readings, for a physics loop (controller_tick_api.hpp's qp_tick codes): the
+  // ControllerTick's sense, tick, then its actuate into torque (kJoints) with the ICPs in log. kEvent: sensed,
+  // no more; kToRecord: the QP's solve failed, all done but the actuate (Python records the failure first).
+  // The ticked result is kept as last_result(). Throws as sense does on bad readings.
+  int loop_tick(const double* readings, double* torque, atlas_tick::QpTickLog& log);
+  const WalkingTickResult& last_result() const { return last_; }
+  atlas_tick::ControllerQpTickApi api();
 
  private:
   bool is_event(double time_s, const Eigen::VectorXd& load) const;
@@ -110,6 +119,7 @@ class WalkingTickCore {
   WalkingTickPlan plan_;
   StepTriggerState trigger_;
   bool armed_ = false;
+  WalkingTickResult last_;
 };
 
 // Python's float ** float (libm's pow at run time, never folded into multiplications by the compiler).
