@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 import pickle
 
 import numpy as np
@@ -168,12 +169,12 @@ def test_env_with_the_compiled_loop_equals_the_python_ticks(env_id, kwargs):
         assert pickle.dumps(a) == pickle.dumps(b), f"step {k}"  # bit for bit
 
 
-def _pushed_walk(robot, effects):
+def _pushed_walk(robot, effects, qp_rate_hz=250.0, **config):
     from atlas_env.envs.simulation import Push
     from atlas_env.envs.standing import make_run
     from atlas_env.envs.walk import plan_from_command
 
-    robot, sim, ctrl = make_run(effects, 5, 250.0, robot)
+    robot, sim, ctrl = make_run(effects, 5, qp_rate_hz, robot, ControllerConfig(**config) if config else None)
     feet = ctrl.walking.feet_from_terms(ctrl.terms)
     ctrl.walk(plan_from_command(0.4, 0.0, 0.0, 6, feet["l"].position, feet["r"].position))
     # two overlapping pushes, one on the chest, starting between QP ticks
@@ -243,3 +244,179 @@ def test_the_loops_step_and_readings_refuse_bad_input(robot):
         sim._loop_step(np.zeros(29))
     with pytest.raises(ValueError, match="out must be"):
         sim._loop.sense_into(np.zeros(5), None, None)
+
+
+# ---- the QP ticks in the compiled loop (AtlasSimulation.run without on_qp_tick) -------------------------------
+def _run_both(robot, make, chunks, **run):
+    """The same run twice: QP ticks in Python around the loop (an on_qp_tick per QP tick, which keeps them
+    there; the env's former per-QP-tick callback), and in the compiled loop (``stop_if_fallen``, ``icp_errors_m``):
+    the state compared after each chunk. Returns the second run's (sim, controller, QP ticks Python ran)."""
+    (sim_a, ctrl_a), (sim_b, ctrl_b) = make(robot), make(robot)
+    errors_a, errors_b = [], []
+
+    def after_qp_tick():  # the env's former callback
+        d = ctrl_a.diagnostics
+        errors_a.append(math.dist(d.icp, d.icp_des))
+        return sim_a.has_fallen(sim_a.com_height_m())
+
+    python_qp_ticks = []  # the QP ticks Python ran in the second run (not by the loop)
+    for name in ("tick_array", "resume_qp_tick"):
+        method = getattr(ctrl_b, name)
+        setattr(ctrl_b, name, lambda *a, _m=method: python_qp_ticks.append(1) or _m(*a))
+    for chunk in chunks:
+        ran_a = _outcome(lambda: sim_a.run(ctrl_a, chunk, after_qp_tick))
+        ran_b = _outcome(lambda: sim_b.run(ctrl_b, chunk, stop_if_fallen=True, icp_errors_m=errors_b))
+        assert ran_a == ran_b  # the ticks run, or the same exception
+        if not isinstance(ran_a, _Raised):
+            assert sim_b.fell_in_run == (ran_a != chunk or after_qp_tick_fell(sim_a, ctrl_a))
+        for name in ("qpos", "qvel", "act", "ctrl", "xfrc_applied", "sensordata", "actuator_force"):
+            np.testing.assert_array_equal(getattr(sim_a.data, name), getattr(sim_b.data, name), err_msg=name)
+        assert errors_a == errors_b  # the same floats, one per QP tick
+        _assert_same_controller(ctrl_a, ctrl_b)
+        if isinstance(ran_b, tuple):
+            raise ran_b[2]
+        if sim_b.fell_in_run:
+            break
+    return sim_b, ctrl_b, len(python_qp_ticks), len(errors_b)
+
+
+def _outcome(run):
+    """A run's ticks, or its exception (type and message, then the exception itself, left out of ==)."""
+    try:
+        return run()
+    except Exception as e:  # noqa: BLE001  (compared, then raised again)
+        return _Raised(type(e), str(e), e)
+
+
+class _Raised(tuple):
+    def __new__(cls, kind, message, exception):
+        return super().__new__(cls, (kind, message, exception))
+
+    def __eq__(self, other):
+        return isinstance(other, _Raised) and self[:2] == other[:2]
+
+    __hash__ = tuple.__hash__
+
+
+def after_qp_tick_fell(sim, ctrl) -> bool:
+    return ctrl.qp_ticked and sim.has_fallen(sim.com_height_m())
+
+
+def _assert_same_controller(a, b):
+    np.testing.assert_array_equal(a.state.q, b.state.q)
+    np.testing.assert_array_equal(a.state.v, b.state.v)
+    np.testing.assert_array_equal(a.last_torque, b.last_torque)
+    assert (a._tick, a.time_s, a.qp_ticked, a.walking_core_ticks) == (b._tick, b.time_s, b.qp_ticked, b.walking_core_ticks)
+    da, db = a.diagnostics, b.diagnostics
+    for name in ("time_s", "qp_solved", "qp_status", "qp_iterations", "qp_failures", "qp_consecutive_failures",
+                 "newton_euler_residual", "capture_steps"):
+        assert getattr(da, name) == getattr(db, name), name
+    for name in ("com", "icp", "icp_des", "cmp_des"):
+        np.testing.assert_array_equal(getattr(da, name), getattr(db, name), err_msg=name)
+    np.testing.assert_array_equal(a.last_qp_tick.solution.joint_torque, b.last_qp_tick.solution.joint_torque)
+    wa, wb = a.walking, b.walking
+    assert (wa.state, wa.steps_taken, len(wa.step_adjustments)) == (wb.state, wb.steps_taken, len(wb.step_adjustments))
+    np.testing.assert_array_equal(wa.icp_des, wb.icp_des)
+    assert repr(wa._step_trigger.as_array()) == repr(wb._step_trigger.as_array())
+    assert wa._step_trigger.excess_m == wb._step_trigger.excess_m
+
+
+@pytest.mark.parametrize("effects, qp_rate_hz", [("none", 250.0), ("all", 250.0), ("all", 1000.0)])
+def test_the_loops_qp_ticks_equal_python_qp_ticks_bit_for_bit(robot, effects, qp_rate_hz):
+    from atlas_env.envs.simulation import Push
+
+    def make(robot):
+        sim, ctrl = _pushed_walk(robot, effects, qp_rate_hz)
+        sim.pushes = sim.pushes + [Push((200.0, 200.0, 0.0), 2.02, 0.1)]  # in a swing: the step adjustment fires
+        return sim, ctrl
+
+    chunks = (1, 2, 5, 40, 400, 1000, 1600, 3000)  # starting and ending off QP ticks; through the walk's end
+    sim, ctrl, python_qp_ticks, qp_ticks = _run_both(robot, make, chunks)
+    assert sim.data.qpos[0] > 1.5 and ctrl.walking.steps_taken >= 6  # it walked
+    assert len(ctrl.walking.step_adjustments) == 1  # with the trigger's event too
+    # Python ran the events only: the transfers' ends and touchdowns, the step adjustments, the first QP tick
+    assert 0 < python_qp_ticks < 0.1 * qp_ticks
+
+
+def test_the_loop_stops_at_the_qp_tick_after_which_the_robot_has_fallen(robot):
+    from atlas_env.envs.simulation import Push
+
+    def make(robot):
+        sim, ctrl = _pushed_walk(robot, "none")
+        sim.pushes = [Push((900.0, 0.0, 0.0), 0.5013, 0.3)]  # far beyond what the walk can take
+        return sim, ctrl
+
+    sim, ctrl, _, qp_ticks = _run_both(robot, make, (3, 400, 4000))
+    assert sim.fell_in_run and sim.has_fallen(sim.com_height_m())
+    assert ctrl.qp_ticked and sim._loop.has_fallen()  # stopped right after a QP tick's step, the loop agrees
+    assert 1.0 < sim.time < 4.0 and qp_ticks == len(range(0, ctrl._tick, 4))
+
+
+@pytest.mark.parametrize("max_iter", [5, 3])
+def test_failed_solves_are_recorded_by_python_as_in_python_qp_ticks(robot, max_iter):
+    from atlas_env.controller.qp import QPFailure, QPSettings
+
+    def make(robot):  # a solver allowed too few iterations: some solves fail (3: too many in a row, at 0.24 s)
+        return _pushed_walk(robot, "none", 250.0, qp=QPSettings(max_iter=max_iter))
+
+    chunks = (1, 2, 5, 40, 400, 1000, 1600, 3000)
+    if max_iter == 3:
+        with pytest.raises(QPFailure, match="25 QP ticks in a row"):
+            _run_both(robot, make, chunks)
+        return
+    sim, ctrl, python_qp_ticks, qp_ticks = _run_both(robot, make, chunks)
+    assert ctrl.diagnostics.qp_failures > 10 and ctrl.walking.steps_taken >= 6  # failed solves, and it walked
+    assert python_qp_ticks < 0.1 * qp_ticks
+
+
+def test_a_compiled_qp_tick_disarmed_behind_pythons_back_fails_as_the_python_qp_tick_does(robot):
+    sim, ctrl = _pushed_walk(robot, "none")
+    sim.run(ctrl, 9)
+    ctrl._walking_core.core.disarm()  # (what an exception inside the core's tick leaves)
+    with pytest.raises(RuntimeError, match="before arm"):
+        sim.run(ctrl, 10)
+
+
+def test_the_loops_qp_run_refuses_bad_input(robot):
+    sim, ctrl = _pushed_walk(robot, "none")
+    sim.run(ctrl, 9)
+    with pytest.raises(TypeError, match="icp_errors_m must be a list"):
+        sim.run(ctrl, 4, icp_errors_m=())
+    loop, compiled = sim._loop, ctrl.compiled_tick()
+    sim.run(ctrl, 3)
+    qp = ctrl.compiled_qp_tick(compiled)
+    args = (None, False, sim._push_table())
+    with pytest.raises(ValueError, match="qp_controller must be"):
+        loop.run_qp(4, *args, compiled.capsule, compiled.capsule, 4, 0, False, None, None)
+    with pytest.raises(ValueError, match="controller must be"):
+        loop.run_qp(4, *args, qp, qp, 4, 0, False, None, None)
+    with pytest.raises(ValueError, match="qp_period must be"):
+        loop.run_qp(4, *args, compiled.capsule, qp, 0, 0, False, None, None)
+    fresh = type(loop)(sim.model, sim.data, sim._qpos_gather, sim._qvel_gather, sim._sensor_gather)
+    with pytest.raises(ValueError, match="check_fall before set_fall_rule"):
+        fresh.run_qp(4, *args, compiled.capsule, qp, 4, 0, True, None, None)
+    with pytest.raises(ValueError, match="is_ground must be"):
+        fresh.set_fall_rule(0, 0.5, np.zeros(3, dtype=bool), sim._is_sole)
+    with pytest.raises(ValueError, match="root_body"):
+        fresh.set_fall_rule(-1, 0.5, sim._is_ground, sim._is_sole)
+    with pytest.raises(ValueError, match="has_fallen before"):
+        fresh.has_fallen()
+    with pytest.raises(RuntimeError, match="between QP ticks"):
+        sim.run(ctrl, 1)
+        ctrl.compiled_qp_tick(compiled)
+
+
+def test_the_loops_fall_rule_is_the_simulations(robot):
+    sim, ctrl = _pushed_walk(robot, "none")
+    sim.run(ctrl, 9, stop_if_fallen=True)  # sets the loop's rule
+    assert not sim._loop.has_fallen() and not sim.has_fallen(sim.com_height_m())
+    # The soles on the floor, taken for other bodies: a fall by contact for both rules (the CoM is high).
+    no_sole = np.zeros_like(sim._is_sole)
+    sim._loop.set_fall_rule(sim._root_id, 0.6, sim._is_ground, no_sole)
+    sim._is_sole_list = no_sole.tolist()
+    assert sim._loop.has_fallen() and sim.has_fallen(sim.com_height_m()) and sim.com_height_m() > 0.8
+    # ... and no contact with the ground at all: none
+    sim._loop.set_fall_rule(sim._root_id, 0.6, np.zeros_like(sim._is_ground), no_sole)
+    assert not sim._loop.has_fallen()
+    sim._loop.set_fall_rule(sim._root_id, sim.com_height_m() + 1e-9, sim._is_ground, sim._is_sole)  # the CoM's part
+    assert sim._loop.has_fallen()

@@ -511,7 +511,7 @@ class AtlasController:
             self._arm_walking_tick(compiled)
         else:
             self.walking_core_ticks += 1
-            r = self._walking_core.core.last_result
+            r = self._walking_core.core.failed_result
             self._took_walking_tick(r, self._time, 0.0, r.sense_s, r.total_s)
         self._tick += 1
         self._last_torque = torque = core.actuate()

@@ -1001,7 +1001,10 @@ static void bind_walking_tick(nb::module_& m) {
           "as updated here since the last arm (updated False: not at all).")
       .def_prop_ro(
           "last_result", [](const WalkingTickCore& core) { return WalkingTickResult(core.last_result()); },
-          "A copy of the result of the last QP tick a physics loop ran here (capsule), ticked or not to be recorded.")
+          "A copy of the result of the last QP tick a physics loop ran here (capsule) to its end.")
+      .def_prop_ro(
+          "failed_result", [](const WalkingTickCore& core) { return WalkingTickResult(core.failed_result()); },
+          "A copy of the result of the last QP tick at which a physics loop stopped for its failed solve.")
       .def(
           "capsule",
           [](WalkingTickCore& core) {

@@ -272,8 +272,11 @@ int WalkingTickCore::loop_tick(const double* readings, double* torque, atlas_tic
     log.icp[i] = r.tick.icp(i);
     log.icp_des[i] = r.tick.icp_des(i);
   }
+  if (!r.tick.solution.solved) {
+    failed_ = std::move(r);
+    return atlas_tick::kToRecord;
+  }
   last_ = std::move(r);
-  if (!last_.tick.solution.solved) return atlas_tick::kToRecord;
   tick_.actuate(torque);
   return atlas_tick::kTicked;
 }

@@ -94,9 +94,11 @@ class WalkingTickCore {
   // A whole QP tick from readings, for a physics loop (controller_tick_api.hpp's qp_tick codes): the
   // ControllerTick's sense, tick, then its actuate into torque (kJoints) with the ICPs in log. kEvent: sensed,
   // no more; kToRecord: the QP's solve failed, all done but the actuate (Python records the failure first).
-  // The ticked result is kept as last_result(). Throws as sense does on bad readings.
+  // The ticked result is kept as last_result(), or failed_result() for kToRecord. Throws as sense does on bad
+  // readings.
   int loop_tick(const double* readings, double* torque, atlas_tick::QpTickLog& log);
   const WalkingTickResult& last_result() const { return last_; }
+  const WalkingTickResult& failed_result() const { return failed_; }
   atlas_tick::ControllerQpTickApi api();
 
  private:
@@ -119,7 +121,7 @@ class WalkingTickCore {
   WalkingTickPlan plan_;
   StepTriggerState trigger_;
   bool armed_ = false;
-  WalkingTickResult last_;
+  WalkingTickResult last_, failed_;
 };
 
 // Python's float ** float (libm's pow at run time, never folded into multiplications by the compiler).
