@@ -138,24 +138,28 @@ class LoopReport:
     mujoco_only_realtime_factor: float
     fell: bool
     walking_core_share: float = 0.0  # of the QP ticks, run by the compiled walking tick (walking_tick.py)
+    loop_qp_tick_share: float = 0.0  # of the QP ticks, run by the loop itself (no Python at that QP tick)
+    qp_ticks_in_loop: bool = True  # False: every QP tick called from Python (an on_qp_tick kept them there)
 
     @property
     def ratio(self) -> float:
         return self.realtime_factor / self.mujoco_only_realtime_factor
 
 
-def loop_realtime_factor(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4) -> LoopReport:
-    """:func:`realtime_benchmark`'s walk, compiled core, run by ``AtlasSimulation.run`` (the ticks between QP
-    ticks in the compiled physics loop, as the envs run them)."""
+def loop_realtime_factor(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4,
+                         qp_ticks_in_loop: bool = True) -> LoopReport:
+    """:func:`realtime_benchmark`'s walk, compiled core, run by ``AtlasSimulation.run`` as the envs run it (the
+    QP ticks in the compiled physics loop too; ``qp_ticks_in_loop=False``: each called from Python, the way
+    before the loop ran them, for a comparison in the same run)."""
     import time
 
     sim, controller, n = _realtime_walk(qp_rate_hz, steps, speed_mps, "compiled")
     mujoco0, wall0 = sim.loop_mujoco_seconds, time.perf_counter()
-    sim.run(controller, n)
+    sim.run(controller, n, None if qp_ticks_in_loop else (lambda: False))
     wall, mujoco = time.perf_counter() - wall0, sim.loop_mujoco_seconds - mujoco0
     qp_ticks = -(-n // controller.qp_period_ticks)
     return LoopReport(n * sim.dt / wall, n * sim.dt / mujoco, sim.has_fallen(sim.truth().com[2]),
-                      controller.walking_core_ticks / qp_ticks)
+                      controller.walking_core_ticks / qp_ticks, sim.loop_qp_ticks / qp_ticks, qp_ticks_in_loop)
 
 
 def realtime_benchmark(qp_rate_hz: float, steps: int = 10, speed_mps: float = 0.4,

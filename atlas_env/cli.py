@@ -164,20 +164,27 @@ def cmd_bench(args: argparse.Namespace) -> int:
                     payload.setdefault("bare_mujoco_realtime_factor", report.bare_mujoco_realtime_factor)
                 else:
                     payload[f"python_realtime_factor_{_rate_name(rate)}"] = report.realtime_factor
-            # as the envs run it: the ticks between QP ticks in the compiled physics loop (no stage timings);
-            # the ratio to the same run's own mj_step time, the median of LOOP_REPEATS runs (a shared host's
-            # speed drifts between runs, not within one)
-            loops = [b.loop_realtime_factor(rate) for _ in range(LOOP_REPEATS)]
+            # as the envs run it: every tick in the compiled physics loop (no stage timings), the ratio to the
+            # same run's own mj_step time, the median of LOOP_REPEATS runs (a shared host's speed drifts between
+            # runs, not within one); alternating with runs whose QP ticks are each called from Python
+            runs = [b.loop_realtime_factor(rate, qp_ticks_in_loop=in_loop) for _ in range(LOOP_REPEATS)
+                    for in_loop in (True, False)]
+            loops, from_python = runs[0::2], runs[1::2]
             factor = float(np.median([r.realtime_factor for r in loops]))
             ratio = float(np.median([r.ratio for r in loops]))
-            fell = any(r.fell for r in loops)
+            python_ratio = float(np.median([r.ratio for r in from_python]))
+            fell = any(r.fell for r in runs)
             print(f"compiled core and physics loop, QP {rate:6g} Hz: {factor:6.2f}x real time, ratio to the same "
                   f"run's bare MuJoCo {ratio:.3f} (medians of {LOOP_REPEATS} runs: ratios "
                   f"{', '.join(f'{r.ratio:.3f}' for r in loops)}; {100 * loops[0].walking_core_share:.1f} % of the QP "
-                  f"ticks by the compiled walking tick){'  FELL' if fell else ''}")
+                  f"ticks by the compiled walking tick, {100 * loops[0].loop_qp_tick_share:.1f} % by the loop itself)"
+                  f"{'  FELL' if fell else ''}")
+            print(f"  the same, each QP tick called from Python (alternating runs): ratio {python_ratio:.3f} "
+                  f"({', '.join(f'{r.ratio:.3f}' for r in from_python)})")
             payload[f"loop_realtime_factor_{_rate_name(rate)}"] = factor
             payload[f"loop_ratio_to_bare_mujoco_{_rate_name(rate)}"] = ratio
-            payload[f"loop_runs_{_rate_name(rate)}"] = [vars(r) for r in loops]
+            payload[f"loop_ratio_qp_ticks_from_python_{_rate_name(rate)}"] = python_ratio
+            payload[f"loop_runs_{_rate_name(rate)}"] = [vars(r) for r in runs]
     elif args.which == "env":
         payload = {"reports": []}
         for env_id in ("AtlasWalk-v1", "AtlasStand-v0"):

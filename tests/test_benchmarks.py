@@ -33,6 +33,9 @@ def test_realtime_benchmark_runs():
     assert all(p > 0 for p in parts)
     loop = b.loop_realtime_factor(250.0, steps=1)
     assert not loop.fell and 0 < loop.realtime_factor < loop.mujoco_only_realtime_factor and 0 < loop.ratio < 1
+    assert 0.8 < loop.loop_qp_tick_share < 1  # the loop ran the QP ticks but the events
+    from_python = b.loop_realtime_factor(250.0, steps=1, qp_ticks_in_loop=False)
+    assert from_python.loop_qp_tick_share == 0 and from_python.walking_core_share == loop.walking_core_share
 
 
 def test_env_throughput_benchmark_runs():

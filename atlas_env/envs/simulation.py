@@ -113,6 +113,7 @@ class AtlasSimulation:
         self._pushing = False  # some force is in xfrc_applied
         self.fell_in_run = False  # the last run stopped because the fall rule held (run's stop_if_fallen)
         self._fall_rule_set = False  # the physics loop has the fall rule
+        self.loop_qp_ticks = 0  # QP ticks the compiled loop ran itself (run without on_qp_tick)
 
     @property
     def dt(self) -> float:
@@ -342,6 +343,7 @@ class AtlasSimulation:
         self._last_readings = self._last_readings_array = None
         if readings is not None:  # the readings of the QP tick it stopped at: this time's
             self._last_readings_array = readings
+        self.loop_qp_ticks += len(log)
         if icp_errors_m is not None:
             icp_errors_m.extend(math.dist(row[1:3], row[3:5]) for row in log.tolist())
         controller.loop_ran(done, time_s, torque, len(log), last_qp, log[-1, 0] if len(log) else math.nan)
