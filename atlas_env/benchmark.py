@@ -53,18 +53,17 @@ def controller_tick_benchmark(seconds: float = 3.0, qp_rate_hz: float = 1000.0, 
     sim.reset(robot.q_nominal)
     controller.reset(sim.readings(), base_xy=robot.q_nominal[:2])
     samples = {s: [] for s in STAGES}
-    step_times = []
     n = int(round(seconds / sim.dt))
-    # As the envs tick: readings as one array (tick_array), whose QP ticks run the compiled core's 1 kHz
-    # stages around the Python QP; the Python core's tick_array is its tick.
+    # As the envs tick: the compiled core's QP ticks by its walking tick in the physics loop (AtlasSimulation.run,
+    # one tick a call; its timings taken in the compiled call); the Python core's ticks as its tick_array.
     for k in range(n):
-        torque = controller.tick_array(sim.readings().as_array())
+        if core == "compiled":
+            sim.run(controller, 1)
+        else:
+            sim.step(controller.tick_array(sim.readings().as_array()))
         if k % controller.qp_period_ticks == 0 and k > 100:  # skip the warm-up
             for s in STAGES:
                 samples[s].append(controller.diagnostics.timings_s[s])
-        t0 = time.perf_counter()
-        sim.step(torque)
-        step_times.append(time.perf_counter() - t0)
     # The bare step baseline: the same model and state, no controller in between.
     bare = []
     for _ in range(500):
