@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import pickle
 import warnings
 
@@ -12,9 +13,10 @@ import pytest
 import atlas_env  # noqa: F401  (registers the envs)
 from atlas_env.envs.atlas_stand import STAND_LAYOUT, AtlasStandEnv
 from atlas_env.envs.atlas_walk import (ACTION_SIZE, OBSERVATION_SIZE, WALK_LAYOUT, AtlasWalkEnv, AtlasWalkV0Env,
-                                       WalkRewardScales, _true_yaw)
+                                       WalkRewardScales)
 from atlas_env.envs.commands import COMMAND_LIMITS
 from atlas_env.envs.residual_env import OBSERVATION_BOUND, PRIVILEGED_LAYOUT
+from atlas_env.envs.standing import yaw_of_quat_xyzw
 
 ENV_IDS = ("AtlasWalk-v1", "AtlasStand-v0")
 # The compiled core makes seeded episodes bit-identical (with the Python core, proxsuite's module made two
@@ -340,16 +342,35 @@ def test_reward_terms_follow_their_definitions_and_info_has_the_measurements():
     assert WalkRewardScales().progress == 0.0  # v1's reward without it
 
 
+@pytest.mark.parametrize("cls", (AtlasWalkEnv, AtlasStandEnv))
+def test_a_steps_reward_and_info_read_the_truth_at_its_end(cls):
+    env = cls(randomization="nominal", episode_s=0.4, privileged_observation=True)
+    env.reset(seed=0)
+    for _ in range(3):
+        _, _, _, _, info = env.step(_zero(env))
+    truth = env.sim.truth()
+    pelvis_error = env.controller.state.q[:3] - truth.q[:3]
+    assert info["localization_error_m"] == float(np.linalg.norm(pelvis_error))
+    scale = next(e.scale for e in PRIVILEGED_LAYOUT if e.name == "pelvis_estimation_error_m")
+    privileged = info["privileged_observation"][env.privileged_observation_structure["pelvis_estimation_error_m"]]
+    assert np.array_equal(privileged, np.float32(pelvis_error / scale))
+    if cls is AtlasStandEnv:
+        com_offset = float(np.linalg.norm(truth.com[:2] - env.controller.balance.com_setpoint_xy))
+        assert info["reward_terms"]["com_offset"] == env.reward_scales.com_offset * com_offset
+        assert info["distance_m"] == math.dist(truth.com[:2], env._com_start)
+
+
 def test_progress_pays_the_commanded_share_of_distance_at_most_once_per_step():
     env = AtlasWalkEnv(randomization="none", episode_s=0.4, reward_scales={"progress": 2.0},
                        command={"forward_mps": 0.4})
     env.reset(seed=0)
-    yaw = _true_yaw(env)
+    truth = env.sim.truth()
+    yaw = yaw_of_quat_xyzw(truth.q[3:7])
     forward = np.array([np.cos(yaw), np.sin(yaw)])  # the commanded direction in the world
     commanded_m = 0.4 * env.dt
     zero = np.zeros(ACTION_SIZE)
     def progress(displacement):
-        return env._reward_terms(zero, np.zeros(2), 0.0, displacement, 0.0)["progress"]
+        return env._reward_terms(zero, np.zeros(2), 0.0, displacement, 0.0, truth)["progress"]
     assert progress(0.5 * commanded_m * forward) == pytest.approx(1.0)
     assert progress(3.0 * commanded_m * forward) == pytest.approx(2.0)  # outrunning the command pays no more
     assert progress(-0.25 * commanded_m * forward) == pytest.approx(-0.5)  # walking back costs

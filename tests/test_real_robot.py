@@ -10,7 +10,7 @@ from atlas_env.cli import main
 from atlas_env.controller.estimation import StateEstimator
 from atlas_env.controller.interfaces import SensorReadings
 from atlas_env.controller.joint_servo import JointServo, JointServoGains, ServoMode
-from atlas_env.envs.standing import make_run, run_standing, wrapped, yaw_of_quat_xyzw
+from atlas_env.envs.standing import make_run, run_standing, wrapped, yaw_of_quat_wxyz, yaw_of_quat_xyzw
 from atlas_env.envs.walk import run_walking
 from atlas_env.constants import GRAVITY_MPS2
 
@@ -145,6 +145,8 @@ def test_bad_effects_give_clear_errors(capsys):
 
 def test_yaw_helpers():
     assert yaw_of_quat_xyzw(np.array([0.0, 0.0, np.sin(0.3), np.cos(0.3)])) == pytest.approx(0.6)
+    for quat_wxyz in np.random.default_rng(0).normal(size=(100, 4)):  # MuJoCo's order: the same bits
+        assert yaw_of_quat_wxyz(quat_wxyz) == yaw_of_quat_xyzw(quat_wxyz[[1, 2, 3, 0]])
     assert wrapped(np.array([3.5]))[0] == pytest.approx(3.5 - 2 * np.pi)
 
 

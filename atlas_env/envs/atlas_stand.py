@@ -11,6 +11,7 @@ from gymnasium.utils import EzPickle
 from ..controller.capture_step import CaptureStepKnobs
 from .residual_env import (CONDITION_ENTRIES, AtlasResidualEnv, InfoEntry, ObservationEntry, info_table, layout_table,
                            scaled, scales_from)
+from .simulation import Truth
 
 STAND_ACTIONS = ("icp_kp", "icp_ki", "capture_swing_duration", "capture_trigger_margin")
 STAND_LAYOUT = (
@@ -141,14 +142,15 @@ class AtlasStandEnv(AtlasResidualEnv):
             swing_duration_s=c.swing_duration_s * (1 + r.capture_swing_fraction * float(a[2])),
             trigger_margin_m=c.trigger_margin_m * (1 + r.capture_margin_fraction * float(a[3]))))
 
-    def _reward_terms(self, used, velocity_heading, yaw_rate, displacement_xy, icp_error) -> dict[str, float]:
+    def _reward_terms(self, used, velocity_heading, yaw_rate, displacement_xy, icp_error,
+                      truth: Truth) -> dict[str, float]:
         s = self.reward_scales
-        com = self.sim.com_state()[0][:2]
+        com = truth.com[:2]
         return {
             "alive": s.alive,
             "icp_tracking": s.icp_tracking * icp_error,
             "com_offset": s.com_offset * float(np.linalg.norm(com - self.controller.balance.com_setpoint_xy)),
-            "action_rate": s.action_rate * float(np.sum((used - self._last_action) ** 2)),
+            "action_rate": s.action_rate * float(((used - self._last_action) ** 2).sum()),
             "fall": s.fall if self._fell else 0.0,
         }
 
@@ -162,11 +164,11 @@ class AtlasStandEnv(AtlasResidualEnv):
                 "capture_swing_duration_s": float(capture.swing_duration_s),
                 "capture_trigger_margin_m": float(capture.trigger_margin_m)}
 
-    def _task_info(self) -> dict:
+    def _task_info(self, truth: Truth) -> dict:
         t = self.sim.time
         survived = sum(1 for p in self.draw.pushes if p.start_s + p.duration_s <= t) - (
             1 if self._fell and any(p.start_s <= t for p in self.draw.pushes) else 0)
-        return {"distance_m": float(math.dist(self.sim.com_state()[0][:2], self._com_start)),
+        return {"distance_m": float(math.dist(truth.com[:2], self._com_start)),
                 "pushes_survived": max(survived, 0)}
 
     def _observation(self) -> np.ndarray:

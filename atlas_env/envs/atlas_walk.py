@@ -19,6 +19,8 @@ from .commands import CommandRanges, VelocityCommand
 from .effects import PushEffect, parse_effects
 from .residual_env import (CONDITION_ENTRIES, AtlasResidualEnv, InfoEntry, ObservationEntry, info_table, layout_table,
                            scaled, scales_from, _rot2)
+from .simulation import Truth
+from .standing import yaw_of_quat_xyzw
 
 WALK_ACTIONS = ("icp_kp_parallel", "icp_kp_perpendicular", "icp_ki", "swing_duration", "transfer_duration",
                 "swing_remaining")
@@ -239,10 +241,11 @@ class AtlasWalkEnv(AtlasResidualEnv):
             transfer_duration_s=n.transfer_duration_s + r.transfer_duration_s * float(a[4]),
             swing_remaining_s=remaining))
 
-    def _reward_terms(self, used, velocity_heading, yaw_rate, displacement_xy, icp_error) -> dict[str, float]:
+    def _reward_terms(self, used, velocity_heading, yaw_rate, displacement_xy, icp_error,
+                      truth: Truth) -> dict[str, float]:
         c, s = self.command, self.reward_scales
         # Progress along the commanded direction (world, at the true heading) against the commanded distance.
-        yaw = _true_yaw(self)
+        yaw = yaw_of_quat_xyzw(truth.q[3:7])
         commanded_world = _rot2(yaw) @ np.array([c.forward_mps, c.lateral_mps])
         speed = float(np.linalg.norm(commanded_world))
         progress_fraction = 0.0
@@ -257,7 +260,7 @@ class AtlasWalkEnv(AtlasResidualEnv):
                                                                                                c.lateral_mps])),
             "yaw_rate_tracking": s.yaw_rate_tracking * abs(yaw_rate - c.yaw_rate_radps),
             "icp_tracking": s.icp_tracking * icp_error,
-            "action_rate": s.action_rate * float(np.sum((used - self._last_action) ** 2)),
+            "action_rate": s.action_rate * float(((used - self._last_action) ** 2).sum()),
             "fall": s.fall if self._fell else 0.0,
             "progress": s.progress * progress_fraction,
         }
@@ -282,7 +285,7 @@ class AtlasWalkEnv(AtlasResidualEnv):
                   "transfer_duration_s": w.knobs.transfer_duration_s, "swing_retime_s": self._swing_retime_s}
         return {k: float(v) for k, v in values.items()}  # (plain floats: the knobs may hold NumPy scalars)
 
-    def _task_info(self) -> dict:
+    def _task_info(self, truth: Truth) -> dict:
         return {"distance_m": self._distance_m, "commanded_distance_m": self._commanded_distance_m,
                 "command": self.command.to_dict()}
 
@@ -311,10 +314,10 @@ class AtlasWalkEnv(AtlasResidualEnv):
         if nxt is not None:
             next_rel = np.asarray(nxt.position) - pelvis.position
             next_rel[:2] = to_heading @ next_rel[:2]
-        c = self.command
+        c, com_velocity = self.command, terms.com_velocity
         return {
             "icp_error_m": to_heading @ (d.icp - d.icp_des),
-            "com_velocity_mps": np.r_[to_heading @ terms.com_velocity[:2], terms.com_velocity[2]],
+            "com_velocity_mps": np.concatenate((to_heading @ com_velocity[:2], com_velocity[2:])),
             "pelvis_roll_pitch_rad": self._roll_pitch(pelvis.rotation),
             "pelvis_angular_velocity_radps": ctrl.state.v[3:6], "walking_state": state, "phase": phase,
             "swing_foot_offset_m": swing_offset, "next_footstep_m": next_rel,
@@ -328,12 +331,6 @@ class AtlasWalkEnv(AtlasResidualEnv):
 AtlasWalkEnv.__doc__ = (AtlasWalkEnv.__doc__.replace("{observation_table}", layout_table(WALK_LAYOUT))
                         .replace("{knob_table}", info_table(WALK_KNOB_ENTRIES))
                         .replace("{condition_table}", info_table(CONDITION_ENTRIES)))
-
-
-def _true_yaw(env: AtlasResidualEnv) -> float:
-    from .standing import yaw_of_quat_xyzw
-
-    return yaw_of_quat_xyzw(env.sim.truth().q[3:7])
 
 
 class AtlasWalkV0Env(AtlasWalkEnv):

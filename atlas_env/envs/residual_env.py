@@ -9,6 +9,7 @@ mapping onto the controller's knobs, its observation, its reward terms and its s
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import sys
@@ -24,7 +25,8 @@ from ..controller.walking import WalkingState
 from ..robot import load_robot_model
 from .commands import CommandRanges
 from .randomization import EpisodeDraw, RandomizationConfig, draw_episode, randomization_config
-from .standing import ControllerConfigSource, make_run, yaw_of_quat_xyzw
+from .simulation import Truth
+from .standing import ControllerConfigSource, make_run, yaw_of_quat_wxyz, yaw_of_quat_xyzw
 from .standing import controller_config as load_controller_config  # the kwarg's name is the user's
 
 # Observations are raw values divided by their entry's scale, clipped to +-OBSERVATION_BOUND: the scales
@@ -83,9 +85,17 @@ CONDITION_ENTRIES = (
 )
 
 
+@functools.cache  # (a layout is constant data)
+def layout_scales(layout: tuple[ObservationEntry, ...]) -> np.ndarray:
+    """Each number's scale, in the layout's order (read-only)."""
+    scales = np.concatenate([np.full(e.size, e.scale, dtype=float) for e in layout])
+    scales.setflags(write=False)
+    return scales
+
+
 def scaled(layout: tuple[ObservationEntry, ...], parts: dict[str, np.ndarray]) -> np.ndarray:
-    raw = np.concatenate([np.asarray(parts[e.name], dtype=float).reshape(e.size) / e.scale for e in layout])
-    return np.clip(raw, -OBSERVATION_BOUND, OBSERVATION_BOUND).astype(np.float32)
+    raw = np.concatenate([np.asarray(parts[e.name], dtype=float).reshape(e.size) for e in layout])
+    return (raw / layout_scales(layout)).clip(-OBSERVATION_BOUND, OBSERVATION_BOUND).astype(np.float32)
 
 
 PRIVILEGED_LAYOUT = (
@@ -200,7 +210,7 @@ class AtlasResidualEnv(gym.Env, EzPickle):
                                                 terrain=self.draw.terrain)
         self.sim.pushes = list(self.draw.pushes)
         self._weight_n = self.robot.total_mass * GRAVITY_MPS2
-        self._foot_bodies = [self.sim.model.body(f"{s}_foot").id for s in ("l", "r")]
+        self._foot_bodies = np.array([self.sim.model.body(f"{s}_foot").id for s in ("l", "r")])
         self._step_count = 0
         self._fell = False
         self._last_action = np.zeros(len(self.action_names))
@@ -208,7 +218,7 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         self._icp_errors_all: list[float] = []
         self._start_task()
         self._swing_retime_s = 0.0
-        info = self._common_info(float("nan"), self.sim.time)
+        info = self._common_info(float("nan"), self.sim.time, self.sim.truth())
         info["randomization"] = self.draw.to_info()
         if self.render_mode == "human":
             self.render()
@@ -229,7 +239,7 @@ class AtlasResidualEnv(gym.Env, EzPickle):
             self._apply_action(a)
         sim, ctrl = self.sim, self.controller
         com0, _ = sim.com_state()
-        yaw0 = yaw_of_quat_xyzw(sim.truth().q[3:7])
+        yaw0 = yaw_of_quat_wxyz(sim.data.qpos[3:7])
         feet0, loaded0 = self._feet_xy(), self._loaded()
         step_start_s, retimings = sim.time, len(ctrl.walking.swing_retimings)
         icp_errors = []
@@ -249,21 +259,22 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         for k in range(2):
             if loaded0[k] and loaded1[k]:
                 self._slip_m += float(np.linalg.norm(feet1[k] - feet0[k]))
-        com1, _ = sim.com_state()
-        truth = sim.truth()
+        truth = sim.truth()  # the step's end, for the reward and info alike
         yaw1 = yaw_of_quat_xyzw(truth.q[3:7])
         elapsed = self.policy_ticks / PHYSICS_RATE_HZ
         heading = _rot2(yaw1)
-        velocity_heading = heading.T @ ((com1[:2] - com0[:2]) / elapsed)
+        displacement_xy = truth.com[:2] - com0[:2]
+        velocity_heading = heading.T @ (displacement_xy / elapsed)
         yaw_rate = _wrap(yaw1 - yaw0) / elapsed
-        icp_error = float(np.mean(icp_errors)) if icp_errors else 0.0
+        # (np.mean's sum and division, without its Python wrapper)
+        icp_error = float(np.add.reduce(icp_errors)) / len(icp_errors) if icp_errors else 0.0
         self._icp_errors_all.extend(icp_errors)
-        terms = self._reward_terms(used, velocity_heading, yaw_rate, com1[:2] - com0[:2], icp_error)
+        terms = self._reward_terms(used, velocity_heading, yaw_rate, displacement_xy, icp_error, truth)
         self._last_action = used
         self._after_step()
         terminated = self._fell
         truncated = not terminated and self._step_count >= self.max_episode_steps
-        info = self._common_info(icp_error, step_start_s)
+        info = self._common_info(icp_error, step_start_s, truth)
         info["reward_terms"] = terms
         info["speed_mps"] = float(velocity_heading[0])
         if terminated or truncated:
@@ -332,7 +343,7 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         return "none"
 
     def _feet_xy(self) -> np.ndarray:
-        return self.sim.data.xpos[self._foot_bodies, :2].copy()
+        return self.sim.data.xpos[self._foot_bodies, :2]  # (a copy: indexed by an array)
 
     def _loaded(self) -> np.ndarray:
         return self.sim.sole_normal_forces() > 0.2 * self._weight_n
@@ -342,28 +353,29 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         pitch = -math.asin(max(-1.0, min(1.0, rotation[2, 0])))
         return np.array([roll, pitch])
 
-    def _localization_error_m(self) -> float:
-        return float(np.linalg.norm(self.controller.state.q[:3] - self.sim.truth().q[:3]))
+    def _localization_error_m(self, truth: Truth) -> float:
+        return float(np.linalg.norm(self.controller.state.q[:3] - truth.q[:3]))
 
-    def _common_info(self, icp_error: float, step_start_s: float) -> dict:
+    def _common_info(self, icp_error: float, step_start_s: float, truth: Truth) -> dict:
+        """The ``info`` every step has, ``truth`` the simulation's now."""
         w = self.controller.walking
         info = {"fell": self._fell, "icp_tracking_error_m": icp_error,
-                "localization_error_m": self._localization_error_m(), "slip_m": self._slip_m,
+                "localization_error_m": self._localization_error_m(truth), "slip_m": self._slip_m,
                 "steps_taken": int(w.steps_taken), "step_adjustments": len(w.step_adjustments),
                 "capture_steps": self.controller.capture_step.steps_taken,
                 "knobs": self._knobs(), "conditions": self._conditions(step_start_s)}
-        info.update(self._task_info())
+        info.update(self._task_info(truth))
         if self.privileged_observation:
-            info["privileged_observation"] = self._privileged()
+            info["privileged_observation"] = self._privileged(truth)
         return info
 
-    def _privileged(self) -> np.ndarray:
+    def _privileged(self, truth: Truth) -> np.ndarray:
         from ..robot import rotation_from_quat_wxyz, quat_xyzw_to_wxyz
 
-        sim, truth = self.sim, self.sim.truth()
+        sim = self.sim
         rotation = rotation_from_quat_wxyz(quat_xyzw_to_wxyz(truth.q[3:7]))
         yaw = yaw_of_quat_xyzw(truth.q[3:7])
-        v_heading = np.r_[_rot2(yaw).T @ truth.com_velocity[:2], truth.com_velocity[2]]
+        v_heading = np.concatenate((_rot2(yaw).T @ truth.com_velocity[:2], truth.com_velocity[2:]))
         push = sim.data.xfrc_applied[sim.model.body("pelvis").id, :3] / 1000.0
         effects = self._effects
         chest = effects.model_error.chest_mass_fraction if effects.model_error is not None else 0.0
@@ -380,7 +392,9 @@ class AtlasResidualEnv(gym.Env, EzPickle):
 
     def _ground_heights_m(self) -> list[float]:
         terrain = self.draw.terrain
-        return [terrain.height_at(*xy) if terrain is not None else 0.0 for xy in self._feet_xy()]
+        if terrain is None:
+            return [0.0, 0.0]
+        return [terrain.height_at(*xy) for xy in self._feet_xy()]
 
     def _gait_phase(self) -> float:
         """Time in the walking state over its planned duration (the swing's as re-planned), in [0, 2]."""
@@ -425,13 +439,15 @@ class AtlasResidualEnv(gym.Env, EzPickle):
     def _observation(self) -> np.ndarray:
         raise NotImplementedError
 
-    def _reward_terms(self, used, velocity_heading, yaw_rate, displacement_xy, icp_error) -> dict[str, float]:
+    def _reward_terms(self, used, velocity_heading, yaw_rate, displacement_xy, icp_error,
+                      truth: Truth) -> dict[str, float]:
+        """The step's reward terms; ``truth`` is the simulation's at the step's end."""
         raise NotImplementedError
 
     def _success(self) -> bool:
         raise NotImplementedError
 
-    def _task_info(self) -> dict:
+    def _task_info(self, truth: Truth) -> dict:
         return {}
 
     def _knobs(self) -> dict[str, float]:

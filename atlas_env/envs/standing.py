@@ -215,6 +215,12 @@ def yaw_of_quat_xyzw(quat: np.ndarray) -> float:
     return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
 
+def yaw_of_quat_wxyz(quat: np.ndarray) -> float:
+    """:func:`yaw_of_quat_xyzw` of a quaternion in MuJoCo's order (the simulation's base, unconverted)."""
+    w, x, y, z = quat
+    return yaw_of_quat_xyzw((x, y, z, w))
+
+
 def roll_pitch_of_quat_xyzw(quat: np.ndarray) -> tuple[float, float]:
     """Roll and pitch (ZYX Euler angles) of a unit quaternion."""
     x, y, z, w = quat
