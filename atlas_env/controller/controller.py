@@ -320,6 +320,18 @@ class AtlasController:
         self._last_qp_tick = out
 
     @property
+    def icp_gains_in_use(self):
+        """The ICP feedback gains of the last QP tick (``IcpFeedbackGains``): walking's while walking, else standing
+        balance's (``last_qp_tick``'s, without making it)."""
+        if self._last_qp_tick is None and self._walking_result is not None:
+            walking_output = self._walking_result[3]
+            gains = walking_output[1] if walking_output is not None else None
+        else:
+            last = self._last_qp_tick
+            gains = last.walking.icp_gains if last is not None else None
+        return gains if gains is not None else self.balance.icp_gains
+
+    @property
     def time_s(self) -> float:
         """Time of the last readings."""
         return self._time

@@ -404,9 +404,7 @@ class AtlasResidualEnv(gym.Env, EzPickle):
     def _icp_gains_in_use(self) -> IcpFeedbackGains:
         """The ICP feedback gains of the controller's last QP tick: walking's while walking, else standing
         balance's."""
-        last = self.controller.last_qp_tick
-        gains = last.walking.icp_gains if last is not None else None
-        return gains if gains is not None else self.controller.balance.icp_gains
+        return self.controller.icp_gains_in_use
 
     def _conditions(self, step_start_s: float) -> dict:
         """``info["conditions"]`` (:data:`CONDITION_ENTRIES`) for the step from ``step_start_s`` to now."""
