@@ -420,3 +420,17 @@ def test_the_loops_fall_rule_is_the_simulations(robot):
     assert not sim._loop.has_fallen()
     sim._loop.set_fall_rule(sim._root_id, sim.com_height_m() + 1e-9, sim._is_ground, sim._is_sole)  # the CoM's part
     assert sim._loop.has_fallen()
+
+
+def test_bad_readings_at_a_loops_qp_tick_are_the_value_error_of_a_python_qp_tick(robot):
+    raised = []
+    for in_loop in (True, False):
+        sim, ctrl = _pushed_walk(robot, "none")
+        sim.run(ctrl, 9)
+        sim.run(ctrl, ctrl.ticks_to_qp_tick)  # to the next QP tick
+        assert (sim.loop_qp_ticks > 0) == in_loop  # the loop's QP ticks ran (or none, from Python)
+        sim.data.qpos[10] = np.nan  # an encoder reads NaN
+        with pytest.raises(ValueError, match="joint_position is not finite") as e:
+            sim.run(ctrl, 4, None if in_loop else (lambda: False))
+        raised.append(str(e.value))
+    assert raised[0] == raised[1]

@@ -31,26 +31,22 @@ Eigen::Map<const Eigen::VectorXd> segment(const double* r, int offset, int size)
   return Eigen::Map<const Eigen::VectorXd>(r + offset, size);
 }
 
+int call_tick(void* self, const double* readings, double* torque, char* message, int message_size) {
+  return call_with_codes(
+      [&] {
+        static_cast<ControllerTick*>(self)->tick(readings, torque);
+        return atlas_tick::kTicked;
+      },
+      message, message_size);
+}
+
+}  // namespace
+
 void copy_message(const char* what, char* message, int message_size) {
   if (message == nullptr || message_size <= 0) return;
   std::strncpy(message, what, static_cast<std::size_t>(message_size) - 1);
   message[message_size - 1] = '\0';
 }
-
-int call_tick(void* self, const double* readings, double* torque, char* message, int message_size) {
-  try {
-    static_cast<ControllerTick*>(self)->tick(readings, torque);
-    return atlas_tick::kTicked;
-  } catch (const std::invalid_argument& e) {
-    copy_message(e.what(), message, message_size);
-    return atlas_tick::kBadReadings;
-  } catch (const std::exception& e) {
-    copy_message(e.what(), message, message_size);
-    return atlas_tick::kFailed;
-  }
-}
-
-}  // namespace
 
 ControllerTick::ControllerTick(SensorProcessorCore* processor, StateEstimatorCore& estimator, JointServoCore& servo,
                                const ControllerTickSettings& settings)

@@ -11,7 +11,27 @@
 
 #include <Eigen/Core>
 
+#include <stdexcept>
+
 namespace atlas_core {
+
+// message (message_size chars with the terminating NUL) from what, cut to fit; nothing when message is null.
+void copy_message(const char* what, char* message, int message_size);
+
+// call() (a controller_tick_api.hpp return code) at the C ABI: no exception crosses it. std::invalid_argument
+// (bad readings) is kBadReadings, another exception kFailed, with its message copied.
+template <typename Call>
+int call_with_codes(Call&& call, char* message, int message_size) {
+  try {
+    return call();
+  } catch (const std::invalid_argument& e) {
+    copy_message(e.what(), message, message_size);
+    return atlas_tick::kBadReadings;
+  } catch (const std::exception& e) {
+    copy_message(e.what(), message, message_size);
+    return atlas_tick::kFailed;
+  }
+}
 
 struct ControllerTickSettings {
   double dt_s = 0.001;

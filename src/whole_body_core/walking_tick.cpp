@@ -4,7 +4,6 @@
 
 #include <chrono>
 #include <cmath>
-#include <cstring>
 #include <stdexcept>
 
 namespace atlas_core {
@@ -31,23 +30,10 @@ bool near(double a, double b) { return std::fabs(a - b) <= kTriggerBand_m; }
 
 double seconds_between(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
 
-void copy_message(const char* what, char* message, int message_size) {
-  if (message == nullptr || message_size <= 0) return;
-  std::strncpy(message, what, static_cast<std::size_t>(message_size) - 1);
-  message[message_size - 1] = '\0';
-}
-
 int call_qp_tick(void* self, const double* readings, double* torque, atlas_tick::QpTickLog* log, char* message,
                  int message_size) {
-  try {
-    return static_cast<WalkingTickCore*>(self)->loop_tick(readings, torque, *log);
-  } catch (const std::invalid_argument& e) {
-    copy_message(e.what(), message, message_size);
-    return atlas_tick::kBadReadings;
-  } catch (const std::exception& e) {
-    copy_message(e.what(), message, message_size);
-    return atlas_tick::kFailed;
-  }
+  return call_with_codes([&] { return static_cast<WalkingTickCore*>(self)->loop_tick(readings, torque, *log); },
+                         message, message_size);
 }
 
 }  // namespace
