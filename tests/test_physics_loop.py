@@ -426,11 +426,12 @@ def test_bad_readings_at_a_loops_qp_tick_are_the_value_error_of_a_python_qp_tick
     raised = []
     for in_loop in (True, False):
         sim, ctrl = _pushed_walk(robot, "none")
-        sim.run(ctrl, 9)
-        sim.run(ctrl, ctrl.ticks_to_qp_tick)  # to the next QP tick
+        on_qp_tick = None if in_loop else (lambda: False)  # (a callback keeps the QP ticks in Python)
+        sim.run(ctrl, 9, on_qp_tick)
+        sim.run(ctrl, ctrl.ticks_to_qp_tick, on_qp_tick)  # to the next QP tick
         assert (sim.loop_qp_ticks > 0) == in_loop  # the loop's QP ticks ran (or none, from Python)
         sim.data.qpos[10] = np.nan  # an encoder reads NaN
         with pytest.raises(ValueError, match="joint_position is not finite") as e:
-            sim.run(ctrl, 4, None if in_loop else (lambda: False))
+            sim.run(ctrl, 4, on_qp_tick)
         raised.append(str(e.value))
     assert raised[0] == raised[1]
