@@ -159,8 +159,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 print(report.budget())
                 payload[f"{core}_{rate:g}"] = {**vars(report),
                                                "ceiling_realtime_factor": report.ceiling_realtime_factor}
-                if core == "compiled":
-                    payload[f"realtime_factor_{_rate_name(rate)}"] = report.realtime_factor
+                if core == "compiled":  # (ticked from Python with each stage timed: the budget, not the envs' way)
+                    payload[f"stage_budget_realtime_factor_{_rate_name(rate)}"] = report.realtime_factor
                     payload.setdefault("bare_mujoco_realtime_factor", report.bare_mujoco_realtime_factor)
                 else:
                     payload[f"python_realtime_factor_{_rate_name(rate)}"] = report.realtime_factor
@@ -181,7 +181,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                   f"{'  FELL' if fell else ''}")
             print(f"  the same, each QP tick called from Python (alternating runs): ratio {python_ratio:.3f} "
                   f"({', '.join(f'{r.ratio:.3f}' for r in from_python)})")
-            payload[f"loop_realtime_factor_{_rate_name(rate)}"] = factor
+            payload[f"realtime_factor_{_rate_name(rate)}"] = factor  # the headline: as the envs run it
             payload[f"loop_ratio_to_bare_mujoco_{_rate_name(rate)}"] = ratio
             payload[f"loop_ratio_qp_ticks_from_python_{_rate_name(rate)}"] = python_ratio
             payload[f"loop_runs_{_rate_name(rate)}"] = [vars(r) for r in runs]
