@@ -435,3 +435,92 @@ def test_bad_readings_at_a_loops_qp_tick_are_the_value_error_of_a_python_qp_tick
             sim.run(ctrl, 4, on_qp_tick)
         raised.append(str(e.value))
     assert raised[0] == raised[1]
+
+
+# ---- the loop's QP ticks around what a user does between runs (a review's cases) --------------------------------
+def _compare_modes(robot, make, actions):
+    """``actions(sim, ctrl, on_qp_tick)`` in both modes (QP ticks from Python: an on_qp_tick; in the loop: none):
+    the same outcomes (values or exceptions), the same physics and controller after."""
+    runs = []
+    for on_qp_tick in ((lambda: False), None):
+        sim, ctrl = make(robot)
+        runs.append((sim, ctrl, actions(sim, ctrl, on_qp_tick)))
+    (sim_a, ctrl_a, out_a), (sim_b, ctrl_b, out_b) = runs
+    assert out_a == out_b
+    for name in ("qpos", "qvel", "act", "ctrl", "sensordata"):
+        np.testing.assert_array_equal(getattr(sim_a.data, name), getattr(sim_b.data, name), err_msg=name)
+    assert sim_a._last_readings_time_s == sim_b._last_readings_time_s
+    _assert_same_controller(ctrl_a, ctrl_b)
+    return out_b, sim_b
+
+
+def test_readings_given_at_a_qp_tick_are_the_ones_the_loop_goes_on_with(robot):
+    def actions(sim, ctrl, on_qp_tick):
+        sim.run(ctrl, 40, on_qp_tick)  # to just before QP tick 40, the walking tick armed
+        given = sim.readings().as_array()  # an observer reads the sensors (their noise drawn for this tick)
+        sim.run(ctrl, 40, on_qp_tick)
+        return given.tobytes()
+
+    _, sim = _compare_modes(robot, lambda robot: _pushed_walk(robot, "all"), actions)
+    assert sim.loop_qp_ticks > 0
+
+
+def test_a_run_after_a_failure_goes_on_as_from_python(robot):
+    from atlas_env.controller.qp import QPFailure, QPSettings
+
+    def make(robot):
+        return _pushed_walk(robot, "all", 250.0, qp=QPSettings(max_iter=3))
+
+    def actions(sim, ctrl, on_qp_tick):
+        out = []
+        for _ in range(3):  # each retry: the same QP tick, its readings kept, fails again
+            out.append(_outcome(lambda: sim.run(ctrl, 400, on_qp_tick, stop_if_fallen=True)))
+        return out
+
+    out, _ = _compare_modes(robot, make, actions)
+    assert all(isinstance(o, _Raised) and o[0] is QPFailure for o in out)
+
+
+def test_bad_readings_mid_run_keep_the_ticks_run_before_them(robot):
+    import mujoco
+
+    from atlas_env.envs.simulation import Push
+
+    def make(robot):
+        sim, ctrl = _pushed_walk(robot, "none")
+        sim.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET  # (MuJoCo would reset the state)
+        sim.pushes = [Push((1e300, 0.0, 0.0), 0.1005, 0.05)]  # finite, accepted: the state overflows a tick later
+        return sim, ctrl
+
+    def actions(sim, ctrl, on_qp_tick):
+        errors = []
+        raised = _outcome(lambda: sim.run(ctrl, 400, on_qp_tick, stop_if_fallen=True, icp_errors_m=errors))
+        return raised, errors, ctrl._tick
+
+    (raised, errors, tick), _ = _compare_modes(robot, make, actions)
+    assert raised[0] is ValueError and "not finite" in raised[1] and tick > 100 and len(errors) == 26
+
+
+def test_a_long_tick_budget_costs_only_the_ticks_run(robot):
+    from atlas_env.envs.simulation import LOOP_RUN_TICKS, Push
+
+    def make(robot):
+        sim, ctrl = _pushed_walk(robot, "all")
+        sim.pushes = [Push((900.0, 0.0, 0.0), 0.5013, 0.3)]
+        return sim, ctrl
+
+    def actions(sim, ctrl, on_qp_tick):
+        return sim.run(ctrl, 10**10, on_qp_tick, stop_if_fallen=True), sim.fell_in_run  # until it falls
+
+    (ran, fell), sim = _compare_modes(robot, make, actions)
+    assert fell and LOOP_RUN_TICKS < ran < 4000  # (runs of at most LOOP_RUN_TICKS: noise and log for those only)
+    assert sim.sensor_effects.core.ticks_available() <= LOOP_RUN_TICKS
+
+
+def test_an_overridden_fall_rule_stops_the_run(robot):
+    def actions(sim, ctrl, on_qp_tick):
+        sim.has_fallen = lambda com_z_m: sim.data.qpos[0] > 0.3  # e.g. "left the arena"
+        return sim.run(ctrl, 3000, on_qp_tick, stop_if_fallen=True), sim.fell_in_run
+
+    (ran, fell), _ = _compare_modes(robot, lambda robot: _pushed_walk(robot, "none"), actions)
+    assert fell and ran < 3000

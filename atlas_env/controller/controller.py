@@ -518,8 +518,9 @@ class AtlasController:
         self._state = None
         self.qp_ticked = True
         if stop == "event":
-            t = time.perf_counter()  # (the sense's time is the loop's)
-            self._qp_tick(self._time, core.joint_position, core.joint_velocity, t, t)
+            t_est = time.perf_counter()  # (the sense was the loop's, timed there)
+            self._qp_tick(self._time, core.joint_position, core.joint_velocity,
+                          t_est - self._walking_core.core.loop_sense_s, t_est)
             self._arm_walking_tick(compiled)
         else:
             self.walking_core_ticks += 1

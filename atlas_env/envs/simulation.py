@@ -22,6 +22,19 @@ from .effects import (EFFECTS_CORES, EffectsConfig, ModelSnapshot, PushSchedule,
                       make_sensor_effects)
 
 
+# The most ticks one compiled run takes (1 s simulated): its noise and log are drawn and sized for that many, and
+# a run of many seconds returns to Python between such runs (Ctrl-C is seen there).
+LOOP_RUN_TICKS = 1000
+
+
+def _raise_for(stop: str, message: str) -> None:
+    """A compiled run's stop at a tick the controller refused, as the Python controller raises it."""
+    if stop == "bad_readings":
+        raise ValueError(message)
+    if stop == "failed":
+        raise RuntimeError(message)
+
+
 @dataclass(frozen=True)
 class Push:
     """A force on a body (default: the pelvis) in the world frame, from ``start_s`` for ``duration_s``."""
@@ -218,31 +231,35 @@ class AtlasSimulation:
         self.fell_in_run = False
         loop = self.use_physics_loop and self.core == "compiled"
         compiled = controller.compiled_tick() if loop else None
-        qp_in_loop = compiled is not None and on_qp_tick is None
+        # (the loop's fall rule is this class's: an overridden one keeps the QP ticks in Python)
+        qp_in_loop = compiled is not None and on_qp_tick is None and (not stop_if_fallen or self._own_fall_rule())
         done = 0
         python_qp_tick = False  # this QP tick in Python (the compiled one was not armed)
         while done < ticks:
-            if qp_in_loop and controller.ticks_to_qp_tick == 0 and not python_qp_tick:
+            # A tick whose readings were already given (readings() at this time) goes on with them, in Python.
+            kept = loop and self._kept_readings_now()
+            if qp_in_loop and not kept and controller.ticks_to_qp_tick == 0 and not python_qp_tick:
                 qp_capsule = controller.compiled_qp_tick(compiled)
                 if qp_capsule is not None:
-                    ran, stop = self._run_compiled_qp(controller, compiled, qp_capsule, ticks - done, stop_if_fallen,
-                                                      icp_errors_m)
+                    ran, stop, stop_time_s = self._run_compiled_qp(controller, compiled, qp_capsule,
+                                                                   min(ticks - done, LOOP_RUN_TICKS), stop_if_fallen,
+                                                                   icp_errors_m)
                     done += ran
                     if stop == "fell":
                         self.fell_in_run = True
                         break
                     if stop in ("event", "to_record"):  # Python goes on with that QP tick from where it stopped
-                        self._loop_step(controller.resume_qp_tick(compiled, stop, self._last_readings_array[0]))
+                        self._loop_step(controller.resume_qp_tick(compiled, stop, stop_time_s))
                         done += 1
                         if self._after_qp_tick(controller, stop_if_fallen, icp_errors_m, on_qp_tick):
                             break
-                    python_qp_tick = stop == "not_armed"  # (its readings kept for it)
+                    python_qp_tick = stop == "not_armed"  # (the readings sensed again: ideal, or kept with effects)
                     continue
-            between = min(controller.ticks_to_qp_tick, ticks - done) if compiled is not None else 0
+            between = min(controller.ticks_to_qp_tick, ticks - done) if compiled is not None and not kept else 0
             if between > 0:
                 done += self._run_compiled(controller, compiled, between)
                 continue
-            if loop:  # the readings and the step through the loop's module, the controller's QP tick in Python
+            if loop:  # the readings and the step through the loop's module, the controller's tick in Python
                 self._loop_step(controller.tick_array(self._loop_readings_array()))
             else:
                 self.step(controller.tick(self.readings()).torque)
@@ -315,39 +332,56 @@ class AtlasSimulation:
     def _run_compiled(self, controller, compiled, ticks: int) -> int:
         effects = self._loop_effects(ticks)
         compiled.core.set_last_torque(controller.last_torque)
-        done, time_s, self._pushing, torque = self._physics_loop().run(
+        done, readings_time_s, self._pushing, torque, stop, readings, message, time_s = self._physics_loop().run(
             ticks, self._last_readings_time_s, self._pushing, self._push_table(), compiled.capsule, effects,
             self.actuator.core)
-        if effects is not None:
-            self._last_readings_time_s = time_s
-        self._last_readings = self._last_readings_array = None
+        self._after_loop(effects, readings_time_s, readings)
         controller.ticked(done, time_s, torque)
+        _raise_for(stop, message)
         return done
 
     def _run_compiled_qp(self, controller, compiled, qp_capsule, ticks: int, stop_if_fallen: bool,
-                         icp_errors_m) -> tuple[int, str]:
+                         icp_errors_m) -> tuple[int, str, float]:
         """Up to ``ticks`` ticks from a QP tick, the QP ticks by the controller's compiled walking tick: (ticks
         run, why it stopped: "none", "fell", or at a QP tick that needs Python "not_armed", "event", "to_record",
-        its readings then kept as this time's)."""
+        that tick's time). A tick the controller refused raises as it would in Python, the ticks before it run."""
         effects = self._loop_effects(ticks)
         loop = self._physics_loop()
         if stop_if_fallen and not self._fall_rule_set:
             loop.set_fall_rule(self._root_id, FALL_COM_HEIGHT_M, self._is_ground, self._is_sole)
             self._fall_rule_set = True
         compiled.core.set_last_torque(controller.last_torque)
-        done, time_s, self._pushing, torque, log, last_qp, stop, readings = loop.run_qp(
+        done, readings_time_s, self._pushing, torque, log, last_qp, stop, readings, message, time_s = loop.run_qp(
             ticks, self._last_readings_time_s, self._pushing, self._push_table(), compiled.capsule, qp_capsule,
             controller.qp_period_ticks, 0, stop_if_fallen, effects, self.actuator.core)
-        if effects is not None:
-            self._last_readings_time_s = time_s
-        self._last_readings = self._last_readings_array = None
-        if readings is not None:  # the readings of the QP tick it stopped at: this time's
-            self._last_readings_array = readings
+        self._after_loop(effects, readings_time_s, readings)
         self.loop_qp_ticks += len(log)
         if icp_errors_m is not None:
             icp_errors_m.extend(math.dist(row[1:3], row[3:5]) for row in log.tolist())
         controller.loop_ran(done, time_s, torque, len(log), last_qp, log[-1, 0] if len(log) else math.nan)
-        return done, stop
+        _raise_for(stop, message)
+        return done, stop, readings_time_s
+
+    def _after_loop(self, effects, time_s: float, readings) -> None:
+        """The readings' state after a compiled run: the effects' clock at its last readings, and those readings
+        kept as this time's when it stopped before a tick's end with the effects on (their noise drawn once a
+        tick, as :meth:`readings` keeps them)."""
+        self._last_readings = self._last_readings_array = None
+        if effects is not None:
+            self._last_readings_time_s = time_s
+            if readings is not None:
+                self._last_readings_array = readings
+
+    def _kept_readings_now(self) -> bool:
+        """Whether readings were given at this time (:meth:`readings`, or a tick that stopped after sensing)."""
+        t = float(self.data.time)
+        last, values = self._last_readings, self._last_readings_array
+        return (last is not None and last.time_s == t) or (values is not None and values[0] == t)
+
+    def _own_fall_rule(self) -> bool:
+        """:meth:`has_fallen` and what it reads are this class's (the compiled loop has a copy of that rule)."""
+        return all(name not in self.__dict__ and getattr(type(self), name) is getattr(AtlasSimulation, name)
+                   for name in ("has_fallen", "com_height_m", "robot_touches_floor_with_other_than_feet"))
 
     def _push_table(self) -> np.ndarray:
         """The pushes as the loop takes them: rows of body id, start_s, duration_s, force_n."""

@@ -83,17 +83,18 @@ bool has_fallen(const mjModel* m, const mjData* d, const FallRule& rule) {
 
 namespace {
 
-// The controller's QP tick on readings: false when the loop stops here for Python (out.stop set).
-bool qp_tick(const QpTicks& qp, const double* readings, double* torque, LoopResult& out) {
-  char message[256];
-  atlas_tick::QpTickLog& row = qp.log[out.qp_ticks];
-  const int code = qp.controller->qp_tick(qp.controller->self, readings, torque, &row, message, sizeof(message));
-  if (code == kTicked) return true;
-  if (code == kBadReadings) throw std::invalid_argument(message);
-  if (code == kNotArmed) out.stop = Stop::kNotArmed;
-  else if (code == kEvent) out.stop = Stop::kEvent;
-  else if (code == kToRecord) out.stop = Stop::kToRecord;
-  else throw std::runtime_error(message);
+constexpr int kMessageSize = 512;
+
+// A tick's return code: true when it ticked, else false with the stop (and the tick's readings) in out.
+bool ticked(int code, const char* message, const double* readings, LoopResult& out) {
+  switch (code) {
+    case kTicked: return true;
+    case kNotArmed: out.stop = Stop::kNotArmed; break;
+    case kEvent: out.stop = Stop::kEvent; break;
+    case kToRecord: out.stop = Stop::kToRecord; break;
+    case kBadReadings: out.stop = Stop::kBadReadings; out.error_message = message; break;
+    default: out.stop = Stop::kFailed; out.error_message = message; break;
+  }
   for (int i = 0; i < kReadingsSize; ++i) out.stop_readings[i] = readings[i];
   return false;
 }
@@ -113,21 +114,19 @@ LoopResult run_ticks(const mjModel* m, mjData* d, const Gathers& g, int ticks, d
   out.pushing = pushing;
   double readings[kReadingsSize];
   double torque[kJoints];
-  char message[256];
+  char message[kMessageSize] = "";
   for (int k = 0; k < ticks; ++k) {
     const bool is_qp = qp.controller != nullptr && k >= qp.first && (k - qp.first) % qp.period == 0;
     sense(d, g, out.last_readings_time_s, effects, readings);
     out.last_readings_time_s = readings[kTime];
-    if (is_qp) {
-      if (!qp_tick(qp, readings, torque, out)) return out;
-    } else {
-      const int code = controller.tick(controller.self, readings, torque, message, sizeof(message));
-      if (code == kBadReadings) throw std::invalid_argument(message);
-      if (code != kTicked) throw std::runtime_error(message);
-    }
+    const int code = is_qp ? qp.controller->qp_tick(qp.controller->self, readings, torque, &qp.log[out.qp_ticks],
+                                                     message, kMessageSize)
+                           : controller.tick(controller.self, readings, torque, message, kMessageSize);
+    if (!ticked(code, message, readings, out)) return out;
     for (int i = 0; i < kJoints; ++i) out.last_torque[i] = torque[i];
     out.pushing = step(m, d, torque, out.pushing, pushes, effects, out.mujoco_s);
     out.ticks = k + 1;
+    out.last_tick_time_s = readings[kTime];
     out.last_qp = is_qp;
     if (is_qp) {
       ++out.qp_ticks;

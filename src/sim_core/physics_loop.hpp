@@ -9,6 +9,7 @@
 #include <mujoco/mujoco.h>
 
 #include <array>
+#include <string>
 #include <vector>
 
 namespace atlas_sim {
@@ -35,6 +36,8 @@ enum class Stop {
   kEvent,     // at a QP tick an event: the readings sensed and the controller's estimator advanced
   kToRecord,  // at a QP tick the solve failed: all done but the servo's torque and the step
   kFell,      // after a QP tick's step the fall rule held (that tick counted)
+  kBadReadings,  // the controller refused a tick's readings (error_message): the readings sensed, no more
+  kFailed,       // the controller's tick failed otherwise (error_message): the readings sensed, no more
 };
 
 // AtlasSimulation.has_fallen: the root body's subtree CoM below min_com_height_m, or a geom other than the
@@ -58,13 +61,16 @@ struct QpTicks {
 struct LoopResult {
   int ticks = 0;                        // ticks run
   double last_readings_time_s = 0.0;    // the time of the last readings the controller got
+  double last_tick_time_s = 0.0;        // the time of the readings of the last tick run to its end
   bool pushing = false;                 // some force is in xfrc_applied
   std::array<double, atlas_tick::kJoints> last_torque{};  // the controller's last command
   double mujoco_s = 0.0;                // wall seconds spent in mj_step (the benchmarks' bare MuJoCo, same run)
   int qp_ticks = 0;                     // QP ticks run (rows of the log)
   bool last_qp = false;                 // the last tick run was a QP tick
   Stop stop = Stop::kNone;
-  std::array<double, atlas_tick::kReadingsSize> stop_readings{};  // kNotArmed, kEvent, kToRecord: that tick's
+  // At a stop before a tick's end (all but kNone and kFell): that tick's readings
+  std::array<double, atlas_tick::kReadingsSize> stop_readings{};
+  std::string error_message;  // kBadReadings, kFailed
 };
 
 // The per-tick hooks of the env's effects; null: the effect is off (readings and commands pass through).
@@ -90,8 +96,8 @@ bool step(const mjModel* m, mjData* d, double* torque, bool pushing, const std::
           const Effects& effects, double& mujoco_s);
 
 // Runs ticks (>= 0) ticks. previous_time_s: the time of the readings before these (NaN: none yet).
-// The controller's failed tick throws its message: std::invalid_argument for bad readings, else
-// std::runtime_error (as the Python controller would raise in that tick; the episode cannot go on).
+// The controller's failed tick stops the run there (kBadReadings, kFailed, with its message), the ticks
+// before it counted, for the caller to raise as the Python controller would in that tick.
 // With qp.controller: also the QP ticks (the log and the fall rule after each), stopping at one that needs
 // Python (LoopResult.stop). Without: no tick may be a QP tick.
 LoopResult run_ticks(const mjModel* m, mjData* d, const Gathers& g, int ticks, double previous_time_s, bool pushing,

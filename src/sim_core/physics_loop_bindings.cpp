@@ -7,6 +7,7 @@
 #include "sensor_effects.hpp"
 
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 
 #include <cmath>
@@ -115,7 +116,8 @@ class PhysicsLoop {
       r = atlas_sim::run_ticks(m_, d_, g_, ticks, previous, pushing, p, *api, effects);
     }
     mujoco_s_ += r.mujoco_s;
-    return nb::make_tuple(r.ticks, r.last_readings_time_s, r.pushing, last_torque_array(r));
+    return nb::make_tuple(r.ticks, r.last_readings_time_s, r.pushing, last_torque_array(r), stop_name(r.stop),
+                          stop_readings(r), r.error_message, r.last_tick_time_s);
   }
 
   // run with the QP ticks too (the controller's compiled QP tick every qp_period ticks from qp_first), the
@@ -154,16 +156,8 @@ class PhysicsLoop {
     }
     nb::capsule owner(rows, [](void* q) noexcept { delete[] static_cast<double*>(q); });
     nb::ndarray<nb::numpy, double> log(rows, {static_cast<std::size_t>(r.qp_ticks), 5}, owner);
-    nb::object stop_readings = nb::none();
-    if (r.stop != atlas_sim::Stop::kNone && r.stop != atlas_sim::Stop::kFell) {
-      auto* values = new double[atlas_tick::kReadingsSize];
-      std::memcpy(values, r.stop_readings.data(), sizeof(double) * atlas_tick::kReadingsSize);
-      nb::capsule values_owner(values, [](void* q) noexcept { delete[] static_cast<double*>(q); });
-      stop_readings = nb::cast(nb::ndarray<nb::numpy, double>(values, {static_cast<std::size_t>(atlas_tick::kReadingsSize)},
-                                                              values_owner));
-    }
     return nb::make_tuple(r.ticks, r.last_readings_time_s, r.pushing, last_torque_array(r), log, r.last_qp,
-                          stop_name(r.stop), stop_readings);
+                          stop_name(r.stop), stop_readings(r), r.error_message, r.last_tick_time_s);
   }
 
   // AtlasSimulation.has_fallen's rule for run_qp's check_fall: is_ground and is_sole by geom id.
@@ -245,6 +239,15 @@ class PhysicsLoop {
     return api;
   }
 
+  // The readings of the tick a run stopped at before its end, or None.
+  static nb::object stop_readings(const atlas_sim::LoopResult& r) {
+    if (r.stop == atlas_sim::Stop::kNone || r.stop == atlas_sim::Stop::kFell) return nb::none();
+    auto* values = new double[atlas_tick::kReadingsSize];
+    std::memcpy(values, r.stop_readings.data(), sizeof(double) * atlas_tick::kReadingsSize);
+    nb::capsule owner(values, [](void* q) noexcept { delete[] static_cast<double*>(q); });
+    return nb::cast(nb::ndarray<nb::numpy, double>(values, {static_cast<std::size_t>(atlas_tick::kReadingsSize)}, owner));
+  }
+
   static const char* stop_name(atlas_sim::Stop stop) {
     switch (stop) {
       case atlas_sim::Stop::kNone: return "none";
@@ -252,6 +255,8 @@ class PhysicsLoop {
       case atlas_sim::Stop::kEvent: return "event";
       case atlas_sim::Stop::kToRecord: return "to_record";
       case atlas_sim::Stop::kFell: return "fell";
+      case atlas_sim::Stop::kBadReadings: return "bad_readings";
+      case atlas_sim::Stop::kFailed: return "failed";
     }
     return "none";
   }
@@ -330,15 +335,18 @@ void bind_physics_loop(nb::module_& m) {
            "The ticks between QP ticks over this MjModel and MjData (AtlasSimulation's gathers).")
       .def("run", &PhysicsLoop::run, "ticks"_a, "previous_time_s"_a.none(), "pushing"_a, "pushes"_a, "controller"_a,
            "sensor_effects"_a.none(), "actuator"_a.none(),
-           "Run ticks ticks: (ticks run, the last readings' time, pushing, the controller's last torque). "
-           "sensor_effects (SensorEffectsCore) and actuator (ActuatorCore): None when the effect is off.")
+           "Run ticks ticks: (ticks run, the last readings' time, pushing, the controller's last torque, why it "
+           "stopped: 'none', or at a tick the controller refused 'bad_readings' or 'failed', that tick's readings "
+           "or None, the controller's message, the time of the last tick run to its end). sensor_effects (SensorEffectsCore) and actuator (ActuatorCore): None "
+           "when the effect is off.")
       .def("run_qp", &PhysicsLoop::run_qp, "ticks"_a, "previous_time_s"_a.none(), "pushing"_a, "pushes"_a,
            "controller"_a, "qp_controller"_a, "qp_period"_a, "qp_first"_a, "check_fall"_a, "sensor_effects"_a.none(),
            "actuator"_a.none(),
            "run with the QP ticks by qp_controller (a WalkingTickCore.capsule()) every qp_period ticks from qp_first, "
            "the fall rule after each when check_fall: (ticks run, the last readings' time, pushing, the last torque, "
            "the QP ticks' (n, 5) time, icp and icp_des, whether the last tick run was a QP tick, why it stopped: 'none', "
-           "'not_armed', 'event', 'to_record' or 'fell', the readings of the QP tick it stopped at or None).")
+           "'fell', or at a tick 'not_armed', 'event', 'to_record', 'bad_readings' or 'failed', that tick's readings "
+           "or None, the controller's message, the time of the last tick run to its end).")
       .def("set_fall_rule", &PhysicsLoop::set_fall_rule, "root_body"_a, "min_com_height_m"_a, "is_ground"_a, "is_sole"_a,
            "AtlasSimulation.has_fallen's rule for run_qp: the root body's subtree CoM height, the geoms by id.")
       .def("has_fallen", &PhysicsLoop::has_fallen, "The fall rule set_fall_rule gave, now.")

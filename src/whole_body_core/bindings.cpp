@@ -1002,6 +1002,8 @@ static void bind_walking_tick(nb::module_& m) {
       .def_prop_ro(
           "last_result", [](const WalkingTickCore& core) { return WalkingTickResult(core.last_result()); },
           "A copy of the result of the last QP tick a physics loop ran here (capsule) to its end.")
+      .def_prop_ro("loop_sense_s", &WalkingTickCore::loop_sense_s,
+                   "The wall seconds of the readings' sense in the last QP tick a physics loop ran here.")
       .def_prop_ro(
           "failed_result", [](const WalkingTickCore& core) { return WalkingTickResult(core.failed_result()); },
           "A copy of the result of the last QP tick at which a physics loop stopped for its failed solve.")

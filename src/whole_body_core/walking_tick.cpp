@@ -249,9 +249,10 @@ int WalkingTickCore::loop_tick(const double* readings, double* torque, atlas_tic
   const auto t0 = Clock::now();
   tick_.sense(readings);
   const auto t_sensed = Clock::now();
+  sense_s_ = seconds_between(t0, t_sensed);
   WalkingTickResult r = tick(readings[atlas_tick::kTime]);
   if (!r.ticked) return atlas_tick::kEvent;
-  r.sense_s = seconds_between(t0, t_sensed);
+  r.sense_s = sense_s_;
   r.total_s = seconds_between(t0, Clock::now());
   log.time_s = readings[atlas_tick::kTime];
   for (int i = 0; i < 2; ++i) {

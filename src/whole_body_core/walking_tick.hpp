@@ -99,6 +99,7 @@ class WalkingTickCore {
   int loop_tick(const double* readings, double* torque, atlas_tick::QpTickLog& log);
   const WalkingTickResult& last_result() const { return last_; }
   const WalkingTickResult& failed_result() const { return failed_; }
+  double loop_sense_s() const { return sense_s_; }  // the wall seconds of loop_tick's last sense
   atlas_tick::ControllerQpTickApi api();
 
  private:
@@ -122,6 +123,7 @@ class WalkingTickCore {
   StepTriggerState trigger_;
   bool armed_ = false;
   WalkingTickResult last_, failed_;
+  double sense_s_ = 0.0;
 };
 
 // Python's float ** float (libm's pow at run time, never folded into multiplications by the compiler).
