@@ -386,8 +386,7 @@ class AtlasController:
         compiled = self.compiled_tick() if self.ticks_to_qp_tick == 0 else None
         if compiled is None:
             return self.tick(SensorReadings.from_array(readings)).torque
-        if self._terms is None and self._walking_result is None:  # (not self.terms: it would make them)
-            raise RuntimeError("AtlasController.tick before reset")
+        self._require_reset()
         core = compiled.core
         core.set_last_torque(self._last_torque)  # what a non-finite command is replaced with
         t0 = time.perf_counter()
@@ -404,6 +403,10 @@ class AtlasController:
         self._tick += 1
         self._last_torque = torque = core.actuate()
         return torque
+
+    def _require_reset(self) -> None:
+        if self._terms is None and self._walking_result is None:  # (not self.terms: it would make them)
+            raise RuntimeError("AtlasController.tick before reset")
 
     def _arm_walking_tick(self, compiled: CompiledTick) -> None:
         """After a QP tick in Python: the compiled walking tick for the next ones, when the walk allows it."""
@@ -482,8 +485,7 @@ class AtlasController:
         goes on from there."""
         if self.ticks_to_qp_tick != 0:
             raise RuntimeError("compiled_qp_tick between QP ticks")
-        if self._terms is None and self._walking_result is None:
-            raise RuntimeError("AtlasController.tick before reset")
+        self._require_reset()
         wt = self._ready_walking_tick(compiled)
         return None if wt is None else wt.capsule
 

@@ -374,9 +374,7 @@ class AtlasSimulation:
 
     def _kept_readings_now(self) -> bool:
         """Whether readings were given at this time (:meth:`readings`, or a tick that stopped after sensing)."""
-        t = float(self.data.time)
-        last, values = self._last_readings, self._last_readings_array
-        return (last is not None and last.time_s == t) or (values is not None and values[0] == t)
+        return self._kept_readings(float(self.data.time)) is not None
 
     def _own_fall_rule(self) -> bool:
         """:meth:`has_fallen` and what it reads are this class's (the compiled loop has a copy of that rule)."""
