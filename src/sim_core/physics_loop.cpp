@@ -70,14 +70,13 @@ bool step(const mjModel* m, mjData* d, double* torque, bool pushing, const std::
   return pushing;
 }
 
-bool has_fallen(const mjModel* m, const mjData* d, const FallRule& rule) {
+bool has_fallen(const mjData* d, const FallRule& rule) {
   if (d->subtree_com[3 * rule.root_body + 2] < rule.min_com_height_m) return true;
   for (int i = 0; i < d->ncon; ++i) {
     const int g1 = d->contact[i].geom[0], g2 = d->contact[i].geom[1];
     const bool ground1 = rule.is_ground[g1] != 0;
     if (ground1 != (rule.is_ground[g2] != 0) && !rule.is_sole[ground1 ? g2 : g1]) return true;
   }
-  (void)m;
   return false;
 }
 
@@ -130,7 +129,7 @@ LoopResult run_ticks(const mjModel* m, mjData* d, const Gathers& g, int ticks, d
     out.last_qp = is_qp;
     if (is_qp) {
       ++out.qp_ticks;
-      if (qp.fall != nullptr && has_fallen(m, d, *qp.fall)) {
+      if (qp.fall != nullptr && has_fallen(d, *qp.fall)) {
         out.stop = Stop::kFell;
         return out;
       }

@@ -48,7 +48,7 @@ struct FallRule {
   std::vector<char> is_ground, is_sole;
 };
 
-bool has_fallen(const mjModel* m, const mjData* d, const FallRule& rule);
+bool has_fallen(const mjData* d, const FallRule& rule);
 
 // The QP ticks of a run: every period-th tick from first, by the controller's compiled QP tick.
 struct QpTicks {

@@ -121,9 +121,8 @@ class PhysicsLoop {
   }
 
   // run with the QP ticks too (the controller's compiled QP tick every qp_period ticks from qp_first), the
-  // fall rule after each when check_fall: (ticks run, the last readings' time, pushing, the last torque, the
-  // QP ticks' logs (n, 5): time, icp, icp_des, whether the last tick was a QP tick, why it stopped, the readings of
-  // the tick it stopped at or None).
+  // fall rule after each when check_fall: run's tuple with the QP ticks' logs (n, 5: time, icp, icp_des) and
+  // whether the last tick was a QP tick after the last torque.
   nb::tuple run_qp(int ticks, nb::handle previous_time_s, bool pushing, nb::handle pushes, nb::capsule controller,
                    nb::capsule qp_controller, int qp_period, int qp_first, bool check_fall,
                    atlas_sim::SensorEffectsCore* sensor_effects, atlas_sim::ActuatorCore* actuator) {
@@ -139,7 +138,7 @@ class PhysicsLoop {
     const double previous = time_or_nan(previous_time_s);
     const std::vector<atlas_sim::Push> p = checked_pushes(pushes);
     const atlas_sim::Effects effects = hooked(sensor_effects, actuator, ticks);
-    log_.resize(static_cast<std::size_t>(ticks / qp_period + 1));
+    log_.resize(static_cast<std::size_t>(ticks) / static_cast<std::size_t>(qp_period) + 1);
     atlas_sim::QpTicks qp{qp_api, qp_period, qp_first, log_.data(), check_fall ? &fall_ : nullptr};
     atlas_sim::LoopResult r;
     {
@@ -175,7 +174,7 @@ class PhysicsLoop {
   // AtlasSimulation.has_fallen now, by the rule set_fall_rule gave (for the tests).
   bool has_fallen() const {
     if (fall_.is_ground.empty()) throw nb::value_error("has_fallen before set_fall_rule");
-    return atlas_sim::has_fallen(m_, d_, fall_);
+    return atlas_sim::has_fallen(d_, fall_);
   }
 
   // AtlasSimulation.readings now, written into out (kReadingsSize float64: an array NumPy allocated is cheaper
