@@ -497,13 +497,7 @@ class AtlasController:
         back and recorded)."""
         if not (isinstance(ticks, int) and isinstance(qp_ticks, int) and 0 <= qp_ticks <= ticks):
             raise ValueError(f"ticks and qp_ticks must be integers with 0 <= qp_ticks <= ticks, got {ticks!r}, {qp_ticks!r}")
-        if ticks == 0:
-            return
-        self._tick += ticks
-        self._time = float(time_s)
-        self._state = None
-        self.qp_ticked = bool(last_qp)
-        self._last_torque = last_torque
+        self._ran(ticks, time_s, last_torque, bool(last_qp))
         if qp_ticks > 0:
             self.walking_core_ticks += qp_ticks
             r = self._walking_core.core.last_result
@@ -575,12 +569,16 @@ class AtlasController:
         ``last_torque``."""
         if not (isinstance(ticks, int) and 0 <= ticks <= self.ticks_to_qp_tick):
             raise ValueError(f"ticks must be an integer in [0, {self.ticks_to_qp_tick}] (none a QP tick), got {ticks!r}")
+        self._ran(ticks, time_s, last_torque, False)
+
+    def _ran(self, ticks: int, time_s: float, last_torque: np.ndarray, qp_ticked: bool) -> None:
+        """The tick count, time, command and QP flag after ``ticks`` ticks run outside :meth:`tick`."""
         if ticks == 0:
             return
         self._tick += ticks
-        self._time = time_s
+        self._time = float(time_s)
         self._state = None
-        self.qp_ticked = False
+        self.qp_ticked = qp_ticked
         self._last_torque = last_torque
 
     def _qp_tick(self, time_s: float, joint_position: np.ndarray, joint_velocity: np.ndarray, t0: float,

@@ -158,7 +158,7 @@ class AtlasStandEnv(AtlasResidualEnv):
         return not self._fell
 
     def _knobs(self) -> dict[str, float]:
-        g = self._icp_gains_in_use()
+        g = self.controller.icp_gains_in_use
         capture = self.controller.capture_step.knobs
         return {"icp_kp_per_s": float(g.kp_parallel), "icp_ki_per_s2": float(g.ki),
                 "capture_swing_duration_s": float(capture.swing_duration_s),

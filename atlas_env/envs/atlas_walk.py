@@ -279,7 +279,7 @@ class AtlasWalkEnv(AtlasResidualEnv):
         return self._commanded_distance_m < 0.05 or self._distance_m >= 0.8 * self._commanded_distance_m
 
     def _knobs(self) -> dict[str, float]:
-        g, w = self._icp_gains_in_use(), self.controller.walking
+        g, w = self.controller.icp_gains_in_use, self.controller.walking
         values = {"icp_kp_parallel_per_s": g.kp_parallel, "icp_kp_perpendicular_per_s": g.kp_perpendicular,
                   "icp_ki_per_s2": g.ki, "swing_duration_s": w.knobs.swing_duration_s,
                   "transfer_duration_s": w.knobs.transfer_duration_s, "swing_retime_s": self._swing_retime_s}

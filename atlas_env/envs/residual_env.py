@@ -20,7 +20,6 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from ..constants import GRAVITY_MPS2, PHYSICS_RATE_HZ
-from ..controller.icp import IcpFeedbackGains
 from ..controller.walking import WalkingState
 from ..robot import load_robot_model
 from .commands import CommandRanges
@@ -400,11 +399,6 @@ class AtlasResidualEnv(gym.Env, EzPickle):
         else:
             duration = w.knobs.transfer_duration_s
         return min((ctrl.time_s - w.state_start_time) / duration, 2.0)
-
-    def _icp_gains_in_use(self) -> IcpFeedbackGains:
-        """The ICP feedback gains of the controller's last QP tick: walking's while walking, else standing
-        balance's."""
-        return self.controller.icp_gains_in_use
 
     def _conditions(self, step_start_s: float) -> dict:
         """``info["conditions"]`` (:data:`CONDITION_ENTRIES`) for the step from ``step_start_s`` to now."""
